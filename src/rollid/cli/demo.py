@@ -1,0 +1,1 @@
+"""`rollid demo` (to be written)."""

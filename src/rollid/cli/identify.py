@@ -1,0 +1,1 @@
+"""`rollid identify` (to be written)."""

@@ -1,0 +1,1 @@
+"""`rollid simulate` (to be written)."""

@@ -1,0 +1,168 @@
+"""One validated measurement: the single place where input is checked.
+
+Every path into rollid (a file reader, the simulator, a user's arrays, a live
+stream) ends in a :class:`Record`.  The per-sample kernels behind the
+estimators never see anything but finite float64 arrays on a uniform time
+base, because this is the only gate and it refuses everything else with a
+message that names the source, the channel and the problem.
+
+Units inside a Record are SI: s, m/s², rad, rad/s, m/s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = ["InputError", "Record", "check_signal", "check_time"]
+
+#: Relative jitter of the sample interval that still counts as uniform.
+UNIFORM_TOLERANCE = 1e-3
+#: Fewest samples an identification can work with (a few eigen-periods at 100 Hz).
+MIN_SAMPLES = 50
+
+
+class InputError(ValueError):
+    """Bad input, with the source and channel it concerns.
+
+    A ``ValueError`` so that callers who only know the standard library can
+    still catch it; the CLI turns it into a one-line message and exit status 2.
+    """
+
+    def __init__(self, problem: str, *, source: str | None = None, channel: str | None = None):
+        self.problem = problem
+        self.source = source
+        self.channel = channel
+        where = []
+        if source:
+            where.append(str(source))
+        if channel:
+            where.append(f"channel '{channel}'")
+        super().__init__(": ".join([*where, problem]) if where else problem)
+
+
+def check_signal(
+    x: Any, name: str, *, n: int | None = None, source: str | None = None
+) -> np.ndarray:
+    """Return ``x`` as a read-only float64 copy after checking it is a finite 1-D signal."""
+    try:
+        arr = np.array(x, dtype=np.float64, copy=True)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"not numeric ({exc})", source=source, channel=name) from None
+    if arr.ndim != 1:
+        raise InputError(f"expected a 1-D signal, got shape {arr.shape}", source=source,
+                         channel=name)
+    if n is not None and arr.size != n:
+        raise InputError(f"has {arr.size} samples but the time base has {n} (mismatched "
+                         "lengths)", source=source, channel=name)
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        kind = "NaN" if np.isnan(arr[i]) else "infinite"
+        raise InputError(f"{int(bad.sum())} non-finite value(s), first is {kind} at sample {i}",
+                         source=source, channel=name)
+    arr.setflags(write=False)
+    return arr
+
+
+def check_time(t: Any, *, source: str | None = None, name: str = "time") -> np.ndarray:
+    """Check a time base: finite, strictly increasing, uniform, long enough."""
+    t = check_signal(t, name, source=source)
+    if t.size < MIN_SAMPLES:
+        raise InputError(f"too short: {t.size} samples, at least {MIN_SAMPLES} needed",
+                         source=source, channel=name)
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        i = int(np.flatnonzero(dt <= 0)[0])
+        raise InputError(f"time is not strictly increasing at sample {i + 1} "
+                         f"({t[i]!r} -> {t[i + 1]!r})", source=source, channel=name)
+    ts = float(np.median(dt))
+    dev = float(np.max(np.abs(dt - ts))) / ts
+    if dev > UNIFORM_TOLERANCE * 10:
+        raise InputError(f"time base is not uniform (sample interval varies by {dev:.1%}); "
+                         "resample it first (the file readers do this)", source=source,
+                         channel=name)
+    return t
+
+
+@dataclass(frozen=True, eq=False)
+class Record:
+    """A uniform-rate measurement of one drive (or one segment of it), in SI units.
+
+    Attributes
+    ----------
+    t : time [s], strictly increasing and uniform.
+    ay : lateral acceleration [m/s²], as read by a chassis-fixed sensor when
+        ``ay_frame == "body"`` (the paper's a_y,m, including g·sin φ), or
+        gravity-compensated when ``ay_frame == "road"``.
+    roll_rate : roll rate [rad/s].
+    roll_angle : optional reference roll angle [rad] (ground truth, INS).
+    speed : optional longitudinal speed [m/s].
+    steer : optional steering-wheel angle [rad].
+    source : where it came from (file name, "simulation", ...), used in messages.
+    channels : the original channel name behind each role ("ay" -> "Car.ay").
+    units : the unit each role was read in ("roll_rate" -> "deg/s").
+    meta : anything else worth keeping (vehicle, manoeuvre, true parameters).
+    """
+
+    t: np.ndarray
+    ay: np.ndarray
+    roll_rate: np.ndarray
+    roll_angle: np.ndarray | None = None
+    speed: np.ndarray | None = None
+    steer: np.ndarray | None = None
+    ay_frame: str = "body"
+    source: str = "arrays"
+    channels: dict[str, str] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        src = self.source
+        t = check_time(self.t, source=src, name=self.channels.get("t", "time"))
+        object.__setattr__(self, "t", t)
+        for role in ("ay", "roll_rate", "roll_angle", "speed", "steer"):
+            val = getattr(self, role)
+            if val is None:
+                continue
+            object.__setattr__(self, role, check_signal(val, self.channels.get(role, role),
+                                                        n=t.size, source=src))
+        if self.ay_frame not in ("body", "road"):
+            raise InputError(f"ay_frame must be 'body' or 'road', not {self.ay_frame!r}",
+                             source=src, channel=self.channels.get("ay", "ay"))
+        object.__setattr__(self, "channels", dict(self.channels))
+        object.__setattr__(self, "units", dict(self.units))
+        object.__setattr__(self, "meta", dict(self.meta))
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.t.size)
+
+    @property
+    def dt(self) -> float:
+        """Sample interval [s]."""
+        return float((self.t[-1] - self.t[0]) / (self.t.size - 1))
+
+    @property
+    def fs(self) -> float:
+        """Sample rate [Hz]."""
+        return 1.0 / self.dt
+
+    @property
+    def duration(self) -> float:
+        """Length of the record [s]."""
+        return float(self.t[-1] - self.t[0])
+
+    def name_of(self, role: str) -> str:
+        """The channel name to quote in a message about ``role``."""
+        return self.channels.get(role, role)
+
+    def slice(self, start: int, stop: int) -> Record:
+        """The samples ``start:stop`` as a new Record (same source and metadata)."""
+        kw = {r: (None if getattr(self, r) is None else getattr(self, r)[start:stop])
+              for r in ("t", "ay", "roll_rate", "roll_angle", "speed", "steer")}
+        return Record(**kw, ay_frame=self.ay_frame, source=self.source,
+                      channels=self.channels, units=self.units, meta=self.meta)

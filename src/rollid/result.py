@@ -1,0 +1,182 @@
+"""What an identification returns: plain values that pickle.
+
+:class:`MethodResult` is one method's answer on one record (final model,
+validity and reasons, parameter histories, roll-angle series);
+:class:`Identification` holds one per method together with the record.
+:func:`error_figures` compares a roll-angle estimate with a reference.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .model import RollModel
+from .record import Record
+
+__all__ = ["ErrorFigures", "Identification", "MethodResult", "error_figures", "settle_time"]
+
+#: Band around the final value a parameter must stay in to count as settled.
+SETTLE_BAND = 0.02
+
+
+def settle_time(t: np.ndarray, history: np.ndarray, band: float = SETTLE_BAND) -> float:
+    """First time [s] after which ``history`` stays within ±band·|final| of its final value.
+
+    ``nan`` if the final value is not finite or the history never settles.
+    """
+    final = history[-1]
+    if not np.isfinite(final) or final == 0:
+        return math.nan
+    outside = ~(np.abs(history - final) <= band * abs(final))
+    if not outside.any():
+        return float(t[0])
+    last = int(np.flatnonzero(outside)[-1])
+    return float(t[last + 1]) if last + 1 < t.size else math.nan
+
+
+@dataclass(frozen=True)
+class ErrorFigures:
+    """Roll-angle and roll-rate errors against a reference, after ``t_from`` [s].
+
+    max_phi_deg : max |φ − φ̂| [deg]; max_phi_pct : that, in % of max |φ|;
+    rms_phi_deg : RMS of φ − φ̂ [deg]; max_phidot_dps : max |φ̇ − φ̂̇| [deg/s].
+    """
+
+    t_from: float
+    max_phi_deg: float
+    max_phi_pct: float
+    rms_phi_deg: float
+    max_phidot_dps: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {
+            "t_from_s": self.t_from,
+            "max_abs_e_phi_deg": self.max_phi_deg,
+            "max_abs_e_phi_pct": self.max_phi_pct,
+            "rms_e_phi_deg": self.rms_phi_deg,
+            "max_abs_e_phidot_deg_s": self.max_phidot_dps,
+        }
+
+
+def error_figures(
+    t: np.ndarray,
+    phi_ref: np.ndarray,
+    phi_est: np.ndarray,
+    phidot_ref: np.ndarray | None,
+    phidot_est: np.ndarray | None,
+    t_from: float = 0.0,
+) -> ErrorFigures:
+    """Error figures of an estimate against a reference from ``t_from`` on.
+
+    The % figure is relative to max |φ| over the whole record, as in the paper.
+    """
+    sel = t >= t_from
+    if not sel.any():
+        nan = math.nan
+        return ErrorFigures(t_from, nan, nan, nan, nan)
+    e = phi_ref[sel] - phi_est[sel]
+    peak = float(np.max(np.abs(phi_ref)))
+    max_e = float(np.max(np.abs(e)))
+    if phidot_ref is not None and phidot_est is not None:
+        max_ed = math.degrees(float(np.max(np.abs(phidot_ref[sel] - phidot_est[sel]))))
+    else:
+        max_ed = math.nan
+    return ErrorFigures(
+        t_from=float(t_from),
+        max_phi_deg=math.degrees(max_e),
+        max_phi_pct=100.0 * max_e / peak if peak > 0 else math.nan,
+        rms_phi_deg=math.degrees(float(np.sqrt(np.mean(e * e)))),
+        max_phidot_dps=max_ed,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class MethodResult:
+    """One identification method's answer on one record.
+
+    Attributes
+    ----------
+    method : "rls" (Method 1) or "smo" (Method 2, sliding-mode observer).
+    config : the configuration name ("default", "paper", ...).
+    model : the final identified :class:`RollModel`, or ``None`` when invalid.
+    valid : whether ``model`` may be used; ``reasons`` says why not (or notes).
+    t : time [s] of the histories and series below (the record's time base).
+    k1, k2, k : parameter histories [1/s², 1/s, rad/m], ``nan`` where undefined.
+    settle : per parameter, the time [s] after which it stays within ±2 % of its
+        final value (``nan`` when it never does).
+    roll_angle, roll_rate : online, causal φ̂ [rad] and φ̂̇ [rad/s] computed
+        with the parameters as they evolved.
+    roll_angle_final, roll_rate_final : φ̂, φ̂̇ re-simulated over the whole
+        record with the final model (``nan`` when invalid).
+    identifiable : "dynamic", "gradient" or "none" (what the data supports).
+    diagnostics : figures behind the verdicts (conditioning, coherence, ...).
+    """
+
+    method: str
+    config: str
+    model: RollModel | None
+    valid: bool
+    reasons: tuple[str, ...]
+    t: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    k: np.ndarray
+    settle: dict[str, float]
+    roll_angle: np.ndarray
+    roll_rate: np.ndarray
+    roll_angle_final: np.ndarray
+    roll_rate_final: np.ndarray
+    identifiable: str = "dynamic"
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def settle_time(self) -> float:
+        """Time [s] by which every parameter has settled (max over k1, k2, k)."""
+        vals = list(self.settle.values())
+        return math.nan if any(math.isnan(v) for v in vals) else max(vals)
+
+    def errors(
+        self, roll_angle_ref: np.ndarray, roll_rate_ref: np.ndarray | None = None,
+        t_from: float | None = None, final: bool = False,
+    ) -> ErrorFigures:
+        """Error figures against a reference roll angle [rad] (and roll rate [rad/s]).
+
+        ``t_from`` defaults to this method's settle time; ``final`` selects the
+        series re-simulated with the final model instead of the online one.
+        """
+        if t_from is None:
+            t_from = self.settle_time
+            if math.isnan(t_from):
+                t_from = float(self.t[0])
+        phi = self.roll_angle_final if final else self.roll_angle
+        phid = self.roll_rate_final if final else self.roll_rate
+        return error_figures(self.t, roll_angle_ref, phi, roll_rate_ref, phid, t_from)
+
+
+@dataclass(frozen=True, eq=False)
+class Identification:
+    """All methods' answers on one record."""
+
+    record: Record
+    methods: dict[str, MethodResult]
+
+    def __getitem__(self, method: str) -> MethodResult:
+        return self.methods[method]
+
+    def __iter__(self):
+        return iter(self.methods.values())
+
+    def errors(self, t_from: float | None = None, final: bool = False) -> dict[str, ErrorFigures]:
+        """Error figures per method against the record's reference roll angle.
+
+        Raises ``ValueError`` when the record has no reference roll angle.
+        """
+        rec = self.record
+        if rec.roll_angle is None:
+            raise ValueError(f"{rec.source}: no reference roll angle to compare with")
+        return {name: r.errors(rec.roll_angle, rec.roll_rate, t_from, final)
+                for name, r in self.methods.items()}
