@@ -1,0 +1,328 @@
+"""Method 1: recursive least squares on the discrete roll model (Tafner et al. 2012, §3).
+
+Model (eq. 11) from v = d a_y,m/dt to the roll rate y = φ̇::
+
+    G(s) = k / (s² + k2·s + k1)
+
+discretised at the regression interval T (eqs. 13–14)::
+
+    y_k = b1·v_{k−1} + b0·v_{k−2} − a1·y_{k−1} − a0·y_{k−2}
+    θ = [a1 a0 b1 b0]ᵀ,   ψ_k = [−y_{k−1} −y_{k−2} v_{k−1} v_{k−2}]ᵀ
+
+RLS with forgetting factor λ (eq. 18, Ljung 1999)::
+
+    γ_k = P_{k−1}ψ_k / (λ + ψ_kᵀP_{k−1}ψ_k)
+    θ_k = θ_{k−1} + γ_k·(y_k − ψ_kᵀθ_{k−1})
+    P_k = (I − γ_kψ_kᵀ)·P_{k−1} / λ
+
+z → s (eqs. 19–22): the poles of z² + a1·z + a0 map exactly by s = ln(z)/T;
+k1 = s1·s2, k2 = −(s1 + s2) for a complex or a real pair, and k = K0·k1 with
+the DC gain K0 = (b1 + b0)/(1 + a1 + a0).  No continuous equivalent exists
+for a0 ≤ 0, a negative real pole or an unstable pair: such an estimate is
+reported invalid with its reason, never converted into numbers.
+
+What the default adds to the paper (measured in ``docs/method.md``):
+
+* **Where v enters.**  The ZOH-consistent v_{k−1} is the slope of a_y,m over
+  [t_{k−1}, t_k], i.e. the forward difference (u_k − u_{k−1})/T available at
+  t_k; a differentiator's (delayed) output costs several percent on k.
+* **Same filter on both sides.**  a_y,m and φ̇ pass through one identical
+  low-pass (2nd-order Butterworth): LTI filters commute with the model, so the
+  regression stays exact while the noise that biases equation-error RLS is cut.
+* **Decimation.**  At 1 kHz the discrete poles crowd z = 1 (1 + a1 + a0 ≈
+  2·10⁻⁴); the regression runs at ``identify_fs`` (100 Hz) after the low-pass.
+* **Forgetting that cannot blow up.**  Bounded-gain forgetting in a discrete
+  form μ = 1 − (1 − λ0)(1 − tr P/k0), clipped to [λ0, 1] (after Slotine & Li
+  1991), or Fortescue's clamped variable forgetting; plus an excitation gate
+  that freezes θ and P while the roll rate or d a_y/dt carry nothing but noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.signal
+
+from ..model import G, RollModel
+from ..record import check_signal
+from ._kernels import rls as K
+
+__all__ = [
+    "DEFAULT_PRIOR",
+    "RLSOutput",
+    "RecursiveLeastSquares",
+    "discretize",
+    "to_continuous",
+]
+
+#: A typical passenger car (f_n 1.5 Hz, ζ 0.3, 4.5 deg/g), used as the initial θ and for
+#: the online roll angle until the first valid estimate.
+DEFAULT_PRIOR = RollModel(
+    k1=(2 * math.pi * 1.5) ** 2,
+    k2=2 * 0.3 * 2 * math.pi * 1.5,
+    k=math.radians(4.5) / G * (2 * math.pi * 1.5) ** 2,
+)
+
+FORGETTING = {"constant": 0, "bounded-gain": 1, "variable": 2}
+
+STATUS_REASON = {
+    K.ST_OK: "ok",
+    K.ST_NODATA: "no update yet (not enough excitation)",
+    K.ST_A0: "a0 <= 0: the discrete poles have no continuous equivalent",
+    K.ST_NEGREAL: "a discrete pole on the negative real axis has no continuous equivalent",
+    K.ST_UNSTABLE: "unstable estimate (a discrete pole on or outside the unit circle)",
+    K.ST_DCGAIN: "1 + a1 + a0 = 0: the DC gain is undefined",
+}
+
+
+def discretize(model: RollModel, T: float) -> np.ndarray:
+    """θ = [a1, a0, b1, b0] of the exact ZOH discretisation of k/(s² + k2·s + k1) at T [s]."""
+    num, den, _ = scipy.signal.cont2discrete(([model.k], [1.0, model.k2, model.k1]), T,
+                                              method="zoh")
+    num = np.atleast_1d(np.squeeze(num))
+    return np.array([den[1], den[2], num[-2], num[-1]], dtype=float)
+
+
+def to_continuous(theta: np.ndarray, T: float) -> tuple[RollModel | None, str]:
+    """Continuous model of θ = [a1, a0, b1, b0] at interval T [s], or (None, reason)."""
+    a1, a0, b1, b0 = (float(x) for x in theta)
+    k1, k2, k, status = K.theta_to_continuous(a1, a0, b1, b0, float(T))
+    if status != K.ST_OK:
+        return None, STATUS_REASON[int(status)]
+    return RollModel(k1, k2, k), "ok"
+
+
+@dataclass(frozen=True, eq=False)
+class RLSOutput:
+    """Per-input-sample outputs of :meth:`RecursiveLeastSquares.process`.
+
+    k1, k2, k : current estimate converted to continuous time (nan when invalid)
+    status : conversion status code (0 ok; see ``STATUS_REASON``)
+    updated : True where the regression was updated (gate open)
+    roll_angle, roll_rate : online φ̂ [rad], φ̂̇ [rad/s] from the last valid model
+    forgetting : forgetting factor of the last update
+    """
+
+    k1: np.ndarray
+    k2: np.ndarray
+    k: np.ndarray
+    status: np.ndarray
+    updated: np.ndarray
+    roll_angle: np.ndarray
+    roll_rate: np.ndarray
+    forgetting: np.ndarray
+
+
+class RecursiveLeastSquares:
+    """Method 1 as a streaming estimator: one sample, a chunk or a whole record.
+
+    Parameters
+    ----------
+    dt : input sample interval [s].
+    forgetting : "bounded-gain" (default), "variable" (Fortescue, clamped) or "constant".
+    lam : λ for "constant", the lower clamp λ0 otherwise.
+    trace_bound : k0 of bounded-gain forgetting (trace of P in scaled units).
+    sigma0 : expected residual power × memory length for "variable" forgetting.
+    prefilter_hz : cut-off of the identical low-pass on a_y,m and φ̇ [Hz]; None = off.
+    identify_fs : rate the regression runs at [Hz] (input decimated by an integer
+        factor); None = the input rate.
+    gate : excitation gate on/off; ``gate_roll_rate`` [rad/s] and ``gate_v``
+        [m/s³] are the RMS levels (over ``gate_tau`` s) below which nothing is learnt.
+    p0 : initial P = p0·I (scaled units).
+    prior : initial θ and the online roll-angle model until a valid estimate exists.
+    differentiator : None (forward difference, ZOH-consistent) or an object with
+        ``initial_state()``/``process(u, state)`` whose output is used as v (the
+        paper's recipe).
+    """
+
+    #: Scaling of the regressors: typical roll rate [rad/s] and d a_y/dt [m/s³], so that
+    #: P, p0 and trace_bound are dimensionless and close to one.
+    Y_SCALE = 0.05
+    V_SCALE = 10.0
+
+    def __init__(
+        self,
+        dt: float,
+        *,
+        forgetting: str = "bounded-gain",
+        lam: float = 0.995,
+        trace_bound: float = 10.0,
+        sigma0: float = 1.0,
+        prefilter_hz: float | None = 2.0,
+        identify_fs: float | None = 100.0,
+        gate: bool = True,
+        gate_roll_rate: float = math.radians(0.5),
+        gate_v: float = 0.5,
+        gate_tau: float = 1.0,
+        p0: float = 1e6,
+        prior: RollModel = DEFAULT_PRIOR,
+        differentiator: Any = None,
+        input_taps: int = 3,
+    ) -> None:
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"RecursiveLeastSquares: dt must be a positive time in s, got {dt!r}")
+        if forgetting not in FORGETTING:
+            raise ValueError(f"RecursiveLeastSquares: forgetting must be one of "
+                             f"{sorted(FORGETTING)}, got {forgetting!r}")
+        if not (0 < lam <= 1):
+            raise ValueError(f"RecursiveLeastSquares: lam must be in (0, 1], got {lam!r}")
+        for name, val in (("trace_bound", trace_bound), ("sigma0", sigma0), ("p0", p0),
+                          ("gate_tau", gate_tau)):
+            if not (val > 0 and math.isfinite(val)):
+                raise ValueError(f"RecursiveLeastSquares: {name} must be positive, got {val!r}")
+        if prefilter_hz is not None and not (0 < prefilter_hz < 0.5 / dt):
+            raise ValueError(f"RecursiveLeastSquares: prefilter_hz must be in (0, {0.5 / dt:g}) "
+                             f"Hz (below Nyquist), got {prefilter_hz!r}")
+        if identify_fs is not None and not (identify_fs > 0):
+            raise ValueError(f"RecursiveLeastSquares: identify_fs must be positive, "
+                             f"got {identify_fs!r}")
+        if input_taps not in (2, 3):
+            raise ValueError(f"RecursiveLeastSquares: input_taps must be 2 (the paper's model) "
+                             f"or 3, got {input_taps!r}")
+        if not prior.is_stable:
+            raise ValueError("RecursiveLeastSquares: the prior model must be stable")
+        self.dt = float(dt)
+        self.forgetting = forgetting
+        self.lam = float(lam)
+        self.trace_bound = float(trace_bound)
+        self.sigma0 = float(sigma0)
+        self.prefilter_hz = prefilter_hz
+        self.identify_fs = identify_fs
+        self.gate = bool(gate)
+        self.gate_roll_rate = float(gate_roll_rate)
+        self.gate_v = float(gate_v)
+        self.gate_tau = float(gate_tau)
+        self.p0 = float(p0)
+        self.prior = prior
+        self.differentiator = differentiator
+        self.input_taps = int(input_taps)
+
+    @classmethod
+    def paper(cls, dt: float, differentiator: Any = None, lam: float = 0.999,
+              **kw: Any) -> RecursiveLeastSquares:
+        """The paper's recipe: v from the robust exact differentiator (explicit Euler),
+        constant forgetting, no pre-filter, no decimation, no gate."""
+        if differentiator is None:
+            from .differentiators import make_differentiator
+
+            differentiator = make_differentiator("levant-explicit", dt)
+        kw.setdefault("gate", False)
+        return cls(dt, forgetting="constant", lam=lam, prefilter_hz=None, identify_fs=None,
+                   differentiator=differentiator, input_taps=2, **kw)
+
+    # -- derived settings -------------------------------------------------------
+    @property
+    def decimation(self) -> int:
+        """Input samples per regression sample."""
+        if self.identify_fs is None:
+            return 1
+        return max(1, int(round(1.0 / (self.dt * self.identify_fs))))
+
+    @property
+    def regression_dt(self) -> float:
+        """Regression sample interval T [s]."""
+        return self.decimation * self.dt
+
+    def _cfg(self) -> np.ndarray:
+        cfg = np.zeros(K.N_CFG)
+        if self.prefilter_hz is None:
+            cfg[[K.C_FB0, K.C_FB1, K.C_FB2, K.C_FA1, K.C_FA2]] = [1.0, 0.0, 0.0, 0.0, 0.0]
+        else:
+            b, a = scipy.signal.butter(2, self.prefilter_hz, fs=1.0 / self.dt)
+            cfg[[K.C_FB0, K.C_FB1, K.C_FB2]] = b
+            cfg[[K.C_FA1, K.C_FA2]] = a[1:]
+        cfg[K.C_DECIM] = self.decimation
+        cfg[K.C_T] = self.regression_dt
+        cfg[K.C_MODE] = FORGETTING[self.forgetting]
+        cfg[K.C_LAM] = self.lam
+        cfg[K.C_K0] = self.trace_bound
+        cfg[K.C_SIGMA0] = self.sigma0
+        cfg[K.C_GATE] = 1.0 if self.gate else 0.0
+        cfg[K.C_GATE_Y] = self.gate_roll_rate
+        cfg[K.C_GATE_V] = self.gate_v
+        cfg[K.C_GATE_A] = min(1.0, self.regression_dt / self.gate_tau)
+        cfg[K.C_YS] = self.Y_SCALE
+        cfg[K.C_VS] = self.V_SCALE
+        cfg[K.C_DT] = self.dt
+        cfg[K.C_VEXT] = 0.0 if self.differentiator is None else 1.0
+        cfg[K.C_PK1], cfg[K.C_PK2], cfg[K.C_PK] = self.prior.k1, self.prior.k2, self.prior.k
+        cfg[K.C_NB] = self.input_taps
+        return cfg
+
+    # -- the estimator convention ----------------------------------------------
+    def initial_state(self) -> np.ndarray:
+        """Fresh state: θ from the prior model, P = p0·I, filters empty."""
+        st = np.zeros(K.N_STATE)
+        th = discretize(self.prior, self.regression_dt)
+        th[2:] *= self.V_SCALE / self.Y_SCALE
+        st[K.S_TH:K.S_TH + 4] = th
+        st[K.S_P:K.S_P + K.NPMAX**2] = (self.p0 * np.eye(K.NPMAX)).ravel()
+        st[K.S_LAMBDA] = 1.0
+        if self.differentiator is not None:
+            st = np.concatenate([st, np.asarray(self.differentiator.initial_state(), float)])
+        return st
+
+    def process(
+        self, ay: np.ndarray, roll_rate: np.ndarray, state: np.ndarray
+    ) -> tuple[RLSOutput, np.ndarray]:
+        """Feed a chunk of a_y,m [m/s²] and roll rate [rad/s]; return outputs and new state."""
+        u = np.ascontiguousarray(check_signal(ay, "ay"))
+        y = np.ascontiguousarray(check_signal(roll_rate, "roll_rate", n=u.size))
+        st = np.array(state, dtype=np.float64, copy=True)
+        if st.ndim != 1 or st.size < K.N_STATE:
+            raise ValueError("RecursiveLeastSquares.process: state does not come from "
+                             "initial_state() of this estimator")
+        if self.differentiator is not None:
+            v, dstate = self.differentiator.process(u, st[K.N_STATE:])
+            v = np.ascontiguousarray(v, dtype=np.float64)
+            st = np.concatenate([st[:K.N_STATE], np.asarray(dstate, float)])
+        else:
+            v = np.zeros(0)
+        out = np.empty((u.size, K.N_OUT))
+        core = np.ascontiguousarray(st[:K.N_STATE])
+        K.rls_identifier(u, y, v, self._cfg(), core, out)
+        st[:K.N_STATE] = core
+        res = RLSOutput(
+            k1=out[:, K.O_K1], k2=out[:, K.O_K2], k=out[:, K.O_K],
+            status=out[:, K.O_STATUS].astype(np.int8), updated=out[:, K.O_GATE] > 0.5,
+            roll_angle=out[:, K.O_PHI], roll_rate=out[:, K.O_PHID],
+            forgetting=out[:, K.O_LAMBDA],
+        )
+        return res, st
+
+    def run(self, ay: np.ndarray, roll_rate: np.ndarray) -> tuple[RLSOutput, np.ndarray]:
+        """Whole record from a fresh state."""
+        return self.process(ay, roll_rate, self.initial_state())
+
+    # -- reading a state -------------------------------------------------------
+    @property
+    def n_parameters(self) -> int:
+        """Length of θ: two poles plus the taps on v."""
+        return 2 + self.input_taps
+
+    def theta(self, state: np.ndarray) -> np.ndarray:
+        """θ = [a1, a0, b1, b0(, b−1)] in physical units (b: rad/s per m/s³)."""
+        th = np.array(state[K.S_TH:K.S_TH + self.n_parameters], dtype=float)
+        th[2:] *= self.Y_SCALE / self.V_SCALE
+        return th
+
+    def covariance(self, state: np.ndarray) -> np.ndarray:
+        """P (scaled units), n_parameters × n_parameters."""
+        n = self.n_parameters
+        full = np.array(state[K.S_P:K.S_P + K.NPMAX**2], dtype=float).reshape(K.NPMAX, K.NPMAX)
+        return full[:n, :n]
+
+    def n_updates(self, state: np.ndarray) -> int:
+        """How many regression samples were learnt from (gate open)."""
+        return int(state[K.S_NUPD])
+
+    def model(self, state: np.ndarray) -> tuple[RollModel | None, str]:
+        """The current estimate as a continuous model, or (None, reason)."""
+        if self.n_updates(state) == 0:
+            return None, STATUS_REASON[K.ST_NODATA]
+        th = self.theta(state)
+        # the b-taps only enter the continuous model through their sum (the DC gain)
+        return to_continuous(np.array([th[0], th[1], th[2:].sum(), 0.0]), self.regression_dt)
