@@ -10,6 +10,8 @@ import math
 import numba as nb
 import numpy as np
 
+from .lti import foh_coefficients
+
 # -- cfg layout ---------------------------------------------------------------
 C_FB0, C_FB1, C_FB2, C_FA1, C_FA2 = 0, 1, 2, 3, 4  # biquad pre-filter (DF2T); identity = 1,0,0,0,0
 C_DECIM = 5          # regression every DECIM input samples
@@ -96,60 +98,9 @@ def theta_to_continuous(a1, a0, b1, b0, T):  # pragma: no cover - compiled
 
 @nb.njit(cache=True)
 def _load_foh(st, k1, k2, k, h):  # pragma: no cover - compiled
-    # Exact first-order-hold step of ẋ = A·x + B·u, A = [[0,1],[-k1,-k2]], B = [0,k], in closed
-    # form (no matrix exponential call), cheap enough to redo at every regression sample.
-    # Φ = e^{Ah}; Γ0 = A⁻¹(Φ − I)B; Γ1 = (A⁻²(Φ − I) − h·A⁻¹)B/h, so that
-    # x[k+1] = Φx[k] + Γ0·u[k] + Γ1·(u[k+1] − u[k]), as RollModel.simulate does.
-    sig = -0.5 * k2
-    disc = sig * sig - k1
-    if disc < 0.0:
-        w = math.sqrt(-disc)
-        e = math.exp(sig * h)
-        c = e * math.cos(w * h)
-        sn = e * math.sin(w * h) / w
-        # Φ = c·I + sn·(A − σI)
-        f00 = c - sn * sig
-        f01 = sn
-        f10 = -sn * k1
-        f11 = c + sn * (-k2 - sig)
-    else:
-        r = math.sqrt(disc)
-        s1 = sig + r
-        s2 = sig - r
-        if r > 1e-9 * (abs(sig) + 1.0):
-            e1 = math.exp(s1 * h)
-            e2 = math.exp(s2 * h)
-            g1 = (e1 - e2) / (s1 - s2)          # coefficient of A
-            g0 = (s1 * e2 - s2 * e1) / (s1 - s2)  # coefficient of I
-        else:
-            e1 = math.exp(sig * h)
-            g1 = h * e1
-            g0 = e1 * (1.0 - sig * h)
-        f00 = g0
-        f01 = g1
-        f10 = -g1 * k1
-        f11 = g0 - g1 * k2
-    # A⁻¹ = [[-k2/k1, -1/k1], [1, 0]]
-    i00, i01, i10, i11 = -k2 / k1, -1.0 / k1, 1.0, 0.0
-    d01, d11 = f01, f11 - 1.0  # the columns of Φ − I that meet B = [0, k]
-    # Γ0 = A⁻¹(Φ − I)B with B = [0, k]
-    q0 = d01 * k
-    q1 = d11 * k
-    g0a = i00 * q0 + i01 * q1
-    g0b = i10 * q0 + i11 * q1
-    # Γ1 = (A⁻¹Γ0 − h·A⁻¹B)/h
-    hb0 = i01 * k * h
-    hb1 = i11 * k * h
-    g1a = (i00 * g0a + i01 * g0b - hb0) / h
-    g1b = (i10 * g0a + i11 * g0b - hb1) / h
-    st[S_M + 0] = f00
-    st[S_M + 1] = f01
-    st[S_M + 2] = f10
-    st[S_M + 3] = f11
-    st[S_N + 0] = g0a
-    st[S_N + 1] = g0b
-    st[S_N + 2] = g1a
-    st[S_N + 3] = g1b
+    # Exact first-order-hold step of the online roll-angle model, the same as
+    # RollModel.simulate, so a converged online φ̂ equals the offline one.
+    foh_coefficients(k1, k2, k, h, st[S_M:S_M + 8])
     st[S_MK1] = k1
     st[S_MK2] = k2
     st[S_MK] = k
