@@ -1,0 +1,378 @@
+r"""Method 2: super-twisting sliding-mode observer with uncertainty reconstruction.
+
+Tafner, Reichhartinger & Horn (2012), §4, on the roll model in the coordinates
+z1 = φ̇ (measured), z2 = φ̈, u = a_y,m, v = du/dt (eq. 11)::
+
+    ż1 = z2,   ż2 = −k1·z1 − k2·z2 + k·v,        k1 = k̄1 + Δ1,  k2 = k̄2 + Δ2   (10)
+
+with k known and nominal k̄1, k̄2.  Observer (eq. 23), e1 = z1 − ẑ1::
+
+    dẑ1/dt = ẑ2 + κ1·√|e1|·sign(e1)
+    dẑ2/dt = −k̄1·z1 − k̄2·ẑ2 + k·v + κ2·sign(e1),    κ1 = 1.5·√Ψ,  κ2 = 1.1·Ψ  (28)
+
+Error dynamics (the paper's printed (25b) has +k̄2·e2; the subtraction gives −)::
+
+    ė1 = e2 − κ1·√|e1|·sign(e1)
+    ė2 = Δ(z1, z2) − k̄2·e2 − κ2·sign(e1),    Δ := −Δ1·z1 − Δ2·z2             (25-26)
+
+which reaches e1 = e2 = 0 in finite time when |Δ − k̄2·e2| < Ψ (Davila, Fridman &
+Levant 2005; Levant 1998 for the super-twisting gains).  On the sliding set the
+equivalent (low-pass filtered) injection equals the uncertainty (30-31)::
+
+    b := lowpass(κ2·sign(e1)) ≈ −Δ1·z1 − Δ2·z2
+
+and the paper solves it at t and t − T_u as a 2×2 system (32-34).
+
+What this implementation changes, and why (measured numbers in ``docs/observer.md``)
+-----------------------------------------------------------------------------------
+* **No du/dt.**  With w = ẑ2 − k·u the second equation becomes
+  dw/dt = −k̄1·z1 − k̄2·(w + k·u) + κ2·sign(e1) and dẑ1/dt = w + k·u + κ1·√|e1|·sign(e1):
+  the observer is driven by u itself.  Stepping w by backward Euler is algebraically
+  the same as feeding v_i = (u_i − u_{i−1})/T, the exact slope of a first-order-hold
+  input; no differentiator, its delay or its noise (``drive="u"``).
+* **Implicit discretisation** (Acary & Brogliato 2010): backward Euler with the
+  set-valued sign, e1 and sign(e1) taken at the new instant.  With c = 1/(1 + T·k̄2),
+  the prediction ẑ2ᵖ = c·(ẑ2 + T·(−k̄1·z1⁺ + k·v⁺)) and q = z1⁺ − ẑ1 − T·ẑ2ᵖ::
+
+      |q| ≤ c·T²·κ2 :  e1⁺ = 0,  s = q/(c·T²·κ2) ∈ [−1, 1]          (exact sliding)
+      otherwise     :  s = sign(q),  √|e1⁺| = (−T·κ1 + √(T²κ1² + 4(|q| − c·T²·κ2)))/2
+
+  then ẑ2⁺ = ẑ2ᵖ + c·T·κ2·s and ẑ1⁺ = z1⁺ − e1⁺.  One square root, no chattering for
+  any Ψ·T; the explicit Euler step of eq. 23 chatters with amplitude ∝ Ψ·T.
+* **Aligned injection.**  The update gives, exactly,
+  κ2·s_i = (ẑ2_i − ẑ2_{i−1})/T − k·v_i + k̄1·z1_i + k̄2·ẑ2_i, whose terms belong to the
+  instants i − 1 (second difference), i − ½ (v, ẑ2) and i (z1): the identity b ≈ Δ then
+  only holds to O(T·k̄).  On the sliding set ẑ2_i = (z1_i − z1_{i−1})/T =: s_{i−½}, and the
+  model integrated against the hat function of width 2T around t_n is exact for a
+  first-order-hold input::
+
+      (s_{n+½} − s_{n−½})/T = −k1·⟨z1⟩_n − k2·⟨z2⟩_n + k·(u_{n+1} − u_{n−1})/(2T)
+
+  ``align="quartic"`` (default) evaluates every nominal term there, with Numerov's rule
+  ⟨z1⟩_n ≈ (z1_{n−1} + 10·z1_n + z1_{n+1})/12 and the 5-point rule
+  ⟨z2⟩_n ≈ (13·(s_{n+½} + s_{n−½}) − (s_{n+3/2} + s_{n−3/2}))/24, both O(T⁴), n = i − 2::
+
+      b_n = (s_{n+½} − s_{n−½})/T − k·(v_n + v_{n+1})/2 + k̄1·⟨z1⟩_n + k̄2·⟨z2⟩_n
+          = κ2·s_{n+1} + k̄1·(⟨z1⟩_n − z1_{n+1}) + k̄2·(⟨z2⟩_n − ẑ2_{n+1}) − k·(v_n − v_{n+1})/2
+
+  i.e. the equivalent injection with its nominal terms moved to t_n, regressors ⟨z1⟩_n,
+  ⟨z2⟩_n (two samples of latency).  ``align="central"`` uses z1_n and (s_{n+½} + s_{n−½})/2
+  (O(T²), one sample).
+* **Same filter on both sides.**  The low-pass (Butterworth, ``lowpass_hz``) that turns
+  the injection into b also filters the regressors, so the linear identity survives
+  the filter's delay exactly (``filter_regressors=True``).
+* **Least squares instead of one 2×2 solve.**  Δ = argmin Σ λ^(n−i)·(b_i + Δ1·z1f_i +
+  Δ2·z2f_i)² by recursive least squares on the regressors (z1f, z2f/ω̄) (``solver="rls"``),
+  updated only while ‖(z1f, z2f/ω̄)‖ ≥ ``gate`` so straight driving cannot drift it.
+  The paper's delayed 2×2 solve is kept as ``solver="delayed"`` with a guard on the
+  row-normalised determinant (the last good solution is held otherwise).
+
+Method 2 is only as good as its prior k: an error in k enters k2 (and the roll angle)
+almost one to one, because the regression then explains k·v wrongly.  Pass k from the
+vehicle data or from Method 1 (RLS).
+
+References: R. Tafner, M. Reichhartinger, M. Horn, IFAC E-COSM 2012; J. Davila,
+L. Fridman, A. Levant, IEEE TAC 50(11) 2005; A. Levant, Automatica 34(3) 1998;
+V. Acary, B. Brogliato, Systems & Control Letters 59 (2010) 284-293.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import scipy.signal
+
+from ..record import check_signal
+from ._kernels import observer as _k
+
+__all__ = [
+    "DEFAULT_DAMPING_RATIO",
+    "DEFAULT_NATURAL_FREQUENCY_HZ",
+    "SlidingModeObserver",
+    "auto_psi",
+]
+
+#: Nominal roll eigenfrequency of a typical passenger car [Hz] (k̄1 = (2π·1.5)² ≈ 88.8 1/s²).
+DEFAULT_NATURAL_FREQUENCY_HZ = 1.5
+#: Nominal roll damping ratio of a typical passenger car [-] (k̄2 = 2·0.3·2π·1.5 ≈ 5.65 1/s).
+DEFAULT_DAMPING_RATIO = 0.3
+
+_OUT_NAMES = ("k1", "k2", "z1_hat", "z2_hat", "e1", "injection_raw", "injection",
+              "z1_reg", "z2_reg", "excited", "sliding")
+
+
+def auto_psi(k1_nominal: float, k2_nominal: float, *, roll_rate_bound: float = 0.5,
+             roll_accel_bound: float | None = None, uncertainty: float = 0.5,
+             roll_rate_noise: float = 0.0, dt: float | None = None) -> float:
+    """Ψ from nominal values, signal bounds and the roll-rate noise (data-free: causal).
+
+    Model part, eq. 27: |Δ − k̄2·e2| ≤ ρ·(k̄1·Ω1 + k̄2·Ω2) + 2·k̄2·Ω2, with ρ the relative
+    uncertainty of the nominal values (|Δi| ≤ ρ·k̄i), Ω1 ≥ |φ̇| [rad/s], Ω2 ≥ |φ̈| [rad/s²]
+    and |e2| ≤ 2·Ω2 because |ẑ2| ≤ sup|z2|.  Ω2 defaults to Ω1·2π·4 Hz, the top of the
+    paper's sweep; Ω1 = 0.5 rad/s (≈ 29 °/s) covers passenger-car handling.
+
+    Noise part (implicit step only, needs ``dt``): the discrete observer slides exactly
+    while the one-step prediction error |q| ≤ c·T²·κ2; on the sliding set q is the second
+    difference of the measured roll rate, whose noise has σ·√6.  Requiring 4 of those
+    gives Ψ ≥ 4·√6·σ·(1 + T·k̄2)/(1.1·T²).  Losing the sliding mode under noise costs
+    accuracy (an observer lag enters the regressors), keeping it costs nothing.
+    """
+    om2 = roll_rate_bound * 2 * math.pi * 4.0 if roll_accel_bound is None else roll_accel_bound
+    psi = (uncertainty * (k1_nominal * roll_rate_bound + k2_nominal * om2)
+           + 2.0 * k2_nominal * om2)
+    if roll_rate_noise > 0 and dt is not None:
+        psi = max(psi, 4.0 * math.sqrt(6.0) * roll_rate_noise * (1.0 + dt * k2_nominal)
+                  / (1.1 * dt * dt))
+    return psi
+
+
+def _positive(name: str, val: Any, *, allow_zero: bool = False) -> float:
+    try:
+        x = float(val)
+    except (TypeError, ValueError):
+        raise ValueError(f"SlidingModeObserver: {name} must be a number, got {val!r}") from None
+    ok = math.isfinite(x) and (x >= 0 if allow_zero else x > 0)
+    if not ok:
+        need = "non-negative" if allow_zero else "positive"
+        raise ValueError(f"SlidingModeObserver: {name} must be finite and {need}, got {val!r}")
+    return x
+
+
+def _choice(name: str, val: Any, options: tuple[str, ...]) -> str:
+    if val not in options:
+        raise ValueError(f"SlidingModeObserver: {name} must be one of {options}, got {val!r}")
+    return val
+
+
+class SlidingModeObserver:
+    """Super-twisting observer + uncertainty reconstruction: (a_y,m, φ̇) → (k1, k2).
+
+    Parameters
+    ----------
+    dt : sample interval [s].
+    k : m_s·h_r/J_xs [rad/m], known a priori (from the user or from Method 1).
+    k1_nominal, k2_nominal : k̄1 [1/s²], k̄2 [1/s]; default a typical passenger car,
+        f_n = 1.5 Hz, ζ = 0.3 (k̄1 ≈ 88.8, k̄2 ≈ 5.65).  With the default solver the
+        result does not depend on them as long as the observer slides (Ψ large enough).
+    psi : Ψ of eq. 27, sets κ1 = 1.5√Ψ, κ2 = 1.1Ψ.  Default :func:`auto_psi` from the
+        nominal values and ``roll_rate_bound`` (causal, data-free); see also
+        :meth:`suggest_psi` for an offline pre-pass over a record.
+    discretization : "implicit" (backward Euler, set-valued sign; default) or "explicit".
+    drive : "u" (observer in w = ẑ2 − k·u, no derivative; default) or "dudt" (eq. 23 as
+        printed: v = du/dt, by backward difference or the ``dudt`` passed to process;
+        with explicit Euler the previous sample's v is used, as a literal Euler step).
+    solver : "rls" (recursive least squares on the injection; default) or "delayed"
+        (the paper's 2×2 solve at t and t − T_u).
+    align : evaluate the nominal terms of the injection at a common instant: "quartic"
+        (= True, default; O(T⁴), two samples of latency), "central" (O(T²), one sample)
+        or "none" (= False, the bare injection as in eq. 30).
+    filter_regressors : pass z1 and ẑ2 through the injection's low-pass too.
+    lowpass_hz : cut-off of the Butterworth low-pass making b [Hz]; default 2·f̄_n.
+    lowpass_order : its order.
+    T_u : delay of the 2×2 solve [s] ("delayed" solver).
+    det_min : smallest |sin| of the angle between the two regressors of the 2×2 solve.
+    forgetting : RLS forgetting factor λ ∈ (0, 1]; 1 = growing window.
+    gate : excitation gate [rad/s] on ‖(z1f, z2f/ω̄)‖; updates only above it.
+    warmup : time before the solvers start [s] (observer and filter transients).
+    min_excited : RLS estimates are reported (not nan) after this much gated data [s].
+    p0 : initial RLS covariance (regressors in rad/s; Δ1 in 1/s²).
+    roll_rate_bound, uncertainty, roll_rate_noise : passed to :func:`auto_psi` when ``psi``
+        is None (Ω1 [rad/s], ρ [-], σ of the roll-rate noise [rad/s], default 0.2 °/s).
+    """
+
+    def __init__(
+        self,
+        dt: float,
+        k: float,
+        k1_nominal: float | None = None,
+        k2_nominal: float | None = None,
+        psi: float | None = None,
+        *,
+        discretization: str = "implicit",
+        drive: str = "u",
+        solver: str = "rls",
+        align: bool | str = True,
+        filter_regressors: bool = True,
+        lowpass_hz: float | None = None,
+        lowpass_order: int = 2,
+        T_u: float = 0.1,
+        det_min: float = 0.05,
+        forgetting: float = 1.0,
+        gate: float = math.radians(0.5),
+        warmup: float = 0.2,
+        min_excited: float = 0.5,
+        p0: float = 1e8,
+        roll_rate_bound: float = 0.5,
+        uncertainty: float = 0.5,
+        roll_rate_noise: float = math.radians(0.2),
+    ) -> None:
+        self.dt = _positive("dt", dt)
+        self.k = _positive("k", k)
+        wn = 2 * math.pi * DEFAULT_NATURAL_FREQUENCY_HZ
+        self.k1_nominal = (wn * wn if k1_nominal is None
+                           else _positive("k1_nominal", k1_nominal))
+        self.k2_nominal = (2 * DEFAULT_DAMPING_RATIO * wn if k2_nominal is None
+                           else _positive("k2_nominal", k2_nominal, allow_zero=True))
+        self.roll_rate_bound = _positive("roll_rate_bound", roll_rate_bound)
+        self.uncertainty = _positive("uncertainty", uncertainty, allow_zero=True)
+        self.roll_rate_noise = _positive("roll_rate_noise", roll_rate_noise, allow_zero=True)
+        self.discretization = _choice("discretization", discretization,
+                                      ("implicit", "explicit"))
+        # The noise term only helps the implicit step; explicit Euler chatters ∝ Ψ·T.
+        noise = self.roll_rate_noise if self.discretization == "implicit" else 0.0
+        self.psi = (auto_psi(self.k1_nominal, self.k2_nominal,
+                             roll_rate_bound=self.roll_rate_bound, uncertainty=self.uncertainty,
+                             roll_rate_noise=noise, dt=self.dt)
+                    if psi is None else _positive("psi", psi))
+        self.drive = _choice("drive", drive, ("u", "dudt"))
+        self.solver = _choice("solver", solver, ("rls", "delayed"))
+        if align is True:
+            align = "quartic"
+        elif align is False:
+            align = "none"
+        self.align = _choice("align", align, ("none", "central", "quartic"))
+        self.filter_regressors = bool(filter_regressors)
+        fn = math.sqrt(self.k1_nominal) / (2 * math.pi)
+        self.lowpass_hz = 2.0 * fn if lowpass_hz is None else _positive("lowpass_hz", lowpass_hz)
+        if self.lowpass_hz >= 0.5 / self.dt:
+            raise ValueError(f"SlidingModeObserver: lowpass_hz must be below the Nyquist "
+                             f"frequency {0.5 / self.dt:g} Hz, got {lowpass_hz!r}")
+        if not (isinstance(lowpass_order, int | np.integer) and 1 <= lowpass_order <= 8):
+            raise ValueError(f"SlidingModeObserver: lowpass_order must be an integer in 1..8, "
+                             f"got {lowpass_order!r}")
+        self.lowpass_order = int(lowpass_order)
+        self.T_u = _positive("T_u", T_u)
+        if self.T_u < self.dt:
+            raise ValueError(f"SlidingModeObserver: T_u must be at least dt, got {T_u!r}")
+        self.det_min = _positive("det_min", det_min, allow_zero=True)
+        self.forgetting = _positive("forgetting", forgetting)
+        if self.forgetting > 1.0:
+            raise ValueError(f"SlidingModeObserver: forgetting must be in (0, 1], "
+                             f"got {forgetting!r}")
+        self.gate = _positive("gate", gate, allow_zero=True)
+        self.warmup = _positive("warmup", warmup, allow_zero=True)
+        self.min_excited = _positive("min_excited", min_excited, allow_zero=True)
+        self.p0 = _positive("p0", p0)
+
+        self.kappa1 = 1.5 * math.sqrt(self.psi)
+        self.kappa2 = 1.1 * self.psi
+        self._omega = math.sqrt(self.k1_nominal)
+        self._delay = max(1, int(round(self.T_u / self.dt)))
+        sos = scipy.signal.butter(self.lowpass_order, self.lowpass_hz, fs=1.0 / self.dt,
+                                  output="sos")
+        # DF-II-T in the kernel assumes a0 = 1 per section, which butter guarantees.
+        self._sos = np.ascontiguousarray(sos, dtype=np.float64)
+        self._par = self._pack()
+
+    # -- presets ------------------------------------------------------------------------
+    @classmethod
+    def paper(cls, dt: float, k: float, k1_nominal: float | None = None,
+              k2_nominal: float | None = None, psi: float | None = None,
+              **overrides: Any) -> SlidingModeObserver:
+        """The recipe as printed: explicit Euler, v = du/dt fed as in eq. 23, the low-pass
+        on the injection only, no alignment, the delayed 2×2 solve (eq. 33) with T_u.
+
+        Kept so the paper's result can be reproduced; it is not accurate at 100 Hz (see
+        ``docs/observer.md``).  The gate is off and the determinant guard minimal, since
+        the paper only assumes det A ≠ 0.
+        """
+        settings: dict[str, Any] = dict(discretization="explicit", drive="dudt",
+                                        solver="delayed", align=False,
+                                        filter_regressors=False, gate=0.0, det_min=1e-3)
+        settings.update(overrides)
+        return cls(dt, k, k1_nominal, k2_nominal, psi, **settings)
+
+    @staticmethod
+    def suggest_psi(roll_rate: Any, dt: float, k1_nominal: float, k2_nominal: float, *,
+                    uncertainty: float = 0.5, margin: float = 2.0) -> float:
+        """Ψ from the bounds of a whole record (an offline pre-pass, not causal).
+
+        Ω1 = max|φ̇|, Ω2 = max|Δφ̇|/dt (the backward difference, which overstates φ̈ under
+        noise and so errs on the safe side), then ``margin`` × :func:`auto_psi`.
+        """
+        z1 = check_signal(roll_rate, "roll_rate")
+        dt = _positive("dt", dt)
+        om1 = float(np.max(np.abs(z1))) if z1.size else 0.0
+        om2 = float(np.max(np.abs(np.diff(z1)))) / dt if z1.size > 1 else 0.0
+        return margin * auto_psi(k1_nominal, k2_nominal, roll_rate_bound=max(om1, 1e-6),
+                                 roll_accel_bound=om2, uncertainty=uncertainty)
+
+    # -- convention ---------------------------------------------------------------------
+    def _pack(self) -> np.ndarray:
+        p = np.zeros(_k.N_PAR)
+        p[_k.P_DT] = self.dt
+        p[_k.P_K] = self.k
+        p[_k.P_K1N] = self.k1_nominal
+        p[_k.P_K2N] = self.k2_nominal
+        p[_k.P_KAPPA1] = self.kappa1
+        p[_k.P_KAPPA2] = self.kappa2
+        p[_k.P_IMPLICIT] = self.discretization == "implicit"
+        p[_k.P_EXT_V] = 0.0
+        p[_k.P_V_LAG] = self.drive == "dudt"
+        p[_k.P_RLS] = self.solver == "rls"
+        p[_k.P_ALIGN] = ("none", "central", "quartic").index(self.align)
+        p[_k.P_FILT_REG] = self.filter_regressors
+        p[_k.P_LAMBDA] = self.forgetting
+        p[_k.P_GATE] = self.gate
+        p[_k.P_WARMUP] = max(2.0, round(self.warmup / self.dt))
+        p[_k.P_MIN_UPD] = max(2.0, round(self.min_excited / self.dt))
+        p[_k.P_DELAY] = self._delay
+        p[_k.P_DET_MIN] = self.det_min
+        p[_k.P_OMEGA] = self._omega
+        p[_k.P_P0] = self.p0
+        return p
+
+    def initial_state(self) -> np.ndarray:
+        """A fresh state: the observer starts on the first sample it sees."""
+        st = np.zeros(_k.state_size(self._sos.shape[0], self._delay))
+        st[_k.S_P00] = self.p0
+        st[_k.S_P11] = self.p0
+        return st
+
+    def process(self, ay: Any, roll_rate: Any, state: np.ndarray, *,
+                dudt: Any = None) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """Feed one chunk of a_y,m [m/s²] and φ̇ [rad/s]; return (outputs, new state).
+
+        Outputs (per sample, float64): ``k1``, ``k2`` (nan until defined), ``z1_hat``,
+        ``z2_hat`` (φ̈ estimate), ``e1``, ``injection_raw`` (κ2·s), ``injection``
+        (filtered, aligned b that the solver uses; with ``align`` it refers to the
+        previous sample), ``z1_reg``, ``z2_reg`` (its regressors), ``excited`` (gate
+        open) and ``sliding`` (1 when e1 = 0 exactly).  ``dudt`` [m/s³] is used only with
+        ``drive="dudt"``, e.g. a robust exact differentiator's output; without it v is
+        the backward difference of a_y,m.
+        """
+        u = check_signal(ay, "ay")
+        z1 = check_signal(roll_rate, "roll_rate", n=u.size)
+        st = np.array(state, dtype=np.float64, copy=True)
+        if st.shape != (_k.state_size(self._sos.shape[0], self._delay),):
+            raise ValueError("SlidingModeObserver.process: state does not belong to this "
+                             "observer (use initial_state())")
+        par = self._par
+        if dudt is not None:
+            if self.drive != "dudt":
+                raise ValueError("SlidingModeObserver.process: dudt is only used with "
+                                 "drive='dudt'")
+            v = check_signal(dudt, "dudt", n=u.size)
+            par = par.copy()
+            par[_k.P_EXT_V] = 1.0
+        else:
+            v = u
+        out = np.empty((len(_OUT_NAMES), u.size))
+        _k.observer_process(u, z1, v, par, self._sos, st, out)
+        res = {name: out[i].copy() for i, name in enumerate(_OUT_NAMES)}
+        return res, st
+
+    def run(self, ay: Any, roll_rate: Any, *, dudt: Any = None) -> dict[str, np.ndarray]:
+        """:meth:`process` over a whole record from a fresh state."""
+        out, _ = self.process(ay, roll_rate, self.initial_state(), dudt=dudt)
+        return out
+
+    def __repr__(self) -> str:
+        return (f"SlidingModeObserver(dt={self.dt!r}, k={self.k!r}, "
+                f"k1_nominal={self.k1_nominal:.6g}, k2_nominal={self.k2_nominal:.6g}, "
+                f"psi={self.psi:.6g}, discretization={self.discretization!r}, "
+                f"drive={self.drive!r}, solver={self.solver!r}, align={self.align}, "
+                f"filter_regressors={self.filter_regressors}, "
+                f"lowpass_hz={self.lowpass_hz:.6g})")

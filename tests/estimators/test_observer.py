@@ -1,0 +1,292 @@
+"""Method 2: super-twisting observer with uncertainty reconstruction.
+
+Truth is a linear plant with known (k1, k2, k), simulated exactly by RollModel.simulate
+and excited as in the paper (ramp, steps, sine sweep 0.1-4 Hz).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rollid.estimators.observer import SlidingModeObserver, auto_psi
+from rollid.model import RollModel
+
+LIGHT = (200.0, 12.0, 1.4)  # f_n 2.25 Hz, ζ 0.42
+REAL_POLES = (40.0, 20.0, 0.5)  # poles −2.25 and −17.75 1/s
+SIGMA_AY = 0.05  # m/s²
+SIGMA_RR = math.radians(0.1)  # rad/s
+
+
+def _smoothstep(t: np.ndarray, t0: float, width: float) -> np.ndarray:
+    x = np.clip((t - t0) / width, 0.0, 1.0)
+    return 0.5 - 0.5 * np.cos(np.pi * x)
+
+
+def paper_excitation(dt: float, duration: float = 100.0, amp: float = 3.0) -> np.ndarray:
+    """a_y,m [m/s²]: ramp to 4 m/s², steps of ±amp, then a linear sweep 0.1-4 Hz."""
+    t = np.arange(0.0, duration, dt)
+    s = duration / 100.0
+    ay = 4.0 * np.clip((t - 2 * s) / (10 * s), 0, 1) - 4.0 * _smoothstep(t, 15 * s, s)
+    for t0, da in ((20, amp), (25, -amp), (30, -amp), (35, amp)):
+        ay += da * _smoothstep(t, t0 * s, 0.2)
+    t1 = 40 * s
+    tau = np.clip(t - t1, 0, None)
+    phase = 2 * np.pi * (0.1 * tau + 0.5 * (4.0 - 0.1) / (duration - t1) * tau**2)
+    ay += np.where(t >= t1, amp * np.sin(phase) * _smoothstep(t, t1, 1.0), 0.0)
+    return ay
+
+
+def make_plant(params, dt, *, duration=100.0, noise=False, seed=0):
+    """(a_y,m measured, roll rate measured, true roll acceleration) of the linear plant."""
+    k1, k2, k = params
+    ay = paper_excitation(dt, duration)
+    phi, phid = RollModel(k1, k2, k).simulate(ay, dt)
+    phidd = -k1 * phi - k2 * phid + k * ay
+    if noise:
+        rng = np.random.default_rng(seed)
+        return (ay + SIGMA_AY * rng.standard_normal(ay.size),
+                phid + SIGMA_RR * rng.standard_normal(ay.size), phidd)
+    return ay, phid, phidd
+
+
+def rel_err(est: float, true: float) -> float:
+    return abs(est / true - 1.0)
+
+
+# -- accuracy ---------------------------------------------------------------------------
+@pytest.mark.parametrize("params", [LIGHT, REAL_POLES], ids=["light", "real-poles"])
+@pytest.mark.parametrize("dt", [0.01, 0.001], ids=["100Hz", "1kHz"])
+@pytest.mark.parametrize("offset", [0.7, 1.3], ids=["nominal-30%", "nominal+30%"])
+def test_default_recovers_k1_k2_noise_free(params, dt, offset):
+    k1, k2, k = params
+    ay, rr, _ = make_plant(params, dt)
+    obs = SlidingModeObserver(dt, k, offset * k1, offset * k2)
+    out = obs.run(ay, rr)
+    assert rel_err(out["k1"][-1], k1) < 0.01
+    assert rel_err(out["k2"][-1], k2) < 0.01
+    # The estimate has settled long before the end: the last 20 s agree too.
+    tail = slice(-int(20 / dt), None)
+    assert np.all(np.abs(out["k1"][tail] / k1 - 1) < 0.01)
+    assert np.all(np.abs(out["k2"][tail] / k2 - 1) < 0.01)
+
+
+def test_default_nominal_values_far_off():
+    # The passenger-car default (k̄1 ≈ 88.8, −56 %) still identifies the light plant.
+    k1, k2, k = LIGHT
+    ay, rr, _ = make_plant(LIGHT, 0.01)
+    out = SlidingModeObserver(0.01, k).run(ay, rr)
+    assert rel_err(out["k1"][-1], k1) < 0.01
+    assert rel_err(out["k2"][-1], k2) < 0.01
+
+
+@pytest.mark.parametrize("params", [LIGHT, REAL_POLES], ids=["light", "real-poles"])
+@pytest.mark.parametrize("dt", [0.01, 0.001], ids=["100Hz", "1kHz"])
+def test_default_under_noise(params, dt):
+    # Measured over 20 seeds (docs/observer.md): worst |error| 0.6 % (real poles, k1,
+    # 100 Hz); the bound leaves a margin of about 3.
+    k1, k2, k = params
+    for seed in (1, 2):
+        ay, rr, _ = make_plant(params, dt, noise=True, seed=seed)
+        out = SlidingModeObserver(dt, k, 1.3 * k1, 1.3 * k2).run(ay, rr)
+        assert rel_err(out["k1"][-1], k1) < 0.02
+        assert rel_err(out["k2"][-1], k2) < 0.02
+
+
+def test_observer_state_tracks_roll_acceleration():
+    # On the sliding set ẑ2_i is the backward difference of φ̇, i.e. φ̈ at t_{i−½}.
+    k1, k2, k = LIGHT
+    dt = 0.001
+    ay, rr, phidd = make_plant(LIGHT, dt, duration=20.0)
+    out = SlidingModeObserver(dt, k, 1.3 * k1, 1.3 * k2).run(ay, rr)
+    mid = 0.5 * (phidd[1:] + phidd[:-1])
+    err = np.abs(out["z2_hat"][1:] - mid)[int(0.5 / dt):]
+    assert err.max() < 1e-3 * np.abs(phidd).max()
+    assert out["sliding"][1:].all()
+    np.testing.assert_allclose(out["z1_hat"], rr, atol=1e-12)
+
+
+def test_ingredients_matter_at_100hz():
+    # Each change from the recipe earns its place: without it the error is far above
+    # the default's (and above the 1 % bound).
+    k1, k2, k = LIGHT
+    dt = 0.01
+    ay, rr, _ = make_plant(LIGHT, dt)
+
+    def worst(**kw):
+        out = SlidingModeObserver(dt, k, 1.3 * k1, 1.3 * k2, **kw).run(ay, rr)
+        return max(rel_err(out["k1"][-1], k1), rel_err(out["k2"][-1], k2))
+
+    best = worst()
+    assert best < 1e-3
+    assert worst(discretization="explicit") > 0.02
+    assert worst(align=False) > 0.05
+    assert worst(filter_regressors=False) > 0.02
+    assert worst(align="central") > 10 * best
+
+
+def test_paper_configuration_runs_and_is_reported():
+    # Not asserted accurate (SPEC §7: the literal recipe fails at 100 Hz); it must run,
+    # be explicit Euler with the delayed solve, and produce finite estimates.
+    k1, k2, k = LIGHT
+    ay, rr, _ = make_plant(LIGHT, 0.01)
+    obs = SlidingModeObserver.paper(0.01, k, 1.3 * k1, 1.3 * k2)
+    assert (obs.discretization, obs.drive, obs.solver, obs.align) == (
+        "explicit", "dudt", "delayed", "none")
+    out = obs.run(ay, rr)
+    assert np.isfinite(out["k1"][-1]) and np.isfinite(out["k2"][-1])
+    # Explicit Euler chatters: the observer almost never sits exactly on e1 = 0.
+    assert out["sliding"].mean() < 0.5
+
+
+def test_delayed_solver_noise_free():
+    k1, k2, k = LIGHT
+    ay, rr, _ = make_plant(LIGHT, 0.01)
+    out = SlidingModeObserver(0.01, k, 1.3 * k1, 1.3 * k2, solver="delayed").run(ay, rr)
+    assert rel_err(out["k1"][-1], k1) < 0.01
+    assert rel_err(out["k2"][-1], k2) < 0.01
+
+
+def test_prior_k_error_goes_into_k2():
+    # SPEC §7 / item (f): Method 2 is only as good as its prior k.
+    k1, k2, k = LIGHT
+    ay, rr, _ = make_plant(LIGHT, 0.01)
+    for eps in (-0.05, 0.05):
+        out = SlidingModeObserver(0.01, k * (1 + eps), 1.3 * k1, 1.3 * k2).run(ay, rr)
+        assert abs((out["k2"][-1] / k2 - 1) - eps) < 0.01
+
+
+def test_gate_stops_drift_in_straight_driving():
+    # 60 s of manoeuvre, then 100 s straight with sensor noise only, forgetting 0.999.
+    k1, k2, k = LIGHT
+    dt = 0.01
+    ay = np.concatenate([paper_excitation(dt, 60.0), np.zeros(int(100 / dt))])
+    _, phid = RollModel(k1, k2, k).simulate(ay, dt)
+    rng = np.random.default_rng(7)
+    aym = ay + SIGMA_AY * rng.standard_normal(ay.size)
+    rr = phid + SIGMA_RR * rng.standard_normal(ay.size)
+    n0 = int(60 / dt)
+    gated = SlidingModeObserver(dt, k, 1.3 * k1, 1.3 * k2, forgetting=0.999).run(aym, rr)
+    open_ = SlidingModeObserver(dt, k, 1.3 * k1, 1.3 * k2, forgetting=0.999,
+                                gate=0.0).run(aym, rr)
+    assert not gated["excited"][n0 + int(3 / dt):].any()
+    assert abs(gated["k1"][-1] - gated["k1"][n0]) < 0.005 * k1
+    assert rel_err(gated["k1"][-1], k1) < 0.01
+    # Without the gate the same data drift the estimate far away.
+    assert rel_err(open_["k1"][-1], k1) > 0.1
+
+
+def test_nan_until_defined():
+    k1, k2, k = LIGHT
+    ay, rr, _ = make_plant(LIGHT, 0.01, duration=30.0)
+    out = SlidingModeObserver(0.01, k, 1.3 * k1, 1.3 * k2).run(ay, rr)
+    assert np.isnan(out["k1"][0]) and np.isnan(out["k2"][0])
+    first = int(np.flatnonzero(np.isfinite(out["k1"]))[0])
+    assert np.all(np.isfinite(out["k1"][first:]))
+    # Defined only after the warm-up and 0.5 s of excited data.
+    assert first >= int(0.7 / 0.01)
+
+
+# -- streaming invariance ---------------------------------------------------------------
+_SHORT_DT = 0.01
+_SHORT_AY = paper_excitation(_SHORT_DT, 4.0, amp=3.0) + np.sin(np.arange(400) * 0.3)
+_SHORT_RR = RollModel(*LIGHT).simulate(_SHORT_AY, _SHORT_DT)[1]
+_CONFIGS = {
+    "default": SlidingModeObserver(_SHORT_DT, LIGHT[2], 150.0, 10.0, warmup=0.05,
+                                   min_excited=0.1, T_u=0.05),
+    "paper": SlidingModeObserver.paper(_SHORT_DT, LIGHT[2], 150.0, 10.0, warmup=0.05,
+                                       T_u=0.05),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_CONFIGS))
+@settings(max_examples=25, deadline=None)
+@given(cuts=st.lists(st.integers(min_value=1, max_value=399), max_size=12, unique=True))
+def test_streaming_invariance(name, cuts):
+    obs = _CONFIGS[name]
+    whole = obs.run(_SHORT_AY, _SHORT_RR)
+    assert np.isfinite(whole["k1"][-1])
+    edges = [0, *sorted(cuts), _SHORT_AY.size]
+    state = obs.initial_state()
+    parts = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        before = state.copy()
+        out, new = obs.process(_SHORT_AY[a:b], _SHORT_RR[a:b], state)
+        np.testing.assert_array_equal(state, before)  # state in is not modified
+        state = new
+        parts.append(out)
+    for key, arr in whole.items():
+        np.testing.assert_array_equal(np.concatenate([p[key] for p in parts]), arr)
+
+
+def test_one_sample_at_a_time():
+    obs = _CONFIGS["default"]
+    whole = obs.run(_SHORT_AY, _SHORT_RR)
+    state = obs.initial_state()
+    k1 = []
+    for i in range(_SHORT_AY.size):
+        out, state = obs.process(_SHORT_AY[i:i + 1], _SHORT_RR[i:i + 1], state)
+        k1.append(out["k1"][0])
+    np.testing.assert_array_equal(np.array(k1), whole["k1"])
+
+
+def test_external_dudt_matches_backward_difference_for_implicit():
+    # drive="dudt" with the backward difference is the same discrete observer as drive="u".
+    k1, k2, k = LIGHT
+    ay, rr = _SHORT_AY, _SHORT_RR
+    v = np.concatenate([[0.0], np.diff(ay) / _SHORT_DT])
+    a = SlidingModeObserver(_SHORT_DT, k, 150.0, 10.0).run(ay, rr)
+    b = SlidingModeObserver(_SHORT_DT, k, 150.0, 10.0, drive="dudt").run(ay, rr, dudt=v)
+    np.testing.assert_allclose(b["z2_hat"], a["z2_hat"], rtol=1e-9, atol=1e-9)
+
+
+# -- settings ---------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        (dict(dt=0.0), "dt"), (dict(dt=-0.01), "dt"), (dict(dt=math.nan), "dt"),
+        (dict(k=0.0), "k"), (dict(k=-1.0), "k"), (dict(k=math.inf), "k"),
+        (dict(k=math.nan), "k"), (dict(psi=0.0), "psi"), (dict(psi=-5.0), "psi"),
+        (dict(k1_nominal=0.0), "k1_nominal"), (dict(k2_nominal=-1.0), "k2_nominal"),
+        (dict(lowpass_hz=60.0), "lowpass_hz"), (dict(forgetting=1.5), "forgetting"),
+        (dict(forgetting=0.0), "forgetting"), (dict(T_u=0.001), "T_u"),
+        (dict(discretization="rk4"), "discretization"), (dict(solver="lu"), "solver"),
+        (dict(align="yes"), "align"), (dict(drive="v"), "drive"),
+        (dict(lowpass_order=0), "lowpass_order"),
+    ],
+)
+def test_bad_settings_raise(kwargs, name):
+    args = dict(dt=0.01, k=1.4)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=name):
+        SlidingModeObserver(**args)
+
+
+def test_bad_input_and_state():
+    obs = SlidingModeObserver(0.01, 1.4)
+    with pytest.raises(ValueError, match="roll_rate"):
+        obs.run(np.zeros(10), np.zeros(9))
+    with pytest.raises(ValueError, match="ay"):
+        obs.run(np.array([0.0, np.nan]), np.zeros(2))
+    with pytest.raises(ValueError, match="state"):
+        obs.process(np.zeros(3), np.zeros(3), np.zeros(3))
+    with pytest.raises(ValueError, match="dudt"):
+        obs.process(np.zeros(3), np.zeros(3), obs.initial_state(), dudt=np.zeros(3))
+
+
+def test_psi_choice():
+    # The model part grows with the nominal values; the noise part makes the implicit
+    # step slide on roll-rate noise (∝ σ/T²) and is left out for explicit Euler.
+    assert auto_psi(200.0, 12.0) > auto_psi(100.0, 6.0) > 0
+    dt, sigma = 0.001, math.radians(0.2)
+    imp = SlidingModeObserver(dt, 1.4, 200.0, 12.0, roll_rate_noise=sigma)
+    exp = SlidingModeObserver(dt, 1.4, 200.0, 12.0, discretization="explicit")
+    assert imp.psi >= 4 * math.sqrt(6) * sigma / (1.1 * dt * dt)
+    assert exp.psi == pytest.approx(auto_psi(200.0, 12.0))
+    assert SlidingModeObserver(dt, 1.4, psi=7.0).kappa2 == pytest.approx(7.7)
+    rr = RollModel(*LIGHT).simulate(paper_excitation(0.01, 20.0), 0.01)[1]
+    assert SlidingModeObserver.suggest_psi(rr, 0.01, 200.0, 12.0) > 0
