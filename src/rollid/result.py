@@ -21,6 +21,9 @@ __all__ = ["ErrorFigures", "Identification", "MethodResult", "error_figures", "s
 
 #: Band around the final value a parameter must stay in to count as settled.
 SETTLE_BAND = 0.02
+#: Error figures start this long after the settle time [s]: the roll-angle estimate carries
+#: the pre-settle parameters for a few roll time constants (1/(ζ·ω_n) ≈ 0.2 s for a car).
+SETTLE_MARGIN = 2.0
 
 
 def settle_time(t: np.ndarray, history: np.ndarray, band: float = SETTLE_BAND) -> float:
@@ -145,11 +148,12 @@ class MethodResult:
     ) -> ErrorFigures:
         """Error figures against a reference roll angle [rad] (and roll rate [rad/s]).
 
-        ``t_from`` defaults to this method's settle time; ``final`` selects the
+        ``t_from`` defaults to this method's settle time plus ``SETTLE_MARGIN``
+        (the record's start when it never settles); ``final`` selects the
         series re-simulated with the final model instead of the online one.
         """
         if t_from is None:
-            t_from = self.settle_time
+            t_from = self.settle_time + SETTLE_MARGIN
             if math.isnan(t_from):
                 t_from = float(self.t[0])
         phi = self.roll_angle_final if final else self.roll_angle

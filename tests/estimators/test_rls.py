@@ -195,3 +195,20 @@ def test_bad_input_chunk():
         est.run(ay, _SHORT.roll_rate)
     with pytest.raises(ValueError, match="mismatched"):
         est.run(_SHORT.ay, _SHORT.roll_rate[:-1])
+
+
+def test_bare_kernel_equals_textbook_rls():
+    from rollid.estimators._kernels.rls import rls_update_bare
+
+    rng = np.random.default_rng(0)
+    psi = rng.standard_normal((500, 4))
+    y = psi @ np.array([0.5, -1.0, 2.0, 0.1]) + 0.01 * rng.standard_normal(500)
+    theta, P = np.zeros(4), 100.0 * np.eye(4)
+    for i in range(y.size):  # eq. 18 written out with numpy
+        x = psi[i]
+        gamma = P @ x / (0.99 + x @ P @ x)
+        theta = theta + gamma * (y[i] - x @ theta)
+        P = (np.eye(4) - np.outer(gamma, x)) @ P / 0.99
+    th_k, P_k = rls_update_bare(psi, y, np.zeros(4), 100.0 * np.eye(4), 0.99)
+    np.testing.assert_allclose(th_k, theta, rtol=1e-10)
+    np.testing.assert_allclose(P_k, P, rtol=1e-8, atol=1e-12)

@@ -97,22 +97,12 @@ def theta_to_continuous(a1, a0, b1, b0, T):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True)
-def _load_foh(st, k1, k2, k, h):  # pragma: no cover - compiled
-    # Exact first-order-hold step of the online roll-angle model, the same as
-    # RollModel.simulate, so a converged online φ̂ equals the offline one.
-    foh_coefficients(k1, k2, k, h, st[S_M:S_M + 8])
-    st[S_MK1] = k1
-    st[S_MK2] = k2
-    st[S_MK] = k
-
-
-@nb.njit(cache=True)
-def _dc_gain_model(st, ys, vs, npar, T):  # pragma: no cover - compiled
+def _dc_gain_model(th, ys, vs, npar, T):  # pragma: no cover - compiled
     bsum = 0.0
     for j in range(2, npar):
-        bsum += st[S_TH + j]
+        bsum += th[j]
     # the b-taps only enter through their sum (the DC gain), so fold them into one b1
-    return theta_to_continuous(st[S_TH + 0], st[S_TH + 1], bsum * ys / vs, 0.0, T)
+    return theta_to_continuous(th[0], th[1], bsum * ys / vs, 0.0, T)
 
 
 @nb.njit(cache=True)
@@ -123,93 +113,125 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
     ψ = [−y_{k−1}, −y_{k−2}, v_{k−1}, v_{k−2}(, v_{k−3})], gate, update θ and P
     with the chosen forgetting, convert to (k1, k2, k), and advance the online
     roll angle with the last valid model.
+
+    The state is unpacked into locals for the loop and packed back at the end:
+    held in an array that may alias the outputs, every value would be reloaded
+    from memory at each step (several times slower).
     """
     n = u.shape[0]
-    decim = int(cfg[C_DECIM])
+    decim = cfg[C_DECIM]
     T = cfg[C_T]
     h = cfg[C_DT]
     mode = int(cfg[C_MODE])
     lam0 = cfg[C_LAM]
+    k0 = cfg[C_K0]
+    sigma0 = cfg[C_SIGMA0]
     ys = cfg[C_YS]
     vs = cfg[C_VS]
-    nb_ = int(cfg[C_NB])
-    npar = 2 + nb_
+    inv_ys = 1.0 / ys
+    inv_vs = 1.0 / vs
+    nb_ = cfg[C_NB]
+    npar = 2 + int(nb_)
     vmode = cfg[C_VEXT] == 1.0
+    gate_on = cfg[C_GATE] == 1.0
+    gy2 = cfg[C_GATE_Y] ** 2
+    gv2 = cfg[C_GATE_V] ** 2
+    ga = cfg[C_GATE_A]
+    fb0, fb1, fb2, fa1, fa2 = cfg[C_FB0], cfg[C_FB1], cfg[C_FB2], cfg[C_FA1], cfg[C_FA2]
+    # --- unpack ---
+    fu0, fu1, fy0, fy1 = st[S_FU], st[S_FU + 1], st[S_FY], st[S_FY + 1]
+    cnt, nreg = st[S_CNT], st[S_NREG]
+    u1, u2, u3 = st[S_U1], st[S_U2], st[S_U3]
+    y1, y2 = st[S_Y1], st[S_Y2]
+    v1s, v2s, v3s = st[S_V1], st[S_V2], st[S_V3]
+    msy, msv = st[S_MSY], st[S_MSV]
+    th = np.empty(NPMAX)
+    P = np.empty((NPMAX, NPMAX))
+    for r in range(NPMAX):
+        th[r] = st[S_TH + r]
+        for c in range(NPMAX):
+            P[r, c] = st[S_P + NPMAX * r + c]
+    nupd = st[S_NUPD]
+    vk1, vk2, vkk, hasv = st[S_K1], st[S_K2], st[S_KK], st[S_HASV]
+    phi, phid, uprev, init = st[S_PHI], st[S_PHID], st[S_UPREV], st[S_INIT]
+    lam = st[S_LAMBDA]
+    fo = np.empty(8)
+    for j in range(8):
+        fo[j] = st[S_M + j]
+    mk1, mk2, mkk = st[S_MK1], st[S_MK2], st[S_MK]
     psi = np.empty(NPMAX)
     pp = np.empty(NPMAX)
+    nan = np.nan
+    if nupd > 0.0:
+        ok1, ok2, okk, ostat = _dc_gain_model(th, ys, vs, npar, T)
+    else:
+        ok1, ok2, okk, ostat = nan, nan, nan, ST_NODATA
     for i in range(n):
         ui = u[i]
         yi = y[i]
         # --- online roll angle (raw a_y, last valid model or the prior) ---
-        if st[S_INIT] == 0.0:
-            st[S_INIT] = 1.0
-            _load_foh(st, cfg[C_PK1], cfg[C_PK2], cfg[C_PK], h)
-            st[S_PHI] = cfg[C_PK] / cfg[C_PK1] * ui
-            st[S_PHID] = 0.0
-            st[S_UPREV] = ui
+        if init == 0.0:
+            init = 1.0
+            mk1, mk2, mkk = cfg[C_PK1], cfg[C_PK2], cfg[C_PK]
+            foh_coefficients(mk1, mk2, mkk, h, fo)
+            phi = mkk / mk1 * ui
+            phid = 0.0
+            uprev = ui
             # start the pre-filters at rest on the first sample so no step enters the fit
-            st[S_FU + 0] = ui * (1.0 - cfg[C_FB0])
-            st[S_FU + 1] = ui * (cfg[C_FB2] - cfg[C_FA2])
-            st[S_FY + 0] = yi * (1.0 - cfg[C_FB0])
-            st[S_FY + 1] = yi * (cfg[C_FB2] - cfg[C_FA2])
+            fu0 = ui * (1.0 - fb0)
+            fu1 = ui * (fb2 - fa2)
+            fy0 = yi * (1.0 - fb0)
+            fy1 = yi * (fb2 - fa2)
         else:
-            if st[S_HASV] == 1.0 and (st[S_K1] != st[S_MK1] or st[S_K2] != st[S_MK2]
-                                      or st[S_KK] != st[S_MK]):
-                _load_foh(st, st[S_K1], st[S_K2], st[S_KK], h)
-            a = st[S_PHI]
-            b = st[S_PHID]
-            up = st[S_UPREV]
-            du = ui - up
-            st[S_PHI] = st[S_M + 0] * a + st[S_M + 1] * b + st[S_N + 0] * up + st[S_N + 2] * du
-            st[S_PHID] = st[S_M + 2] * a + st[S_M + 3] * b + st[S_N + 1] * up + st[S_N + 3] * du
-            st[S_UPREV] = ui
-        # --- identical pre-filter on both sides of the regression ---
-        uf = cfg[C_FB0] * ui + st[S_FU + 0]
-        st[S_FU + 0] = cfg[C_FB1] * ui - cfg[C_FA1] * uf + st[S_FU + 1]
-        st[S_FU + 1] = cfg[C_FB2] * ui - cfg[C_FA2] * uf
-        yf = cfg[C_FB0] * yi + st[S_FY + 0]
-        st[S_FY + 0] = cfg[C_FB1] * yi - cfg[C_FA1] * yf + st[S_FY + 1]
-        st[S_FY + 1] = cfg[C_FB2] * yi - cfg[C_FA2] * yf
+            if hasv == 1.0 and (vk1 != mk1 or vk2 != mk2 or vkk != mkk):
+                mk1, mk2, mkk = vk1, vk2, vkk
+                foh_coefficients(mk1, mk2, mkk, h, fo)
+            du = ui - uprev
+            na = fo[0] * phi + fo[1] * phid + fo[4] * uprev + fo[6] * du
+            phid = fo[2] * phi + fo[3] * phid + fo[5] * uprev + fo[7] * du
+            phi = na
+            uprev = ui
+        # --- identical pre-filter on both sides of the regression (DF2T biquads) ---
+        uf = fb0 * ui + fu0
+        fu0 = fb1 * ui - fa1 * uf + fu1
+        fu1 = fb2 * ui - fa2 * uf
+        yf = fb0 * yi + fy0
+        fy0 = fb1 * yi - fa1 * yf + fy1
+        fy1 = fb2 * yi - fa2 * yf
         gate_open = 0.0
-        st[S_CNT] += 1.0
-        if st[S_CNT] >= decim or st[S_NREG] == 0.0:
-            st[S_CNT] = 0.0
+        cnt += 1.0
+        if cnt >= decim or nreg == 0.0:
+            cnt = 0.0
             if vmode:
                 # paper: v_{k-j} is the differentiator's output j steps back
-                v1 = st[S_V1]
-                v2 = st[S_V2]
-                v3 = st[S_V3]
+                v1 = v1s
+                v2 = v2s
+                v3 = v3s
             else:
                 # ZOH-consistent: the slope of u over [t_{k-1}, t_k] is the v held on it,
                 # so v_{k-1} is the forward difference available at t_k
-                v1 = (uf - st[S_U1]) / T
-                v2 = (st[S_U1] - st[S_U2]) / T
-                v3 = (st[S_U2] - st[S_U3]) / T
-            if st[S_NREG] >= nb_:
-                psi[0] = -st[S_Y1] / ys
-                psi[1] = -st[S_Y2] / ys
-                psi[2] = v1 / vs
-                psi[3] = v2 / vs
-                psi[4] = v3 / vs
-                yk = yf / ys
-                ga = cfg[C_GATE_A]
-                st[S_MSY] += ga * (yf * yf - st[S_MSY])
-                st[S_MSV] += ga * (v1 * v1 - st[S_MSV])
-                update = True
-                if cfg[C_GATE] == 1.0:
-                    update = (st[S_MSY] > cfg[C_GATE_Y] ** 2) and (st[S_MSV] > cfg[C_GATE_V] ** 2)
-                if update:
+                v1 = (uf - u1) / T
+                v2 = (u1 - u2) / T
+                v3 = (u2 - u3) / T
+            if nreg >= nb_:
+                psi[0] = -y1 * inv_ys
+                psi[1] = -y2 * inv_ys
+                psi[2] = v1 * inv_vs
+                psi[3] = v2 * inv_vs
+                psi[4] = v3 * inv_vs
+                msy += ga * (yf * yf - msy)
+                msv += ga * (v1 * v1 - msv)
+                if (not gate_on) or (msy > gy2 and msv > gv2):
                     gate_open = 1.0
                     s = 0.0
+                    e = yf * inv_ys
                     for r in range(npar):
                         acc = 0.0
                         for c in range(npar):
-                            acc += st[S_P + NPMAX * r + c] * psi[c]
+                            acc += P[r, c] * psi[c]
                         pp[r] = acc
                         s += psi[r] * acc
-                    e = yk
-                    for r in range(npar):
-                        e -= psi[r] * st[S_TH + r]
+                        e -= psi[r] * th[r]
                     if mode == 0:
                         lam = lam0
                     elif mode == 1:
@@ -217,81 +239,105 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
                         # trace of P is below k0, so P can never grow past it.
                         trp = 0.0
                         for r in range(npar):
-                            trp += st[S_P + (NPMAX + 1) * r]
-                        lam = 1.0 - (1.0 - lam0) * (1.0 - trp / cfg[C_K0])
+                            trp += P[r, r]
+                        lam = 1.0 - (1.0 - lam0) * (1.0 - trp / k0)
                         lam = min(max(lam, lam0), 1.0)
                     else:
                         # Fortescue et al. (1981): keep the a-posteriori information constant;
                         # clamped so that a large residual cannot wipe the memory at once.
-                        lam = 1.0 - e * e / (cfg[C_SIGMA0] * (1.0 + s))
+                        lam = 1.0 - e * e / (sigma0 * (1.0 + s))
                         lam = min(max(lam, lam0), 1.0)
-                    den = lam + s
+                    inv_den = 1.0 / (lam + s)
+                    inv_lam = 1.0 / lam
                     for r in range(npar):
-                        st[S_TH + r] += pp[r] / den * e
-                    for r in range(npar):
+                        th[r] += pp[r] * inv_den * e
                         for c in range(r, npar):
                             # symmetric by construction, so round-off cannot make it drift
-                            m = (st[S_P + NPMAX * r + c] - pp[r] * pp[c] / den) / lam
-                            st[S_P + NPMAX * r + c] = m
-                            st[S_P + NPMAX * c + r] = m
-                    st[S_LAMBDA] = lam
-                    st[S_NUPD] += 1.0
-                    k1, k2, kk, status = _dc_gain_model(st, ys, vs, npar, T)
-                    if status == ST_OK and k1 > 0.0 and k2 > 0.0:
-                        st[S_K1] = k1
-                        st[S_K2] = k2
-                        st[S_KK] = kk
-                        st[S_HASV] = 1.0
+                            m = (P[r, c] - pp[r] * pp[c] * inv_den) * inv_lam
+                            P[r, c] = m
+                            P[c, r] = m
+                    nupd += 1.0
+                    ok1, ok2, okk, ostat = _dc_gain_model(th, ys, vs, npar, T)
+                    if ostat == ST_OK and ok1 > 0.0 and ok2 > 0.0:
+                        vk1, vk2, vkk = ok1, ok2, okk
+                        hasv = 1.0
             else:
-                st[S_NREG] += 1.0
-            st[S_U3] = st[S_U2]
-            st[S_U2] = st[S_U1]
-            st[S_U1] = uf
-            st[S_Y2] = st[S_Y1]
-            st[S_Y1] = yf
+                nreg += 1.0
+            u3 = u2
+            u2 = u1
+            u1 = uf
+            y2 = y1
+            y1 = yf
             if vmode:
-                st[S_V3] = st[S_V2]
-                st[S_V2] = st[S_V1]
-                st[S_V1] = vext[i]
-        # --- outputs ---
-        if st[S_NUPD] > 0.0:
-            k1, k2, kk, status = _dc_gain_model(st, ys, vs, npar, T)
-            out[i, O_STATUS] = status
-        else:
-            k1 = k2 = kk = np.nan
-            out[i, O_STATUS] = ST_NODATA
-        out[i, O_K1] = k1
-        out[i, O_K2] = k2
-        out[i, O_K] = kk
+                v3s = v2s
+                v2s = v1s
+                v1s = vext[i]
+        out[i, O_K1] = ok1
+        out[i, O_K2] = ok2
+        out[i, O_K] = okk
+        out[i, O_STATUS] = ostat
         out[i, O_GATE] = gate_open
-        out[i, O_PHI] = st[S_PHI]
-        out[i, O_PHID] = st[S_PHID]
-        out[i, O_LAMBDA] = st[S_LAMBDA]
+        out[i, O_PHI] = phi
+        out[i, O_PHID] = phid
+        out[i, O_LAMBDA] = lam
+    # --- pack ---
+    st[S_FU], st[S_FU + 1], st[S_FY], st[S_FY + 1] = fu0, fu1, fy0, fy1
+    st[S_CNT], st[S_NREG] = cnt, nreg
+    st[S_U1], st[S_U2], st[S_U3] = u1, u2, u3
+    st[S_Y1], st[S_Y2] = y1, y2
+    st[S_V1], st[S_V2], st[S_V3] = v1s, v2s, v3s
+    st[S_MSY], st[S_MSV] = msy, msv
+    for r in range(NPMAX):
+        st[S_TH + r] = th[r]
+        for c in range(NPMAX):
+            st[S_P + NPMAX * r + c] = P[r, c]
+    st[S_NUPD] = nupd
+    st[S_K1], st[S_K2], st[S_KK], st[S_HASV] = vk1, vk2, vkk, hasv
+    st[S_PHI], st[S_PHID], st[S_UPREV], st[S_INIT] = phi, phid, uprev, init
+    st[S_LAMBDA] = lam
+    for j in range(8):
+        st[S_M + j] = fo[j]
+    st[S_MK1], st[S_MK2], st[S_MK] = mk1, mk2, mkk
 
 
 @nb.njit(cache=True)
 def rls_update_bare(psi, y, theta, P, lam):  # pragma: no cover - compiled
-    """The textbook 4-parameter RLS update (eq. 18) over rows of ``psi``, in place.
+    """The textbook 4-parameter RLS update (eq. 18) over the rows of ``psi``.
 
-    Used by the speed benchmark to measure the recursion alone.
+    θ and the symmetric P live in scalars for the whole loop (ten unique entries
+    of P), so each step is one dependent chain of about 60 flops. Used by the
+    speed benchmark to measure the recursion alone. Returns (θ, P) as new arrays.
     """
-    n = y.shape[0]
-    pp = np.empty(4)
-    for i in range(n):
-        s = 0.0
-        for r in range(4):
-            acc = 0.0
-            for c in range(4):
-                acc += P[r, c] * psi[i, c]
-            pp[r] = acc
-            s += psi[i, r] * acc
-        e = y[i]
-        for r in range(4):
-            e -= psi[i, r] * theta[r]
-        den = lam + s
-        for r in range(4):
-            theta[r] += pp[r] / den * e
-        for r in range(4):
-            for c in range(4):
-                P[r, c] = (P[r, c] - pp[r] * pp[c] / den) / lam
-    return theta
+    t0, t1, t2, t3 = theta[0], theta[1], theta[2], theta[3]
+    p00, p01, p02, p03 = P[0, 0], P[0, 1], P[0, 2], P[0, 3]
+    p11, p12, p13 = P[1, 1], P[1, 2], P[1, 3]
+    p22, p23 = P[2, 2], P[2, 3]
+    p33 = P[3, 3]
+    il = 1.0 / lam
+    for i in range(y.shape[0]):
+        x0, x1, x2, x3 = psi[i, 0], psi[i, 1], psi[i, 2], psi[i, 3]
+        g0 = p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3
+        g1 = p01 * x0 + p11 * x1 + p12 * x2 + p13 * x3
+        g2 = p02 * x0 + p12 * x1 + p22 * x2 + p23 * x3
+        g3 = p03 * x0 + p13 * x1 + p23 * x2 + p33 * x3
+        inv = 1.0 / (lam + x0 * g0 + x1 * g1 + x2 * g2 + x3 * g3)
+        e = (y[i] - x0 * t0 - x1 * t1 - x2 * t2 - x3 * t3) * inv
+        t0 += g0 * e
+        t1 += g1 * e
+        t2 += g2 * e
+        t3 += g3 * e
+        h0, h1, h2, h3 = g0 * inv, g1 * inv, g2 * inv, g3 * inv
+        p00 = (p00 - g0 * h0) * il
+        p01 = (p01 - g0 * h1) * il
+        p02 = (p02 - g0 * h2) * il
+        p03 = (p03 - g0 * h3) * il
+        p11 = (p11 - g1 * h1) * il
+        p12 = (p12 - g1 * h2) * il
+        p13 = (p13 - g1 * h3) * il
+        p22 = (p22 - g2 * h2) * il
+        p23 = (p23 - g2 * h3) * il
+        p33 = (p33 - g3 * h3) * il
+    th = np.array([t0, t1, t2, t3])
+    Pn = np.array([[p00, p01, p02, p03], [p01, p11, p12, p13],
+                   [p02, p12, p22, p23], [p03, p13, p23, p33]])
+    return th, Pn

@@ -1,0 +1,140 @@
+"""Speed of the recursions and of the whole identification, in one run.
+
+Samples per second (best of several repeats, one core) of: the bare
+4-parameter RLS update (eq. 18, compiled), the whole Method-1 chain, the
+observer, the implicit Levant differentiator, ``identify`` on a 100 s record
+at 1 kHz (both methods), a plain-Python loop of the same RLS with numpy 4×4
+operations, and padasip's ``FilterRLS`` on the same 4-parameter regression.
+
+Run:  python benchmarks/speed.py [--out docs/benchmarks-speed.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rollid import RollModel
+from rollid.estimators._kernels.rls import rls_update_bare
+from rollid.estimators.differentiators import LevantDifferentiator
+from rollid.estimators.observer import SlidingModeObserver
+from rollid.estimators.rls import RecursiveLeastSquares
+from rollid.identify import identify
+from rollid.testing import linear_drive
+
+TRUTH = RollModel(200.0, 12.0, 1.4)
+
+
+def best(fn, repeats=5):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def regression(n, seed=0):
+    rng = np.random.default_rng(seed)
+    psi = rng.standard_normal((n, 4))
+    theta = np.array([-1.8, 0.9, 0.3, 0.2])
+    y = psi @ theta + 0.01 * rng.standard_normal(n)
+    return psi, y
+
+
+def python_rls(psi, y, lam=0.999):
+    theta = np.zeros(4)
+    P = 1e3 * np.eye(4)
+    for i in range(y.size):
+        x = psi[i]
+        px = P @ x
+        g = px / (lam + x @ px)
+        theta = theta + g * (y[i] - x @ theta)
+        P = (P - np.outer(g, px)) / lam
+    return theta
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1]
+                    / "docs" / "benchmarks-speed.md")
+    args = ap.parse_args(argv)
+    rows = []
+
+    def add(name, n, seconds, note=""):
+        rows.append((name, n, seconds, n / seconds, note))
+        print(f"{name:55s} {n:>10d} {seconds * 1e3:10.2f} ms {n / seconds / 1e6:10.3f} M/s",
+              flush=True)
+
+    n_big = 10_000_000
+    psi, y = regression(n_big)
+    th = np.zeros(4)
+    P = 1e3 * np.eye(4)
+    rls_update_bare(psi[:10], y[:10], th.copy(), P.copy(), 0.999)  # compile
+    add("RLS update, bare 4-parameter kernel (eq. 18)", n_big,
+        best(lambda: rls_update_bare(psi, y, th.copy(), P.copy(), 0.999)))
+
+    drive = linear_drive(TRUTH, fs=100.0, duration=1000.0)
+    ay, p = drive.ay, drive.roll_rate
+    est = RecursiveLeastSquares(0.01)
+    est.run(ay[:100], p[:100])
+    add("Method 1 chain (filter, regression, forgetting, z->s, φ̂), 100 Hz", ay.size,
+        best(lambda: est.run(ay, p), 3))
+
+    obs = SlidingModeObserver(0.01, TRUTH.k)
+    obs.run(ay[:100], p[:100])
+    add("Method 2 observer (implicit super-twisting + injection RLS), 100 Hz", ay.size,
+        best(lambda: obs.run(ay, p), 3))
+
+    lev = LevantDifferentiator(0.01)
+    lev.differentiate(ay[:100])
+    add("Levant differentiator, implicit", ay.size, best(lambda: lev.differentiate(ay), 3))
+
+    d1k = linear_drive(TRUTH, fs=1000.0, duration=100.0)
+    identify(d1k.t[:2000], d1k.ay[:2000], d1k.roll_rate[:2000])
+    add("identify(), both methods, 100 s at 1 kHz", d1k.t.size,
+        best(lambda: identify(d1k.t, d1k.ay, d1k.roll_rate), 5))
+
+    n_small = 50_000
+    add("RLS update, plain Python loop with numpy 4x4", n_small,
+        best(lambda: python_rls(psi[:n_small], y[:n_small]), 2))
+    try:
+        import padasip
+
+        def run_padasip():
+            f = padasip.filters.FilterRLS(n=4, mu=0.999, w="zeros")
+            f.run(y[:n_small], psi[:n_small])
+
+        add("padasip FilterRLS, same 4-parameter regression", n_small, best(run_padasip, 2))
+    except ImportError:
+        print("padasip not installed (pip install '.[bench]'): row left out")
+
+    rate = {name: r for name, _, _, r, _ in rows}
+    bare = rate["RLS update, bare 4-parameter kernel (eq. 18)"]
+    ratios = [f"- bare RLS kernel / plain Python loop: "
+              f"{bare / rate['RLS update, plain Python loop with numpy 4x4']:.0f}×"]
+    if "padasip FilterRLS, same 4-parameter regression" in rate:
+        ratios.append(f"- bare RLS kernel / padasip FilterRLS: "
+                      f"{bare / rate['padasip FilterRLS, same 4-parameter regression']:.0f}×")
+    table = ["| what | samples | time ms | M samples/s |", "|---|---:|---:|---:|"]
+    table += [f"| {name} | {n} | {s * 1e3:.2f} | {r / 1e6:.3f} |" for name, n, s, r, _ in rows]
+    text = "\n".join([
+        "# Speed benchmark", "",
+        f"One core, best of repeats. Machine: {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}. "
+        "Targets: RLS update ≥ 25 M samples/s, whole identify ≥ 5 M samples/s, ≥ 100× padasip.",
+        "", *table, "", *ratios, "", "Generated by `python benchmarks/speed.py`.", ""])
+    print("\n".join(ratios))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text)
+    print(f"written to {args.out}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
