@@ -1,0 +1,89 @@
+import pickle
+
+import numpy as np
+import pytest
+
+from rollid import InputError, RollModel
+from rollid.identify import identify
+from rollid.testing import linear_drive
+
+LIGHT = RollModel(200.0, 12.0, 1.4)
+REAL = RollModel(40.0, 20.0, 0.5)
+
+
+@pytest.fixture(scope="module", params=[(LIGHT, 100.0), (LIGHT, 1000.0), (REAL, 100.0),
+                                        (REAL, 1000.0)],
+                ids=["light-100Hz", "light-1kHz", "real-100Hz", "real-1kHz"])
+def case(request):
+    truth, fs = request.param
+    d = linear_drive(truth, fs=fs)
+    return d, identify(d.t, d.ay, d.roll_rate, roll_angle=d.roll_angle)
+
+
+@pytest.mark.parametrize("method", ["rls", "smo"])
+def test_default_methods_recover_the_plant(case, method):
+    d, res = case
+    r = res[method]
+    assert r.valid, r.reasons
+    got = np.array([r.model.k1, r.model.k2, r.model.k])
+    want = np.array([d.model.k1, d.model.k2, d.model.k])
+    np.testing.assert_allclose(got, want, rtol=0.01)
+    assert np.isfinite(r.settle_time) and r.settle_time < 60
+    peak = np.abs(d.roll_angle).max()
+    late = d.t > r.settle_time + 2.0
+    assert np.abs(d.roll_angle - r.roll_angle)[late].max() < 0.01 * peak
+    assert np.abs(d.roll_angle - r.roll_angle_final).max() < 0.01 * peak
+    err = r.errors(d.roll_angle, d.roll_rate)
+    assert err.max_phi_pct < 1.0
+
+
+def test_histories_and_series_have_the_record_length(case):
+    d, res = case
+    for r in res:
+        for arr in (r.k1, r.k2, r.k, r.roll_angle, r.roll_rate, r.roll_angle_final):
+            assert arr.shape == d.t.shape
+
+
+def test_result_pickles(case):
+    _, res = case
+    back = pickle.loads(pickle.dumps(res))
+    assert back["rls"].model == res["rls"].model
+    np.testing.assert_array_equal(back["smo"].k1, res["smo"].k1)
+
+
+def test_observer_with_user_k():
+    d = linear_drive(LIGHT, fs=100.0)
+    res = identify(d.t, d.ay, d.roll_rate, methods=["smo"], k=LIGHT.k)
+    assert list(res.methods) == ["smo"]
+    r = res["smo"]
+    assert r.diagnostics["k_source"] == "user"
+    np.testing.assert_allclose([r.model.k1, r.model.k2], [LIGHT.k1, LIGHT.k2], rtol=0.01)
+
+
+def test_paper_configuration_runs_and_is_reported():
+    d = linear_drive(LIGHT, fs=100.0)
+    res = identify(d.t, d.ay, d.roll_rate, config="paper")
+    for r in res:
+        assert r.config == "paper"
+        assert r.valid or r.reasons != ("ok",)
+
+
+def test_constant_lateral_acceleration_is_refused():
+    t = np.arange(2000) * 0.01
+    with pytest.raises(InputError, match="no lateral excitation"):
+        identify(t, np.full(t.size, 2.0), np.zeros(t.size), source="flat.csv")
+
+
+def test_constant_roll_rate_is_refused():
+    t = np.arange(2000) * 0.01
+    with pytest.raises(InputError, match="roll rate is constant"):
+        identify(t, np.sin(t), np.zeros(t.size))
+
+
+@pytest.mark.parametrize("kwargs, message", [({"methods": ["kalman"]}, "unknown method"),
+                                             ({"config": "fast"}, "unknown config"),
+                                             ({"k": -1.0}, "positive")])
+def test_bad_settings(kwargs, message):
+    d = linear_drive(LIGHT, fs=100.0, duration=20.0)
+    with pytest.raises(ValueError, match=message):
+        identify(d.t, d.ay, d.roll_rate, **kwargs)
