@@ -20,14 +20,19 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+import scipy.signal
 
+from . import identifiability as idf
+from . import preprocess as pre
 from .estimators._kernels.lti import varying_simulate
 from .estimators.rls import DEFAULT_PRIOR, RecursiveLeastSquares
 from .model import RollModel
 from .record import InputError, Record
 from .result import Identification, MethodResult, settle_time
+from .roll_angle import ModelChoice, choose_model
 
-__all__ = ["METHODS", "identify", "identify_record", "roll_angle_online", "roll_angle_offline"]
+__all__ = ["METHODS", "identify", "identify_record", "preprocess_record", "roll_angle_offline",
+           "roll_angle_online"]
 
 METHODS = ("rls", "smo")
 CONFIGS = ("default", "paper")
@@ -35,6 +40,8 @@ CONFIGS = ("default", "paper")
 #: Below these RMS levels the record carries no lateral excitation at all.
 MIN_AY_RMS = 0.05        # m/s²
 MIN_ROLL_RATE_RMS = 1e-4  # rad/s
+#: The identifiability analysis (output-error fits, coherence) needs no more than this.
+ANALYSIS_FS = 200.0      # Hz
 
 
 def roll_angle_offline(model: RollModel, record: Record) -> tuple[np.ndarray, np.ndarray]:
@@ -86,27 +93,84 @@ def _settle(t: np.ndarray, hist: dict[str, np.ndarray]) -> dict[str, float]:
 def _finish(
     method: str, config: str, record: Record, model: RollModel | None, reasons: list[str],
     k1: np.ndarray, k2: np.ndarray, k: np.ndarray, phi: np.ndarray, phid: np.ndarray,
-    diagnostics: dict[str, Any],
+    diagnostics: dict[str, Any], check: _Check | None = None,
 ) -> MethodResult:
+    """Validity, the honest model choice, and the final roll angle of one method.
+
+    ``model`` is the candidate in the record's a_y frame; it is reported in the body
+    frame (k1 = k1' + g·k for road-frame a_y).
+    """
+    road = record.ay_frame == "road"
     if model is not None:
         reasons = reasons + _plausibility(model)
-    valid = model is not None and not reasons
+    body = None
+    if model is not None and not reasons:
+        body = pre.model_road_to_body(model) if road else model
+    identifiable, used, gradient = "dynamic", "dynamic" if body is not None else "none", math.nan
+    if body is not None:
+        gradient = body.roll_gradient
+    choice: ModelChoice | None = None
+    if check is not None:
+        identifiable = check.verdict.verdict
+        choice = check.choose(body)
+        used = choice.kind
+        diagnostics = {**diagnostics, "model_choice": {
+            "kind": choice.kind, "reasons": list(choice.reasons),
+            "figures": dict(choice.figures)}}
+        if used != "dynamic" and body is not None:
+            reasons = reasons + [f"dynamic model not used: {r}" for r in choice.reasons]
+        if used == "gradient" and choice.gradient is not None:
+            gradient = choice.gradient.value
+        elif used == "none":
+            gradient = math.nan
+    valid = body is not None and not reasons and used == "dynamic"
+    nan = np.full(record.n, np.nan)
     if valid:
-        phi_f, phid_f = roll_angle_offline(model, record)
+        in_frame = model if road else body
+        phi_f, phid_f = roll_angle_offline(in_frame, record)
+    elif used == "gradient" and choice is not None:
+        fusion = choice.fusion(record.dt, record.ay_frame)
+        phi_f, phid_f = fusion.run(record.ay, record.roll_rate), record.roll_rate.copy()
     else:
-        phi_f = np.full(record.n, np.nan)
-        phid_f = np.full(record.n, np.nan)
+        phi_f, phid_f = nan, nan.copy()
     hist = {"k1": k1, "k2": k2, "k": k}
     return MethodResult(
-        method=method, config=config, model=model if valid else None, valid=valid,
+        method=method, config=config, model=body if valid else None, valid=valid,
         reasons=tuple(reasons) if reasons else ("ok",), t=record.t, k1=k1, k2=k2, k=k,
         settle=_settle(record.t, hist), roll_angle=phi, roll_rate=phid,
-        roll_angle_final=phi_f, roll_rate_final=phid_f,
-        diagnostics={**diagnostics, "rejected_model": model if not valid else None},
+        roll_angle_final=phi_f, roll_rate_final=phid_f, identifiable=identifiable,
+        model_used=used, gradient=gradient,
+        diagnostics={**diagnostics, "rejected_model": body if not valid else None,
+                     "candidate_in_record_frame": model},
     )
 
 
-def _run_rls(record: Record, config: str, options: dict[str, Any]) -> MethodResult:
+class _Check:
+    """The per-record identifiability verdict and the model choice, on a view of the
+    record at no more than ANALYSIS_FS (the verdict needs no more bandwidth)."""
+
+    def __init__(self, record: Record) -> None:
+        q = max(1, int(record.fs // ANALYSIS_FS))
+        if q > 1:
+            # zero-phase anti-alias filter: the analysis is offline and must not add lag
+            ay = scipy.signal.decimate(record.ay, q, ftype="fir", zero_phase=True)
+            rr = scipy.signal.decimate(record.roll_rate, q, ftype="fir", zero_phase=True)
+            t = record.t[0] + np.arange(ay.size) * record.dt * q
+        else:
+            t, ay, rr = record.t, record.ay, record.roll_rate
+        self.t, self.ay, self.rr, self.frame = t, ay, rr, record.ay_frame
+        self.verdict = idf.assess(t, ay, rr, ay_frame=record.ay_frame)
+
+    def choose(self, body: RollModel | None) -> ModelChoice:
+        if self.verdict.verdict == "none":
+            return ModelChoice("none", None, self.verdict.gradient,
+                               tuple(f"not identifiable: {r}" for r in self.verdict.reasons))
+        return choose_model(self.t, self.ay, self.rr, dynamic=body,
+                            gradient=self.verdict.gradient, ay_frame=self.frame)
+
+
+def _run_rls(record: Record, config: str, options: dict[str, Any],
+             check: _Check | None = None) -> MethodResult:
     if config == "paper":
         est = RecursiveLeastSquares.paper(record.dt, **options)
     else:
@@ -118,11 +182,11 @@ def _run_rls(record: Record, config: str, options: dict[str, Any]) -> MethodResu
             "theta": est.theta(state).tolist(),
             "trace_P": float(np.trace(est.covariance(state)))}
     return _finish("rls", config, record, model, reasons, out.k1, out.k2, out.k,
-                   out.roll_angle, out.roll_rate, diag)
+                   out.roll_angle, out.roll_rate, diag, check)
 
 
 def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
-             k_source: str) -> MethodResult:
+             k_source: str, check: _Check | None = None) -> MethodResult:
     from .estimators.observer import SlidingModeObserver
 
     if config == "paper":
@@ -141,7 +205,81 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
     else:
         reasons.append("the observer produced no estimate (injection never solvable)")
     diag = {"k_source": k_source, "k": float(k)}
-    return _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag)
+    return _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag, check)
+
+
+def preprocess_record(
+    record: Record, *, offsets: str = "standstill", skew: None | str | float = None,
+) -> tuple[Record, list[str], dict[str, Any]]:
+    """Offsets and channel skew, applied to a copy of the record.
+
+    offsets : "standstill" — take a_y, roll-rate (and reference roll) offsets from
+        standstill (speed below 0.3 m/s for ≥ 1 s; quiet signals alone are not trusted,
+        a slow ramp steer looks just as quiet); without standstill, remove the record
+        mean of the roll rate as its bias (the body cannot keep rolling one way);
+        "none" — leave the signals as they are.
+    skew : None — leave timing alone; "auto" — estimate the delay of a_y behind the
+        roll rate and compensate it when the data can separate it from the roll
+        lag; a number — compensate that delay [s] (a_y stamped late by it).
+    Returns the record the methods will see, notes in words, and the figures.
+    """
+    if offsets not in ("standstill", "none"):
+        raise ValueError(f"offsets must be 'standstill' or 'none', got {offsets!r}")
+    notes: list[str] = []
+    figs: dict[str, Any] = {}
+    ay, rr, ref = record.ay, record.roll_rate, record.roll_angle
+    if offsets == "standstill":
+        if record.speed is not None:
+            still = pre.detect_standstill(record.t, speed=record.speed)
+        else:
+            still = np.zeros(record.n, dtype=bool)
+        off = pre.estimate_offsets(ay, rr, still, ref)
+        if off.source == "standstill":
+            ay, rr, ref = pre.remove_offsets(ay, rr, off, ref)
+            notes.append(f"offsets from {off.n_samples} standstill samples removed: a_y "
+                         f"{off.ay:+.4f} m/s², roll rate {math.degrees(off.roll_rate):+.4f} "
+                         "deg/s" + ("" if ref is None else
+                                    f", reference roll {math.degrees(off.roll_angle):+.3f} deg"))
+        else:
+            bias, bound, _ = pre.roll_rate_bias(record.t, rr)
+            rr = rr - bias
+            notes.append(f"no standstill: roll-rate bias taken as the record mean, "
+                         f"{math.degrees(bias):+.4f} deg/s (error ≤ "
+                         f"{math.degrees(bound):.3f} deg/s)")
+        notes.extend(off.notes)
+        figs["offsets"] = {"ay_mps2": off.ay, "roll_rate_rad_s": off.roll_rate,
+                           "roll_angle_rad": off.roll_angle, "standstill_samples": off.n_samples,
+                           "source": off.source}
+    if skew is not None:
+        if skew == "auto":
+            est = pre.estimate_skew(record.t, ay, rr)
+            figs["skew"] = {"delay_s": est.delay, "std_s": est.std,
+                            "identifiable": est.identifiable, "method": est.method,
+                            "reasons": list(est.reasons)}
+            if est.identifiable:
+                delay = est.delay
+                notes.append(f"channel skew estimated: a_y {1e3 * delay:+.1f} ms behind the "
+                             "roll rate; compensated")
+            else:
+                delay = 0.0
+                notes.append("channel skew not identifiable from this record ("
+                             + "; ".join(est.reasons) + "); not compensated")
+        else:
+            try:
+                delay = float(skew)
+            except (TypeError, ValueError):
+                raise ValueError(f"skew must be None, 'auto' or a delay in s, got {skew!r}") \
+                    from None
+            notes.append(f"channel skew {1e3 * delay:+.1f} ms compensated as given")
+            figs["skew"] = {"delay_s": delay, "method": "given"}
+        if delay:
+            ay = pre.shift(ay, record.dt, -delay)
+    if ay is record.ay and rr is record.roll_rate:
+        return record, notes, figs
+    new = Record(t=record.t, ay=ay, roll_rate=rr, roll_angle=ref, speed=record.speed,
+                 steer=record.steer, ay_frame=record.ay_frame, source=record.source,
+                 channels=record.channels, units=record.units, meta=record.meta)
+    return new, notes, figs
 
 
 def identify_record(
@@ -152,19 +290,27 @@ def identify_record(
     rls: dict[str, Any] | None = None,
     smo: dict[str, Any] | None = None,
     k: float | str = "rls",
+    check: bool = True,
+    offsets: str = "standstill",
+    skew: None | str | float = None,
     progress: Callable[[str], None] | None = None,
 ) -> Identification:
     """Identify the roll model of one record with the chosen methods.
 
     Parameters
     ----------
-    record : a validated :class:`Record` (body-frame a_y,m).
+    record : a validated :class:`Record`; a road-frame (gravity-compensated) a_y is
+        identified with k1' = k1 − g·k and reported in the body frame.
     methods : any of "rls", "smo".
     config : "default" (most accurate) or "paper" (as printed in the paper).
     rls, smo : extra keyword settings for :class:`RecursiveLeastSquares` and
         :class:`~rollid.estimators.observer.SlidingModeObserver`.
     k : the observer's a-priori k = m_s·h_r/J_xs [rad/m], or "rls" to take Method 1's
         final estimate (Method 1 is then run even if not requested).
+    check : decide what the record identifies (dynamic | gradient | none) and accept
+        a dynamic model only if it predicts held-out roll rate better than the static
+        gradient model; off = trust the estimators (the paper's behaviour).
+    offsets, skew : see :func:`preprocess_record`.
     progress : called with the name of each stage as it starts.
     """
     methods = tuple(methods)
@@ -173,47 +319,62 @@ def identify_record(
             raise ValueError(f"unknown method {m!r}; choose from {', '.join(METHODS)}")
     if config not in CONFIGS:
         raise ValueError(f"unknown config {config!r}; choose from {', '.join(CONFIGS)}")
-    if record.ay_frame != "body":
-        raise InputError("identify expects body-frame (chassis-fixed) a_y,m; convert a "
-                         "road-frame a_y first", source=record.source,
-                         channel=record.name_of("ay"))
+    k_user = None
+    if k != "rls":
+        try:
+            k_user = float(k)
+        except (TypeError, ValueError):
+            raise ValueError(f"k must be a number in rad/m or 'rls', got {k!r}") from None
+        if not (k_user > 0 and math.isfinite(k_user)):
+            raise ValueError(f"k must be positive and finite (rad/m), got {k!r}")
+    original = record
     _check_excitation(record)
+    if progress:
+        progress("preprocess")
+    record, notes, figs = preprocess_record(record, offsets=offsets, skew=skew)
+    if record.ay_frame == "road":
+        notes.append("road-frame a_y: identified as k1' = k1 − g·k, reported in the body "
+                     "frame (small angles)")
+    chk = None
+    if check:
+        if progress:
+            progress("identifiability")
+        chk = _Check(record)
     results: dict[str, MethodResult] = {}
     rls_result = None
-    need_rls = "rls" in methods or ("smo" in methods and k == "rls")
-    if need_rls:
+    if "rls" in methods or k_user is None:
         if progress:
             progress("rls")
-        rls_result = _run_rls(record, config, dict(rls or {}))
+        rls_result = _run_rls(record, config, dict(rls or {}), chk)
         if "rls" in methods:
             results["rls"] = rls_result
     if "smo" in methods:
         if progress:
             progress("smo")
-        if k == "rls":
+        if k_user is None:
             assert rls_result is not None
-            if rls_result.model is None:
-                results["smo"] = _no_prior(record, config, rls_result)
-                return Identification(record=record, methods=results)
-            k_val, k_source = rls_result.model.k, "rls"
+            cand = rls_result.diagnostics.get("candidate_in_record_frame")
+            if cand is None or not (cand.k > 0):
+                results["smo"] = _no_prior(record, config, rls_result, chk)
+            else:
+                # k is the same in both a_y frames; the candidate is used even where the
+                # dynamic model is not identifiable, so the observer's answer is judged too
+                results["smo"] = _run_smo(record, config, cand.k, dict(smo or {}), "rls", chk)
         else:
-            try:
-                k_val = float(k)
-            except (TypeError, ValueError):
-                raise ValueError(f"k must be a number in rad/m or 'rls', got {k!r}") from None
-            if not (k_val > 0 and math.isfinite(k_val)):
-                raise ValueError(f"k must be positive and finite (rad/m), got {k!r}")
-            k_source = "user"
-        results["smo"] = _run_smo(record, config, k_val, dict(smo or {}), k_source)
-    return Identification(record=record, methods=results)
+            results["smo"] = _run_smo(record, config, k_user, dict(smo or {}), "user", chk)
+    return Identification(record=record, methods=results, original=original,
+                          notes=tuple(notes),
+                          identifiability={**(chk.verdict.as_dict() if chk else {}),
+                                           "preprocessing": figs})
 
 
-def _no_prior(record: Record, config: str, rls_result: MethodResult) -> MethodResult:
+def _no_prior(record: Record, config: str, rls_result: MethodResult,
+              check: _Check | None) -> MethodResult:
     nan = np.full(record.n, np.nan)
     return _finish("smo", config, record, None,
-                   ["k was to come from Method 1, which has no valid estimate: "
+                   ["k was to come from Method 1, which has no estimate: "
                     + "; ".join(rls_result.reasons)],
-                   nan, nan, nan, nan.copy(), nan.copy(), {"k_source": "rls"})
+                   nan, nan, nan, nan.copy(), nan.copy(), {"k_source": "rls"}, check)
 
 
 def identify(
@@ -222,13 +383,18 @@ def identify(
     roll_rate: np.ndarray,
     *,
     roll_angle: np.ndarray | None = None,
+    speed: np.ndarray | None = None,
+    ay_frame: str = "body",
     source: str = "arrays",
     **kwargs: Any,
 ) -> Identification:
-    """Identify from arrays: time [s], a_y,m [m/s², body frame], roll rate [rad/s].
+    """Identify from arrays: time [s], a_y [m/s²], roll rate [rad/s].
 
-    ``roll_angle`` [rad] is an optional reference for the error figures.
-    Other keywords as for :func:`identify_record`.
+    ``roll_angle`` [rad] is an optional reference for the error figures, ``speed``
+    [m/s] helps find standstill; ``ay_frame`` "body" (chassis-fixed sensor, the
+    paper's a_y,m) or "road" (gravity-compensated). Other keywords as for
+    :func:`identify_record`.
     """
-    record = Record(t=t, ay=ay, roll_rate=roll_rate, roll_angle=roll_angle, source=source)
+    record = Record(t=t, ay=ay, roll_rate=roll_rate, roll_angle=roll_angle, speed=speed,
+                    ay_frame=ay_frame, source=source)
     return identify_record(record, **kwargs)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .model import RollModel
+from .model import G, RollModel
 from .record import Record
 
 __all__ = ["ErrorFigures", "Identification", "MethodResult", "error_figures", "settle_time"]
@@ -113,9 +113,15 @@ class MethodResult:
         final value (``nan`` when it never does).
     roll_angle, roll_rate : online, causal φ̂ [rad] and φ̂̇ [rad/s] computed
         with the parameters as they evolved.
-    roll_angle_final, roll_rate_final : φ̂, φ̂̇ re-simulated over the whole
-        record with the final model (``nan`` when invalid).
-    identifiable : "dynamic", "gradient" or "none" (what the data supports).
+    roll_angle_final, roll_rate_final : φ̂, φ̂̇ over the whole record from the
+        model finally used: for "dynamic", re-simulated with the final model; for
+        "gradient", K0·a_y fused with the integrated roll rate (φ̂̇ is then the
+        measured roll rate); ``nan`` for "none".
+    identifiable : "dynamic", "gradient" or "none": what the record supports.
+    model_used : "dynamic", "gradient" or "none": what gives the roll angle, after the
+        honest model choice (a dynamic model must beat the static one on held-out data).
+    gradient : roll gradient k/k1 [rad per m/s², body frame] of the model used (from
+        the dynamic model, or the static fit); ``nan`` for "none".
     diagnostics : figures behind the verdicts (conditioning, coherence, ...).
     """
 
@@ -134,7 +140,14 @@ class MethodResult:
     roll_angle_final: np.ndarray
     roll_rate_final: np.ndarray
     identifiable: str = "dynamic"
+    model_used: str = "dynamic"
+    gradient: float = math.nan
     diagnostics: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def gradient_deg_per_g(self) -> float:
+        """Roll gradient of the model used [deg/g]."""
+        return math.degrees(self.gradient) * G
 
     @property
     def settle_time(self) -> float:
@@ -163,10 +176,19 @@ class MethodResult:
 
 @dataclass(frozen=True, eq=False)
 class Identification:
-    """All methods' answers on one record."""
+    """All methods' answers on one record.
+
+    record : the record as the methods saw it (offsets removed, skew compensated;
+        the reference roll angle offset-corrected alike); ``original`` is the one
+        given, untouched. ``notes`` say what was done to it and what that leaves.
+    identifiability : the per-record verdict (``Identifiability.as_dict()`` form).
+    """
 
     record: Record
     methods: dict[str, MethodResult]
+    original: Record | None = None
+    notes: tuple[str, ...] = ()
+    identifiability: dict[str, Any] = field(default_factory=dict)
 
     def __getitem__(self, method: str) -> MethodResult:
         return self.methods[method]

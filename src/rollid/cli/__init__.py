@@ -1,11 +1,23 @@
-"""The ``rollid`` command: thin layer that parses, calls the library and prints."""
+"""The ``rollid`` command: thin layer that parses, calls the library and prints.
+
+Errors in the user's input (:class:`~rollid.record.InputError`, and any
+``ValueError`` the library raises about arguments) end the command with a
+one-line message on stderr and exit status 2, never a traceback.  Set
+``ROLLID_DEBUG=1`` to get the traceback anyway.
+"""
 
 from __future__ import annotations
 
+import os
+import sys
+
 import typer
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Identify vehicle roll dynamics from lateral acceleration and roll rate.")
+
+#: Exit status for bad input (as click uses for usage errors).
+EXIT_INPUT = 2
 
 
 def _register() -> None:
@@ -13,6 +25,46 @@ def _register() -> None:
     from . import demo, identify, simulate  # noqa: F401
 
 
-def main() -> None:
+def error_message(exc: BaseException) -> str:
+    """The one line shown for a refused input."""
+    text = " ".join(str(exc).split())  # one line, whatever the message contained
+    return f"error: {text}" if text else f"error: {type(exc).__name__}"
+
+
+def run(argv: list[str] | None = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); return the exit status."""
     _register()
-    app()
+    try:
+        # Without standalone mode click returns an Exit's code instead of calling sys.exit.
+        rv = app(args=argv, prog_name="rollid", standalone_mode=False)
+    except typer.Exit as exc:
+        return int(exc.exit_code or 0)
+    except typer.Abort:
+        _print_error("aborted")
+        return 1
+    except KeyboardInterrupt:
+        _print_error("interrupted")
+        return 130
+    except Exception as exc:
+        import click
+
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            return exc.exit_code
+        if isinstance(exc, ValueError) and not os.environ.get("ROLLID_DEBUG"):
+            _print_error(error_message(exc))
+            return EXIT_INPUT
+        raise
+    return rv if isinstance(rv, int) else 0
+
+
+def _print_error(text: str) -> None:
+    from rich.console import Console
+    from rich.text import Text
+
+    Console(stderr=True, highlight=False, soft_wrap=True).print(Text(text, style="bold red"))
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``rollid`` script."""
+    sys.exit(run(argv))

@@ -1,1 +1,217 @@
-"""`rollid identify` (to be written)."""
+"""`rollid identify FILE...`: read measurement files, identify, print, write results."""
+
+from __future__ import annotations
+
+import json
+import math
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from ..record import InputError
+from . import EXIT_INPUT, _common, app, error_message
+from ._common import (
+    err,
+    numbered,
+    out,
+    parse_units,
+    print_record,
+    print_results,
+    progress,
+)
+
+
+class Method(StrEnum):
+    rls = "rls"
+    smo = "smo"
+    all = "all"
+
+
+class OnGap(StrEnum):
+    split = "split"
+    bridge = "bridge"
+    error = "error"
+
+
+class Frame(StrEnum):
+    body = "body"
+    road = "road"
+
+
+class Config(StrEnum):
+    default = "default"
+    paper = "paper"
+
+
+class Forgetting(StrEnum):
+    bounded_gain = "bounded-gain"
+    variable = "variable"
+    constant = "constant"
+
+
+def method_settings(forgetting: str | None, lam: float | None, rate: float | None,
+                    observer_k: str | None) -> tuple[dict[str, Any], float | str]:
+    """The CLI's method options as identify_record's ``rls=`` settings and ``k=``."""
+    rls: dict[str, Any] = {}
+    if forgetting is not None:
+        rls["forgetting"] = forgetting
+    if lam is not None:
+        if not 0 < lam <= 1:
+            raise InputError(f"--lambda must be in (0, 1], got {lam}")
+        rls["lam"] = lam
+    if rate is not None:
+        if not rate > 0:
+            raise InputError(f"--rate must be a positive sample rate in Hz, got {rate}")
+        rls["identify_fs"] = rate
+    k: float | str = "rls"
+    if observer_k is not None:
+        text = observer_k.strip().lower()
+        if text not in ("rls", "from-rls", "from_rls"):
+            try:
+                k = float(text)
+            except ValueError:
+                raise InputError(f"--observer-k must be a number [rad/m] or 'rls', got "
+                                 f"'{observer_k}'") from None
+            if not (k > 0 and math.isfinite(k)):
+                raise InputError(f"--observer-k must be positive [rad/m], got {observer_k}")
+    return rls, k
+
+
+@app.command("identify")
+def identify_cmd(
+    files: Annotated[list[Path], typer.Argument(help="Measurement files: CSV (.csv, .csv.gz), "
+                                                "Parquet, MDF (.mf4, .mdf, .dat), CarMaker "
+                                                ".erg, MATLAB .mat.", show_default=False)],
+    time: Annotated[str | None, typer.Option("--time", help="Time channel.")] = None,
+    ay: Annotated[str | None, typer.Option(
+        "--ay", help="Lateral acceleration channel (a leading '-' flips its sign).")] = None,
+    roll_rate: Annotated[str | None, typer.Option("--roll-rate", help="Roll rate channel.")]
+    = None,
+    roll_angle: Annotated[str | None, typer.Option(
+        "--roll-angle", help="Reference roll angle channel (for the error figures).")] = None,
+    speed: Annotated[str | None, typer.Option("--speed", help="Speed channel.")] = None,
+    steer: Annotated[str | None, typer.Option("--steer", help="Steering angle channel.")]
+    = None,
+    unit: Annotated[list[str] | None, typer.Option(
+        "--unit", help="ROLE=UNIT, overriding the file (repeatable), e.g. roll_rate=deg/s, "
+        "ay=g, roll_angle=deg314 (degrees x 3.14/180).")] = None,
+    ay_frame: Annotated[Frame, typer.Option(
+        "--ay-frame", help="body: chassis-fixed sensor (includes g*sin(phi)); road: "
+        "gravity-compensated.")] = Frame.body,
+    fs: Annotated[float | None, typer.Option(
+        "--fs", help="Resample the file to this rate [Hz] when reading.")] = None,
+    on_gap: Annotated[OnGap, typer.Option(
+        "--on-gap", help="Gaps longer than --max-gap: split into segments, bridge, or error.")]
+    = OnGap.split,
+    max_gap: Annotated[float, typer.Option(
+        "--max-gap", help="Longest gap [s] bridged by interpolation.")] = 0.1,
+    longest: Annotated[bool, typer.Option(
+        "--longest", help="Only the longest segment of each file.")] = False,
+    method: Annotated[Method, typer.Option("--method", help="Which identifier(s).")]
+    = Method.all,
+    config: Annotated[Config, typer.Option(
+        "--config", help="default: the most accurate set-up; paper: the recipe as printed in "
+        "the paper.")] = Config.default,
+    forgetting: Annotated[Forgetting | None, typer.Option(
+        "--forgetting", help="RLS forgetting: bounded-gain (default), variable or constant.")]
+    = None,
+    lam: Annotated[float | None, typer.Option(
+        "--lambda", help="RLS forgetting factor (the lower bound of the adaptive ones).")]
+    = None,
+    rate: Annotated[float | None, typer.Option(
+        "--rate", help="Sample rate [Hz] RLS identifies at (filtered and decimated to it; "
+        "default 100).")] = None,
+    observer_k: Annotated[str | None, typer.Option(
+        "--observer-k", help="k [rad/m] for the observer: a value, or 'rls' (default) to take "
+        "Method 1's.")] = None,
+    j_xs: Annotated[float | None, typer.Option(
+        "--J-xs", "--jxs", help="Roll inertia J_xs [kg m^2], for physical values.")] = None,
+    m_s: Annotated[float | None, typer.Option(
+        "--m-s", "--ms", help="Sprung mass m_s [kg], for the roll lever h_r.")] = None,
+    settle: Annotated[float | None, typer.Option(
+        "--settle", help="Error figures from this many seconds after the start (default: "
+        "each method's settle time).")] = None,
+    json_path: Annotated[Path | None, typer.Option(
+        "--json", help="Write the results as JSON.")] = None,
+    series_path: Annotated[Path | None, typer.Option(
+        "--series", help="Write the time series (CSV, .csv.gz or Parquet).")] = None,
+    report: Annotated[Path | None, typer.Option(
+        "--report", help="Write figures and an HTML report into this directory.")] = None,
+) -> None:
+    """Identify the roll dynamics from measurement files and print a table per file.
+
+    Channels are found by built-in names (CarMaker, INS, IMU, rollid's own) unless
+    given; units come from the file, else --unit, else an assumption that is printed.
+    """
+    units = parse_units(unit)
+    rls, k = method_settings(None if forgetting is None else forgetting.value, lam, rate,
+                             observer_k)
+    if series_path is not None and not series_path.name.lower().endswith(
+            (".csv", ".csv.gz", ".parquet", ".pq")):
+        raise InputError(f"{series_path}: --series must end in .csv, .csv.gz or .parquet")
+    if j_xs is not None and not j_xs > 0:
+        raise InputError(f"--J-xs must be a positive roll inertia in kg m^2, got {j_xs}")
+    if m_s is not None and j_xs is None:
+        raise InputError("--m-s needs --J-xs as well")
+    methods = ("rls", "smo") if method is Method.all else (method.value,)
+    identify_record = _common.identifier()
+    from ..io import read_records, results_dict, write_results
+
+    results = []   # (identification, data)
+    failed = 0
+    for path in files:
+        try:
+            recs = read_records(path, time=time, ay=ay, roll_rate=roll_rate,
+                                roll_angle=roll_angle, speed=speed, steer=steer, units=units,
+                                ay_frame=ay_frame.value, fs=fs, on_gap=on_gap.value,
+                                max_gap=max_gap)
+        except InputError as exc:
+            if len(files) == 1:
+                raise
+            err.print(f"[bold red]{error_message(exc)}[/]", highlight=False)
+            failed += 1
+            continue
+        if longest and len(recs) > 1:
+            best = max(recs, key=lambda r: r.duration)
+            best.meta["notes"].append(f"--longest: segment {best.meta['segment'] + 1} of "
+                                      f"{len(recs)} kept")
+            recs = [best]
+        for rec in recs:
+            print_record(rec)
+            with progress(f"identifying {path.name}", stages=len(methods)) as cb:
+                ident = identify_record(rec, methods=methods, config=config.value,
+                                        rls=rls or None, k=k, progress=cb)
+            data = results_dict(ident, settle=settle, J_xs=j_xs, m_s=m_s)
+            print_results(data)
+            out.print()
+            results.append((ident, data))
+    n = len(results)
+    written: list[Path] = []
+    if json_path is not None and n:
+        if n == 1:
+            written += write_results(results[0][0], json_path, settle=settle, J_xs=j_xs,
+                                     m_s=m_s)
+        else:
+            json_path.parent.mkdir(parents=True, exist_ok=True)
+            json_path.write_text(json.dumps({"rollid_version": results[0][1]["rollid_version"],
+                                             "results": [d for _, d in results]},
+                                            indent=2, allow_nan=False) + "\n", encoding="utf-8")
+            written.append(json_path)
+    if series_path is not None:
+        for i, (ident, _) in enumerate(results):
+            written += write_results(ident, series_path=numbered(series_path, i, n))
+    if report is not None:
+        from ..report import write_report
+
+        for i, (ident, _) in enumerate(results):
+            rec = ident.record
+            d = report if n == 1 else report / f"{Path(rec.source).stem}-{i + 1}"
+            paths = write_report(ident, d, title=f"rollid: {Path(rec.source).name}",
+                                 settle=None if settle is None else float(rec.t[0] + settle))
+            written.append(paths["index.html"])
+    for p in written:
+        out.print(f"wrote {p}", highlight=False)
+    if failed:
+        raise typer.Exit(EXIT_INPUT)

@@ -1,1 +1,112 @@
-"""`rollid simulate` (to be written)."""
+"""`rollid simulate`: a built-in test drive written to a measurement file."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from ..record import InputError
+from . import app
+from ._common import out, progress
+
+
+def read_steering_series(path: Path) -> dict[str, Any]:
+    """A user steering series from a CSV file: a time column ``t``/``time`` [s] and a
+    steering-wheel angle column ``steer`` [rad] or ``steer_deg`` [deg]."""
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(path)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read steering series ({exc})", source=str(path)) from None
+    cols = {str(c).strip().lower(): c for c in df.columns}
+    tcol = cols.get("t") or cols.get("time") or cols.get("t [s]") or cols.get("time [s]")
+    if tcol is None:
+        raise InputError("steering series needs a time column 't' [s]", source=str(path))
+    for name, factor in (("steer", 1.0), ("steer [rad]", 1.0), ("steer_rad", 1.0),
+                         ("steer_deg", math.pi / 180), ("steer [deg]", math.pi / 180)):
+        if name in cols:
+            try:
+                t = df[tcol].to_numpy(dtype=float)
+                s = df[cols[name]].to_numpy(dtype=float) * factor
+            except ValueError:
+                raise InputError("steering series is not numeric", source=str(path)) from None
+            return {"t": t, "steer": s}
+    raise InputError("steering series needs a column 'steer' [rad] or 'steer_deg' [deg]",
+                     source=str(path))
+
+
+@app.command("simulate")
+def simulate_cmd(
+    out_path: Annotated[Path | None, typer.Option("--out", "-o", help="Output file: .csv, "
+                        ".csv.gz, .parquet or .mf4 (metadata beside it as .meta.json).")] = None,
+    vehicle: Annotated[str, typer.Option(help="Built-in vehicle or a .toml parameter file.")
+                       ] = "midsize_sedan",
+    manoeuvre: Annotated[str, typer.Option("--manoeuvre", "--maneuver", help="Built-in "
+                         "manoeuvre or a CSV steering series (t [s], steer [rad] or "
+                         "steer_deg).")] = "paper",
+    speed: Annotated[float, typer.Option(help="Constant speed [km/h].")] = 80.0,
+    fs: Annotated[float, typer.Option(help="Logger sample rate [Hz].")] = 100.0,
+    sensor: Annotated[str, typer.Option(help="Sensor preset: ideal, mems, ins.")] = "mems",
+    seed: Annotated[int, typer.Option(help="Seed of the sensor noise.")] = 0,
+    ay_target: Annotated[float, typer.Option("--ay-target", help="Steady-state lateral "
+                         "acceleration that sets the amplitude [m/s²]; negative = right.")
+                         ] = 4.0,
+    duration: Annotated[float | None, typer.Option(help="Length [s] (default: the "
+                        "manoeuvre's).")] = None,
+    bank: Annotated[float, typer.Option("--bank", help="Road bank angle [deg], positive = "
+                    "right side lower.")] = 0.0,
+    skew_ms: Annotated[float | None, typer.Option("--skew", help="Roll-rate delay relative "
+                       "to a_y,m [ms].")] = None,
+    jitter_ms: Annotated[float, typer.Option("--jitter", help="Time-stamp jitter RMS in the "
+                         "written file [ms].")] = 0.0,
+    dropout: Annotated[float, typer.Option(help="Fraction of samples lost in the written "
+                       "file.")] = 0.0,
+    list_all: Annotated[bool, typer.Option("--list", help="List vehicles, manoeuvres and "
+                        "sensor presets, then exit.")] = False,
+) -> None:
+    """Simulate a test drive of a built-in (or your) vehicle and write what a logger records."""
+    from ..sim import MANOEUVRES, SENSOR_PRESETS, list_vehicles, load_vehicle, simulate
+
+    if list_all:
+        out.print("vehicles:")
+        for name in list_vehicles():
+            out.print(f"  {name:16s} {load_vehicle(name).description}")
+        out.print("manoeuvres:")
+        for name, m in MANOEUVRES.items():
+            out.print(f"  {name:16s} {m.standard}: {m.description}")
+        out.print("sensor presets:")
+        for name, s in SENSOR_PRESETS.items():
+            out.print(f"  {name:16s} {s.description}")
+        return
+    if out_path is None:
+        raise InputError("--out FILE is required (.csv, .csv.gz, .parquet or .mf4)")
+    man: Any = manoeuvre
+    if manoeuvre not in MANOEUVRES and (manoeuvre.lower().endswith((".csv", ".csv.gz"))
+                                        or Path(manoeuvre).is_file()):
+        man = read_steering_series(Path(manoeuvre))
+    with progress("simulating", stages=3) as cb:
+        run = simulate(vehicle, man, speed_kmh=speed, fs=fs, sensor=sensor, seed=seed,
+                       ay_target=ay_target, duration=duration,
+                       bank_angle=math.radians(bank),
+                       skew=None if skew_ms is None else skew_ms / 1000.0, progress=cb)
+    raw = {}
+    if jitter_ms:
+        raw["jitter"] = jitter_ms / 1000.0
+    if dropout:
+        raw["dropout"] = dropout
+    files = run.write(out_path, **raw)
+    eq = run.equivalent
+    m = run.meta
+    out.print(f"{m['vehicle']} / {m['manoeuvre']} at {m['speed_kmh']:g} km/h, "
+              f"{run.record.duration:g} s at {m['fs']:g} Hz, sensor {m['sensor']['name']}, "
+              f"seed {m['seed']}")
+    out.print(f"equivalent linear roll model: k1 = {eq.k1:.5g} 1/s², k2 = {eq.k2:.4g} 1/s, "
+              f"k = {eq.k:.4g} rad/m (f_n = {eq.natural_frequency_hz:.3g} Hz, "
+              f"ζ = {eq.damping_ratio:.3g}, {eq.roll_gradient_deg_per_g:.3g} deg/g; "
+              f"J_xs = {m['J_xs']:.4g} kg·m², m_s·h_r = {m['ms_hr']:.4g} kg·m)")
+    for f in files:
+        out.print(f"wrote {f}")

@@ -1,0 +1,655 @@
+"""From a measurement file to validated, uniform-rate SI :class:`Record` segments.
+
+The steps, the same for every format, each reported in ``record.meta["notes"]``
+(and doubts in ``record.meta["warnings"]``):
+
+1. pick the channels (given names, else built-in aliases) and their units
+   (``units=`` > the file's own > a unit in the name > the alias' source > SI,
+   an assumption that is said);
+2. per channel: drop NaN/empty samples, sort, merge duplicate time stamps (by
+   averaging), detect saturated stretches, find gaps;
+3. gaps longer than ``max_gap`` split the record into segments (``on_gap="split"``),
+   are bridged anyway (``"bridge"``) or refused (``"error"``); shorter ones are
+   bridged by linear interpolation and counted;
+4. onto one uniform time base (the fastest of a_y and roll rate, or ``fs``) by
+   linear interpolation, after a zero-phase low-pass where a channel is decimated;
+   files already uniform are passed through untouched;
+5. plausibility (a roll rate that looks like deg/s read as rad/s ...) and, with
+   ``check=True``, the refusals: constant signal, no lateral excitation.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..record import MIN_SAMPLES, UNIFORM_TOLERANCE, InputError, Record
+from .aliases import Alias, find_alias
+from .formats import RawData, open_raw
+from .units import Unit, split_name_unit, unit_for_role, unit_from_suffix
+
+__all__ = ["AY_MIN_STD", "DEFAULT_MAX_GAP", "check_excitation", "read_record", "read_records"]
+
+#: Longest gap [s] bridged by interpolation by default (10 samples at 100 Hz).
+DEFAULT_MAX_GAP = 0.1
+#: Below this RMS of a_y about its mean [m/s²] there is no lateral excitation to learn from
+#: (a good MEMS accelerometer's noise is about 0.01–0.02 m/s² RMS).
+AY_MIN_STD = 0.05
+
+ROLES = ("ay", "roll_rate", "roll_angle", "speed", "steer")
+REQUIRED = ("ay", "roll_rate")
+_ROLE_WORDS = {
+    "t": "time", "ay": "lateral acceleration", "roll_rate": "roll rate",
+    "roll_angle": "roll angle", "speed": "speed", "steer": "steering angle",
+}
+_OPTION = {"t": "--time", "ay": "--ay", "roll_rate": "--roll-rate",
+           "roll_angle": "--roll-angle", "speed": "--speed", "steer": "--steer"}
+_ROLE_KEYS = {"t": "t", "time": "t", "ay": "ay", "roll_rate": "roll_rate", "roll-rate": "roll_rate",
+              "rollrate": "roll_rate", "roll_angle": "roll_angle", "roll-angle": "roll_angle",
+              "roll": "roll_angle", "speed": "speed", "steer": "steer", "steering": "steer"}
+
+# Magnitudes beyond which a unit is probably wrong, in SI, with the likely fix.
+_IMPLAUSIBLE = {
+    "roll_rate": (1.5, "a car body rolls at well under 1.5 rad/s (86 deg/s)", "deg/s"),
+    "roll_angle": (0.35, "a car body rolls well under 0.35 rad (20 deg)", "deg"),
+    "ay": (30.0, "a car's lateral acceleration stays under 30 m/s^2 (3 g)", "mg"),
+    "speed": (110.0, "a car drives under 110 m/s (400 km/h)", "km/h"),
+    "steer": (15.0, "a steering wheel turns less than 15 rad (860 deg)", "deg"),
+}
+
+
+@dataclass
+class _Channel:
+    role: str
+    spec: str             # as given or found, maybe with a leading '-'
+    name: str             # the channel in the file
+    sign: float
+    unit: Unit
+    unit_text: str
+    unit_origin: str
+    how: str              # "given", or the alias' source
+    alias: Alias | None = None
+    t: np.ndarray = field(default_factory=lambda: np.empty(0))
+    x: np.ndarray = field(default_factory=lambda: np.empty(0))
+
+
+# -- public API ------------------------------------------------------------------
+
+def read_records(
+    path: str | Path,
+    *,
+    time: str | None = None,
+    ay: str | None = None,
+    roll_rate: str | None = None,
+    roll_angle: str | None = None,
+    speed: str | None = None,
+    steer: str | None = None,
+    units: dict[str, str] | None = None,
+    ay_frame: str = "body",
+    fs: float | None = None,
+    on_gap: str = "split",
+    max_gap: float = DEFAULT_MAX_GAP,
+    check: bool = True,
+) -> list[Record]:
+    """Read a measurement file as one :class:`Record` per contiguous segment.
+
+    Parameters
+    ----------
+    path : CSV (.csv, .csv.gz, .tsv, .txt), Parquet, MDF3/MDF4 (.mdf, .mf4, .dat),
+        CarMaker ERG (.erg with its .erg.info) or MATLAB .mat (v5 or v7.3).
+    time, ay, roll_rate, roll_angle, speed, steer : channel names; ``None`` picks a
+        built-in alias (see :mod:`rollid.io.aliases`).  A leading ``-`` negates the
+        channel (e.g. ``ay="-acc_y_right"`` for a right-pointing y axis).
+    units : role (or channel name) -> unit, overriding the file, e.g.
+        ``{"roll_rate": "deg/s", "ay": "g"}``; see :func:`rollid.io.units.known_units`.
+    ay_frame : "body" (chassis-fixed sensor, the paper's a_y,m) or "road".
+    fs : sample rate [Hz] of the uniform time base; default the file's own (the
+        faster of a_y and roll rate).  Also the rate of a file without time column.
+    on_gap : gaps (and NaN runs) longer than ``max_gap`` [s]: "split" the record,
+        "bridge" them by interpolation anyway, or "error".
+    check : refuse segments with a constant a_y or roll rate or no lateral excitation.
+
+    Raises
+    ------
+    InputError
+        For every problem with the file, naming the file and the channel.
+    """
+    src = str(path)
+    if on_gap not in ("split", "bridge", "error"):
+        raise InputError(f"on_gap must be 'split', 'bridge' or 'error', not {on_gap!r}",
+                         source=src)
+    if not (max_gap > 0 and math.isfinite(max_gap)):
+        raise InputError(f"max_gap must be a positive time in s, got {max_gap!r}", source=src)
+    if fs is not None and not (fs > 0 and math.isfinite(fs)):
+        raise InputError(f"fs must be a positive sample rate in Hz, got {fs!r}", source=src)
+    raw = open_raw(path)
+    notes: list[str] = [f"read {Path(src).name} as {raw.format.upper()}", *raw.notes]
+    warnings: list[str] = []
+    user_units = _user_units(units, raw, src)
+    given = {"ay": ay, "roll_rate": roll_rate, "roll_angle": roll_angle, "speed": speed,
+             "steer": steer}
+    chans = _pick_channels(raw, given, user_units, notes, warnings)
+    if ay_frame == "road":   # the hint to pass --ay-frame road has been followed
+        warnings[:] = [w for w in warnings if "--ay-frame road" not in w]
+    tinfo = _load_time(raw, chans, time, user_units, fs, notes, warnings)
+    grouped: dict[str, list[str]] = {}
+    for ch in chans.values():
+        _clean_channel(ch, raw, grouped, warnings)
+    _flush(grouped, notes)
+    _plausibility(chans, warnings)
+    records = _segments(raw, chans, tinfo, fs, on_gap, max_gap, ay_frame, notes, warnings)
+    if check:
+        records = _checked(records, src)
+    return records
+
+
+def read_record(path: str | Path, **options) -> Record:
+    """Read ``path`` as a single :class:`Record`: the only segment, or the longest
+    (with a note saying so).  Options as :func:`read_records`."""
+    recs = read_records(path, **options)
+    if len(recs) == 1:
+        return recs[0]
+    best = max(recs, key=lambda r: r.duration)
+    best.meta["notes"].append(
+        f"the file has {len(recs)} segments; using the longest, "
+        f"{best.duration:.2f} s from t = {best.t[0]:.3f} s (read_records gives all)")
+    return best
+
+
+def check_excitation(record: Record) -> None:
+    """Refuse a record with nothing to identify: a constant a_y or roll rate, or an
+    a_y that does not vary (no lateral excitation).  Raises :class:`InputError`."""
+    src = record.source
+    for role, unit in (("ay", "m/s^2"), ("roll_rate", "rad/s")):
+        x = getattr(record, role)
+        if np.ptp(x) == 0:
+            raise InputError(f"constant signal: all {x.size} samples are {x[0]:g} {unit}; "
+                             f"a {_ROLE_WORDS[role]} that never changes carries no information",
+                             source=src, channel=record.name_of(role))
+    std = float(np.std(record.ay))
+    if std < AY_MIN_STD:
+        raise InputError(f"no lateral excitation: the lateral acceleration varies by only "
+                         f"{std:.3g} m/s^2 RMS about its mean (at least {AY_MIN_STD} needed, "
+                         "e.g. steering steps, a slalom or a sine sweep)",
+                         source=src, channel=record.name_of("ay"))
+
+
+# -- channels and units -----------------------------------------------------------
+
+def _user_units(units: dict[str, str] | None, raw: RawData, src: str) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for key, val in (units or {}).items():
+        role = _ROLE_KEYS.get(key.lower().replace(" ", ""))
+        if role is None:
+            raise InputError(f"unit given for '{key}', which is not a role "
+                             f"(t, ay, roll_rate, roll_angle, speed, steer)", source=src,
+                             channel=key)
+        out[role] = val
+    return out
+
+
+def _candidates(raw: RawData, wanted: str | None, role: str) -> str:
+    names = raw.names
+    close = difflib.get_close_matches(wanted, names, n=6, cutoff=0.4) if wanted else []
+    # Names that look related to the role (its aliases' words) come next.
+    words = {"ay": ("ay", "acc", "lat"), "roll_rate": ("roll", "rate", "gyro", "vel", "omega"),
+             "roll_angle": ("roll", "phi"), "speed": ("speed", "vel", "v"),
+             "steer": ("steer", "delta"), "t": ("time", "t")}[role]
+    related = [n for n in names if any(w in n.lower() for w in words) and n not in close]
+    listed = close + related[: max(0, 10 - len(close))]
+    if not listed:
+        listed = names[:10]
+    more = len(names) - len(listed)
+    text = ", ".join(repr(n) for n in listed)
+    return text + (f" (and {more} more)" if more > 0 else "")
+
+
+def _find(raw: RawData, spec: str, role: str) -> str:
+    """The file's channel called ``spec`` (exact, then case-insensitive, then without unit)."""
+    if spec in raw.names:
+        return spec
+    low = [n for n in raw.names if n.lower() == spec.lower()]
+    if len(low) == 1:
+        return low[0]
+    base = [n for n in raw.names if split_name_unit(n)[0].lower() == spec.lower()]
+    if len(base) == 1:
+        return base[0]
+    raise InputError(f"channel not found for the {_ROLE_WORDS[role]} ({_OPTION[role]}); "
+                     f"candidates: {_candidates(raw, spec, role)}",
+                     source=raw.source, channel=spec)
+
+
+def _resolve_unit(raw: RawData, role: str, name: str, alias: Alias | None,
+                  user_units: dict[str, str], notes: list[str]) -> tuple[Unit, str, str]:
+    src = raw.source
+    in_file = raw.units.get(name)
+    if role in user_units:
+        text, origin = user_units[role], "given"
+        if in_file and in_file.strip() and in_file.strip() != text:
+            notes.append(f"{_ROLE_WORDS[role]} '{name}': the file says '{in_file}', using "
+                         f"'{text}' as given")
+    elif in_file and in_file.strip():
+        text, origin = in_file, "from the file"
+    elif unit_from_suffix(name):
+        text, origin = unit_from_suffix(name), "from the channel name"
+    elif alias is not None and alias.unit:
+        text, origin = alias.unit, f"assumed ({alias.source} convention)"
+    else:
+        text = {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s", "roll_angle": "rad",
+                "speed": "m/s", "steer": "rad"}[role]
+        origin = "assumed (SI; the file gives no unit)"
+    # The suffix may guess wrong (a "_g" that is not gravity); never let it raise.
+    try:
+        unit = unit_for_role(text, role, source=src, channel=name)
+    except InputError:
+        if origin != "from the channel name":
+            raise
+        text = {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s", "roll_angle": "rad",
+                "speed": "m/s", "steer": "rad"}[role]
+        origin = "assumed (SI; the file gives no unit)"
+        unit = unit_for_role(text, role, source=src, channel=name)
+    return unit, text, origin
+
+
+def _pick_channels(raw: RawData, given: dict[str, str | None], user_units: dict[str, str],
+                   notes: list[str], warnings: list[str]) -> dict[str, _Channel]:
+    base_of = {n: split_name_unit(n)[0] for n in raw.names}
+    chans: dict[str, _Channel] = {}
+    for role in ROLES:
+        spec = given.get(role)
+        alias = None
+        if spec:
+            spec = spec.strip()
+            sign = -1.0 if spec.startswith("-") and spec not in raw.names else 1.0
+            name = _find(raw, spec[1:] if sign < 0 else spec, role)
+            how = "given"
+        else:
+            hits = [h for h in find_alias(role, raw.names, base_of)
+                    if h[0] not in [c.name for c in chans.values()]]
+            if not hits:
+                if role in REQUIRED:
+                    raise InputError(
+                        f"no {_ROLE_WORDS[role]} channel found under the built-in names; "
+                        f"pass {_OPTION[role]} NAME. Candidates: {_candidates(raw, None, role)}",
+                        source=raw.source, channel=_ROLE_WORDS[role])
+                continue
+            name, alias = hits[0]
+            sign = 1.0
+            how = f"built-in name, {alias.source}"
+            if len(hits) > 1:
+                notes.append(f"{_ROLE_WORDS[role]}: also found {', '.join(h[0] for h in hits[1:])}"
+                             f"; pass {_OPTION[role]} to choose")
+            if alias.hint:
+                warnings.append(f"{_ROLE_WORDS[role]} '{name}': {alias.hint}")
+        unit, text, origin = _resolve_unit(raw, role, name, alias, user_units, notes)
+        for other in chans.values():
+            if other.name == name:
+                raise InputError(f"the same channel is chosen for the {_ROLE_WORDS[other.role]} "
+                                 f"and the {_ROLE_WORDS[role]}", source=raw.source, channel=name)
+        chans[role] = _Channel(role, ("-" if sign < 0 else "") + name, name, sign, unit, text,
+                               origin, how, alias)
+    return chans
+
+
+# -- time ------------------------------------------------------------------------------
+
+@dataclass
+class _TimeInfo:
+    name: str
+    unit: str
+    synthetic: bool = False
+
+
+def _looks_like_time(name: str) -> bool:
+    base = split_name_unit(name)[0].lower()
+    return "time" in base or base.startswith("t_") or base in ("t", "zeit", "timestamp")
+
+
+def _load_time(raw: RawData, chans: dict[str, _Channel], time: str | None,
+               user_units: dict[str, str], fs: float | None, notes: list[str],
+               warnings: list[str]) -> _TimeInfo:
+    """Give every chosen channel its time stamps [s] (in ``ch.t``) and its values."""
+    src = raw.source
+    for ch in chans.values():
+        ch.x = ch.sign * ch.unit.factor * np.asarray(raw.values(ch.name), dtype=np.float64)
+    tname: str | None = None
+    alias = None
+    if time:
+        tname = _find(raw, time, "t")
+    elif raw.time_of is None:
+        base_of = {n: split_name_unit(n)[0] for n in raw.names}
+        used = {c.name for c in chans.values()}
+        hits = [h for h in find_alias("t", raw.names, base_of) if h[0] not in used]
+        if raw.time_candidates is not None:
+            # MAT: a time vector of the channels' own length
+            first = chans["ay"].name
+            hits = [h for h in hits if h[0] in raw.time_candidates[first]] or \
+                [(n, None) for n in raw.time_candidates[first]]
+        if hits:
+            tname, alias = hits[0]
+        else:
+            heur = [n for n in raw.names if _looks_like_time(n) and n not in used]
+            tname = heur[0] if heur else None
+    if raw.time_of is not None and tname is None:
+        for ch in chans.values():
+            ch.t = np.asarray(raw.time_of(ch.name), dtype=np.float64)
+        notes.append("time: each channel's MDF master (s)")
+        return _TimeInfo("master time", "s")
+    if tname is None:
+        n = chans["ay"].x.size
+        if fs is None:
+            raise InputError("no time channel found under the built-in names; pass --time "
+                             "NAME (or --fs HZ for an evenly sampled file without time). "
+                             f"Candidates: {_candidates(raw, None, 't')}", source=src,
+                             channel="time")
+        for ch in chans.values():
+            if ch.x.size != n:
+                raise InputError(f"has {ch.x.size} samples, the lateral acceleration {n}; "
+                                 "without a time channel they cannot be aligned",
+                                 source=src, channel=ch.name)
+            ch.t = np.arange(ch.x.size) / fs
+        notes.append(f"time: none in the file; samples taken as evenly spaced at {fs:g} Hz")
+        return _TimeInfo("sample index / fs", "s", synthetic=True)
+    unit, text, origin = _resolve_unit(raw, "t", tname, alias, user_units, notes)
+    notes.append(f"time: '{tname}' [{text}, {origin}]")
+    tvals = unit.factor * np.asarray(raw.values(tname), dtype=np.float64)
+    for ch in chans.values():
+        tv = tvals
+        if raw.time_candidates is not None and ch.x.size != tvals.size:
+            alt = raw.time_candidates.get(ch.name) or []
+            if not alt:
+                raise InputError(f"has {ch.x.size} samples but the time '{tname}' has "
+                                 f"{tvals.size}, and no time vector of its length was found",
+                                 source=src, channel=ch.name)
+            tv = unit.factor * np.asarray(raw.values(alt[0]), dtype=np.float64)
+            notes.append(f"{_ROLE_WORDS[ch.role]} '{ch.name}': on its own time '{alt[0]}'")
+        elif ch.x.size != tvals.size:
+            raise InputError(f"has {ch.x.size} samples but the time '{tname}' has "
+                             f"{tvals.size}", source=src, channel=ch.name)
+        ch.t = tv
+    finite = tvals[np.isfinite(tvals)]
+    if finite.size > 2:
+        dt = float(np.median(np.diff(np.sort(finite))))
+        if origin.startswith("assumed") and dt >= 0.5:
+            warnings.append(f"time '{tname}': the median step is {dt:g} s, slow for a vehicle "
+                            "measurement; if it is in milliseconds pass --unit t=ms")
+        elif origin.startswith("assumed") and 0 < dt < 2e-5:
+            warnings.append(f"time '{tname}': the median step is {dt:g} s; if that is not "
+                            "right pass --unit t=... (ms, us, ns)")
+    return _TimeInfo(tname, text)
+
+
+# -- per channel: NaN, order, duplicates, saturation --------------------------------------
+
+def _say(grouped: dict[str, list[str]], ch: _Channel, text: str) -> None:
+    """Collect a per-channel note; the same note for several channels is said once."""
+    grouped.setdefault(text, []).append(f"{_ROLE_WORDS[ch.role]} '{ch.spec}'")
+
+
+def _flush(grouped: dict[str, list[str]], notes: list[str]) -> None:
+    for text, words in grouped.items():
+        notes.append(f"{', '.join(words)}: {text}")
+    grouped.clear()
+
+
+def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
+                   warnings: list[str]) -> None:
+    src, word = raw.source, f"{_ROLE_WORDS[ch.role]} '{ch.spec}'"
+    t, x = ch.t, ch.x
+    ok = np.isfinite(t) & np.isfinite(x)
+    nbad = int((~ok).sum())
+    if ok.sum() == 0:
+        raise InputError("no finite samples (all empty or NaN)", source=src, channel=ch.name)
+    if nbad:
+        _say(grouped, ch, f"{nbad} NaN/empty sample(s) skipped (treated as gaps)")
+    t, x = t[ok], x[ok]
+    dt = np.diff(t)
+    if np.any(dt < 0):
+        back = dt[dt < 0]
+        pos = dt[dt > 0]
+        nominal = float(np.median(pos)) if pos.size else 0.0
+        if pos.size and float(-back.min()) > 10 * nominal:
+            i = int(np.flatnonzero(dt < 0)[0])
+            raise InputError(f"time jumps back by {-back.min():.4g} s at sample {i + 1} "
+                             "(concatenated recordings?); split the file first",
+                             source=src, channel=ch.name)
+        order = np.argsort(t, kind="stable")
+        t, x = t[order], x[order]
+        warnings.append(f"{word}: {back.size} time stamp(s) out of order; sorted")
+    dup = np.diff(t) == 0
+    if dup.any():
+        uniq, inv, counts = np.unique(t, return_inverse=True, return_counts=True)
+        x = np.bincount(inv, weights=x) / counts
+        t = uniq
+        _say(grouped, ch, f"{int(dup.sum())} duplicate time stamp(s) merged by averaging")
+    if t.size < 2:
+        raise InputError(f"too short: {t.size} usable sample(s)", source=src, channel=ch.name)
+    clip = _clipping(x)
+    if clip:
+        warnings.append(f"{word}: {clip} - looks saturated (sensor range exceeded); "
+                        "estimates there are biased")
+    ch.t, ch.x = t, x
+
+
+def _clipping(x: np.ndarray) -> str | None:
+    """Describe stretches pinned at the extreme value that are entered and left steeply.
+
+    A natural peak flattens out (steps into it shrink to the quantisation step);
+    a clipped signal runs into the rail at full slope and sticks there.
+    """
+    if x.size < 10 or np.ptp(x) == 0:
+        return None
+    steps = np.abs(np.diff(x))
+    nz = steps[steps > 0]
+    quantum = float(nz.min()) if nz.size else 0.0
+    found = []
+    for level in (float(x.max()), float(x.min())):
+        at = x == level
+        idx = np.flatnonzero(at)
+        # runs of consecutive samples at the level
+        starts = idx[np.r_[True, np.diff(idx) > 1]]
+        ends = idx[np.r_[np.diff(idx) > 1, True]]
+        steep = 0
+        pinned = 0
+        for s, e in zip(starts, ends, strict=True):
+            if e - s + 1 < 3:
+                continue
+            enter = steps[s - 1] if s > 0 else 0.0
+            leave = steps[e] if e < x.size - 1 else 0.0
+            if max(enter, leave) >= 3 * quantum:
+                steep += 1
+                pinned += int(e - s + 1)
+        if steep:
+            found.append(f"{pinned} samples in {steep} stretch(es) at {level:g}")
+    if not found:
+        return None
+    return "; ".join(found) + " (SI)"
+
+
+def _plausibility(chans: dict[str, _Channel], warnings: list[str]) -> None:
+    for role, ch in chans.items():
+        if role not in _IMPLAUSIBLE or ch.x.size == 0:
+            continue
+        limit, why, fix = _IMPLAUSIBLE[role]
+        peak = float(np.percentile(np.abs(ch.x), 99.9))
+        if peak > limit and ch.unit.name != fix:
+            warnings.append(
+                f"{_ROLE_WORDS[role]} '{ch.spec}' reaches {peak:.3g} (SI, read as "
+                f"{ch.unit_text}) but {why}: the unit is probably wrong; if the file holds "
+                f"{fix} pass --unit {role}={fix}")
+    rr, ra = chans.get("roll_rate"), chans.get("roll_angle")
+    if rr is not None and ra is not None and ra.x.size > 10 and rr.x.size > 10:
+        d = np.diff(ra.x) / np.diff(ra.t)
+        s_rr = float(np.std(rr.x))
+        if s_rr > 0 and np.all(np.isfinite(d)):
+            ratio = float(np.std(d)) / s_rr
+            if ratio > 20 or ratio < 0.05:
+                warnings.append(
+                    f"the roll angle '{ra.spec}' changes {ratio:.3g} times as fast as the roll "
+                    f"rate '{rr.spec}' says (read as {ra.unit_text} and {rr.unit_text}): one "
+                    "of the units is probably wrong (deg vs rad = 57.3)")
+
+
+# -- segments and the uniform grid ---------------------------------------------------------
+
+def _intervals(ch: _Channel, on_gap: str, max_gap: float, src: str,
+               grouped: dict[str, list[str]]) -> list[tuple[float, float]]:
+    dt = np.diff(ch.t)
+    nominal = float(np.median(dt))
+    limit = max(max_gap, 2.5 * nominal)
+    small = (dt > 1.5 * nominal) & (dt <= limit)
+    long = dt > limit
+    if on_gap == "bridge":
+        small, long = small | long, np.zeros_like(long)
+    if small.any():
+        _say(grouped, ch, f"{int(small.sum())} gap(s) up to {dt[small].max():.3g} s "
+             f"(nominal step {nominal:.3g} s) bridged by linear interpolation")
+    if long.any() and on_gap == "error":
+        i = int(np.flatnonzero(long)[0])
+        raise InputError(f"gap of {dt[i]:.3g} s at t = {ch.t[i]:.3f} s, longer than "
+                         f"max_gap {max_gap:g} s (use on_gap='split' or 'bridge')",
+                         source=src, channel=ch.name)
+    cuts = np.flatnonzero(long)
+    if cuts.size:
+        _say(grouped, ch, f"{cuts.size} gap(s) longer than {limit:.3g} s "
+             f"(longest {dt[cuts].max():.3g} s): the record is split there")
+    bounds = [ch.t[0], *np.ravel(np.column_stack([ch.t[cuts], ch.t[cuts + 1]])), ch.t[-1]]
+    return [(float(bounds[2 * i]), float(bounds[2 * i + 1])) for i in range(len(bounds) // 2)]
+
+
+def _intersect(a: list[tuple[float, float]], b: list[tuple[float, float]]):
+    out = []
+    for a0, a1 in a:
+        for b0, b1 in b:
+            lo, hi = max(a0, b0), min(a1, b1)
+            if hi > lo:
+                out.append((lo, hi))
+    return out
+
+
+def _nice_rate(f: float) -> float:
+    # A clock drifting by 0.02 % should not give a 99.98 Hz grid.
+    r = round(f)
+    return float(r) if r > 0 and abs(r - f) / f < 1e-3 else f
+
+
+def _uniform(t: np.ndarray) -> bool:
+    dt = np.diff(t)
+    ts = float(np.median(dt))
+    return ts > 0 and float(np.max(np.abs(dt - ts))) / ts <= UNIFORM_TOLERANCE
+
+
+def _segments(raw: RawData, chans: dict[str, _Channel], tinfo: _TimeInfo, fs: float | None,
+              on_gap: str, max_gap: float, ay_frame: str, notes: list[str],
+              warnings: list[str]) -> list[Record]:
+    src = raw.source
+    rate = {r: 1.0 / float(np.median(np.diff(c.t))) for r, c in chans.items()}
+    # Pass-through: every channel on the same, already uniform time base at the wanted rate.
+    same = all(c.t.size == chans["ay"].t.size and np.array_equal(c.t, chans["ay"].t)
+               for c in chans.values())
+    if same and _uniform(chans["ay"].t) and (fs is None or abs(rate["ay"] - fs) / fs < 1e-6):
+        t = chans["ay"].t
+        notes.append(f"time base uniform at {rate['ay']:.6g} Hz: samples used as stored, "
+                     "no resampling")
+        return [_record(raw, chans, tinfo, t, {r: c.x for r, c in chans.items()}, ay_frame,
+                        notes, warnings, 0, 1)]
+    spans = None
+    grouped: dict[str, list[str]] = {}
+    for ch in chans.values():
+        iv = _intervals(ch, on_gap, max_gap, src, grouped)
+        spans = iv if spans is None else _intersect(spans, iv)
+    _flush(grouped, notes)
+    grid_fs = fs if fs is not None else _nice_rate(max(rate["ay"], rate["roll_rate"]))
+    if fs is None and abs(rate["ay"] - rate["roll_rate"]) / grid_fs > 0.01:
+        notes.append(f"multi-rate: lateral acceleration at {rate['ay']:.4g} Hz, roll rate at "
+                     f"{rate['roll_rate']:.4g} Hz; the faster sets the grid")
+    notes.append(f"resampled onto a uniform {grid_fs:.6g} Hz time base by linear interpolation"
+                 + ("" if fs is None else " (rate as requested)"))
+    for role, ch in chans.items():
+        if rate[role] > 1.5 * grid_fs:
+            ch.x = _lowpass(ch.x, rate[role], 0.4 * grid_fs)
+            notes.append(f"{_ROLE_WORDS[role]} '{ch.spec}' ({rate[role]:.4g} Hz): zero-phase "
+                         f"low-pass at {0.4 * grid_fs:.3g} Hz before decimating (anti-aliasing)")
+    t0 = max(c.t[0] for c in chans.values())
+    t1 = min(c.t[-1] for c in chans.values())
+    if any(c.t[0] < t0 - 1e-12 or c.t[-1] > t1 + 1e-12 for c in chans.values()):
+        notes.append(f"trimmed to the span all channels cover, {t0:.3f} ... {t1:.3f} s")
+    records: list[Record] = []
+    kept = []
+    for lo, hi in spans or []:
+        n = int(math.floor((hi - lo) * grid_fs * (1 + 1e-12) + 1e-9)) + 1
+        if n < MIN_SAMPLES:
+            if len(spans) > 1:
+                notes.append(f"segment {lo:.3f} ... {hi:.3f} s dropped: {n} samples, fewer than "
+                             f"{MIN_SAMPLES}")
+            continue
+        kept.append((lo, n))
+    if not kept:
+        longest = max(((hi - lo) for lo, hi in spans or [(0.0, 0.0)]), default=0.0)
+        raise InputError(f"too short: the longest stretch without gaps is {longest:.3g} s, "
+                         f"fewer than {MIN_SAMPLES} samples at {grid_fs:.4g} Hz", source=src,
+                         channel=chans["ay"].spec)
+    if len(kept) > 1:
+        notes.append(f"{len(kept)} segments")
+    for i, (lo, n) in enumerate(kept):
+        t = lo + np.arange(n) / grid_fs
+        vals = {r: np.interp(t, c.t, c.x) for r, c in chans.items()}
+        records.append(_record(raw, chans, tinfo, t, vals, ay_frame, notes, warnings, i,
+                               len(kept)))
+    return records
+
+
+def _lowpass(x: np.ndarray, fs: float, fc: float) -> np.ndarray:
+    import scipy.signal
+
+    sos = scipy.signal.butter(4, fc, fs=fs, output="sos")
+    if x.size <= 3 * (2 * sos.shape[0] + 1):
+        return x
+    return scipy.signal.sosfiltfilt(sos, x)
+
+
+def _record(raw: RawData, chans: dict[str, _Channel], tinfo: _TimeInfo, t: np.ndarray,
+            vals: dict[str, np.ndarray], ay_frame: str, notes: list[str], warnings: list[str],
+            seg: int, nseg: int) -> Record:
+    picked = [f"{_ROLE_WORDS[r]}: '{c.spec}' [{c.unit_text}, {c.unit_origin}; {c.how}]"
+              for r, c in chans.items()]
+    meta = {
+        "format": raw.format,
+        "file": raw.source,
+        "segment": seg,
+        "segments": nseg,
+        "picked": picked,
+        "notes": list(notes),
+        "warnings": list(warnings),
+    }
+    units = {"t": tinfo.unit, **{r: c.unit_text for r, c in chans.items()}}
+    channels = {"t": tinfo.name, **{r: c.spec for r, c in chans.items()}}
+    return Record(t=t, ay=vals["ay"], roll_rate=vals["roll_rate"],
+                  roll_angle=vals.get("roll_angle"), speed=vals.get("speed"),
+                  steer=vals.get("steer"), ay_frame=ay_frame, source=raw.source,
+                  channels=channels, units=units, meta=meta)
+
+
+def _checked(records: list[Record], src: str) -> list[Record]:
+    kept, first_err = [], None
+    for rec in sorted(records, key=lambda r: -r.duration):
+        try:
+            check_excitation(rec)
+        except InputError as exc:
+            first_err = first_err or exc
+            continue
+        kept.append(rec)
+    if not kept:
+        assert first_err is not None
+        raise first_err
+    kept.sort(key=lambda r: r.t[0])
+    if len(kept) < len(records):
+        for rec in kept:
+            rec.meta["notes"].append(f"{len(records) - len(kept)} segment(s) without lateral "
+                                     "excitation dropped")
+    return kept
+

@@ -1,0 +1,307 @@
+"""Tables and results out: CSV (.csv, .csv.gz), Parquet, MDF4/MDF3, JSON.
+
+Units go into the file where the format has a place for them: MDF channel
+units, Parquet field metadata (``unit``) plus a ``rollid.units`` schema entry,
+CSV header cells ``"name [unit]"`` (or, for files whose column names are fixed,
+only the sidecar).  Free-form metadata always goes beside the file as
+``<file>.meta.json``, together with the units, so that any reader finds them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..result import Identification, MethodResult
+
+__all__ = ["jsonable", "results_dict", "series_table", "write_results", "write_table"]
+
+_TIME_COLUMNS = ("t", "time", "Time")
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
+def jsonable(obj: Any) -> Any:
+    """``obj`` made JSON-safe: NaN/inf -> None, numpy -> Python, dataclasses -> dicts."""
+    if isinstance(obj, float | np.floating):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, str) or obj is None:
+        return obj
+    if isinstance(obj, Path):
+        return str(obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return jsonable(dataclasses.asdict(obj))
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, list | tuple | set):
+        return [jsonable(v) for v in obj]
+    return str(obj)
+
+
+def _meta_path(path: Path) -> Path:
+    return path.with_name(path.name + ".meta.json")
+
+
+def _kind(path: Path) -> str:
+    name = path.name.lower()
+    if name.endswith((".csv", ".csv.gz")):
+        return "csv"
+    if name.endswith((".parquet", ".pq")):
+        return "parquet"
+    if name.endswith((".mf4", ".mdf")):
+        return "mdf4"
+    if name.endswith((".mf3", ".dat")):
+        return "mdf3"
+    raise ValueError(f"{path}: cannot write this format; use .csv, .csv.gz, .parquet, .mf4 "
+                     "(MDF 4.10) or .mf3/.dat (MDF 3.30)")
+
+
+def write_table(
+    path: str | Path,
+    table: pd.DataFrame,
+    units: Mapping[str, str],
+    metadata: Mapping[str, Any] | None = None,
+    *,
+    time: str | None = None,
+    csv_units: str = "header",
+) -> list[Path]:
+    """Write ``table`` with its units, format by suffix; return the files written.
+
+    Parameters
+    ----------
+    path : ``.csv``/``.csv.gz`` (units in the header as ``name [unit]``), ``.parquet``
+        (units in the field metadata), ``.mf4``/``.mdf`` (MDF 4.10) or ``.mf3``/``.dat``
+        (MDF 3.30) with the units on the channels.
+    table : one column per channel; values written as they are (convert first).
+    units : column -> unit string (columns without one are written without).
+    metadata : anything JSON-able, written to ``<path>.meta.json`` with the units.
+    time : the time column for MDF (default the first of t, time, Time).
+    csv_units : "header" (``ay [m/s^2]``) or "sidecar" (plain column names, units
+        only in the .meta.json, which :func:`rollid.io.read_records` also reads).
+    """
+    path = Path(path)
+    kind = _kind(path)
+    if csv_units not in ("header", "sidecar"):
+        raise ValueError(f"csv_units must be 'header' or 'sidecar', not {csv_units!r}")
+    units = {str(k): str(v) for k, v in units.items() if v}
+    unknown = sorted(set(units) - {str(c) for c in table.columns})
+    if unknown:
+        raise ValueError(f"{path}: units given for columns not in the table: {unknown}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if kind == "csv":
+        out = table.copy()
+        if csv_units == "header":
+            out.columns = [f"{c} [{units[c]}]" if c in units else str(c) for c in table.columns]
+        # repr-precision floats: reading the file back gives the same float64 values
+        out.to_csv(path, index=False, float_format=None)
+    elif kind == "parquet":
+        _write_parquet(path, table, units, metadata)
+    else:
+        _write_mdf(path, table, units, metadata, time, "4.10" if kind == "mdf4" else "3.30")
+    side = _meta_path(path)
+    side.write_text(json.dumps(jsonable({
+        "written_by": f"rollid {_version()}",
+        "file": path.name,
+        "format": kind,
+        "columns": [str(c) for c in table.columns],
+        "units": units,
+        "metadata": dict(metadata or {}),
+    }), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    return [path, side]
+
+
+def _write_parquet(path: Path, table: pd.DataFrame, units: dict[str, str],
+                   metadata: Mapping[str, Any] | None) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tab = pa.Table.from_pandas(table, preserve_index=False)
+    fields = [f.with_metadata({"unit": units[f.name]}) if f.name in units else f
+              for f in tab.schema]
+    schema = pa.schema(fields, metadata={
+        **(tab.schema.metadata or {}),
+        b"rollid.units": json.dumps(units).encode(),
+        b"rollid.metadata": json.dumps(jsonable(dict(metadata or {}))).encode(),
+    })
+    pq.write_table(tab.cast(schema), path)
+
+
+def _write_mdf(path: Path, table: pd.DataFrame, units: dict[str, str],
+               metadata: Mapping[str, Any] | None, time: str | None, version: str) -> None:
+    from asammdf import MDF, Signal
+
+    cols = [str(c) for c in table.columns]
+    tcol = time or next((c for c in _TIME_COLUMNS if c in cols), None)
+    if tcol is None or tcol not in cols:
+        raise ValueError(f"{path}: MDF needs a time column (one of {', '.join(_TIME_COLUMNS)}, "
+                         "or pass time=)")
+    t = table[tcol].to_numpy(dtype=np.float64)
+    if units.get(tcol, "s") != "s":
+        raise ValueError(f"{path}: the MDF master time must be in s, not {units[tcol]}")
+    sigs = [Signal(samples=table[c].to_numpy(dtype=np.float64), timestamps=t, name=c,
+                   unit=units.get(c, "")) for c in cols if c != tcol]
+    mdf = MDF(version=version)
+    comment = json.dumps(jsonable(dict(metadata or {})))[:4000]
+    mdf.append(sigs, comment="rollid" if version < "4" else comment)
+    saved = Path(mdf.save(str(path), overwrite=True))
+    mdf.close()
+    if saved.resolve() != path.resolve():
+        # asammdf picks the suffix by version (.mdf for MDF3, .mf4 for MDF4); keep ours.
+        saved.replace(path)
+
+
+# -- identification results -------------------------------------------------------------
+
+def _model_values(res: MethodResult) -> dict[str, Any]:
+    m = res.model
+    keys = ("k1", "k2", "k", "f_n_Hz", "damping_ratio", "roll_gradient_deg_per_g",
+            "roll_gradient_deg_per_ms2", "gain_1Hz_deg_per_g", "phase_1Hz_deg",
+            "response_time_90_s", "overshoot")
+    if m is None:
+        return dict.fromkeys(keys)
+    gain, phase = m.gain_phase(1.0)
+    si = m.step_info()
+    return {
+        "k1": m.k1, "k2": m.k2, "k": m.k,
+        "f_n_Hz": m.natural_frequency_hz,
+        "damping_ratio": m.damping_ratio,
+        "roll_gradient_deg_per_g": m.roll_gradient_deg_per_g,
+        "roll_gradient_deg_per_ms2": m.roll_gradient_deg_per_ms2,
+        "gain_1Hz_deg_per_g": float(m.gain_deg_per_g(1.0)),
+        "phase_1Hz_deg": float(phase),
+        "response_time_90_s": si.response_time,
+        "overshoot": si.overshoot,
+        "_gain_1Hz_rad_per_ms2": float(gain),
+    }
+
+
+def results_dict(
+    identification: Identification,
+    *,
+    settle: float | None = None,
+    J_xs: float | None = None,
+    m_s: float | None = None,
+) -> dict[str, Any]:
+    """The identification as plain data: the record's description and, per method,
+    the parameters, characteristic values, validity and (with a reference roll
+    angle) the error figures.
+
+    ``settle`` [s after the record's start] is where the error figures begin;
+    default each method's own settle time.  ``J_xs`` [kg·m²] (and ``m_s`` [kg]) add
+    the physical values.
+    """
+    rec = identification.record
+    t_from = None if settle is None else float(rec.t[0] + settle)
+    methods: dict[str, Any] = {}
+    for name, res in identification.methods.items():
+        vals = _model_values(res)
+        vals.pop("_gain_1Hz_rad_per_ms2", None)
+        entry: dict[str, Any] = {
+            "method": res.method, "config": res.config, "valid": bool(res.valid),
+            "reasons": list(res.reasons), "identifiable": res.identifiable, **vals,
+            "settle_s": dict(res.settle), "settle_time_s": res.settle_time,
+        }
+        if res.model is not None and J_xs is not None:
+            entry["physical"] = dataclasses.asdict(res.model.physical(J_xs, m_s))
+        if rec.roll_angle is not None:
+            entry["errors"] = res.errors(rec.roll_angle, rec.roll_rate, t_from).as_dict()
+            if res.model is not None:
+                entry["errors_final"] = res.errors(rec.roll_angle, rec.roll_rate, t_from,
+                                                   final=True).as_dict()
+        entry["diagnostics"] = res.diagnostics
+        methods[name] = entry
+    meta = rec.meta
+    return jsonable({
+        "rollid_version": _version(),
+        "source": rec.source,
+        "record": {
+            "format": meta.get("format"), "segment": meta.get("segment", 0),
+            "segments": meta.get("segments", 1), "t_start_s": float(rec.t[0]),
+            "t_end_s": float(rec.t[-1]), "duration_s": rec.duration, "fs_Hz": rec.fs,
+            "n_samples": rec.n, "ay_frame": rec.ay_frame, "channels": rec.channels,
+            "units_read": rec.units, "reference_roll_angle": rec.roll_angle is not None,
+            "notes": meta.get("notes", []), "warnings": meta.get("warnings", []),
+        },
+        "units": {"k1": "1/s^2", "k2": "1/s", "k": "rad/m", "f_n_Hz": "Hz",
+                  "errors": "deg, %, deg/s", "physical": "N*m/rad, N*m*s/rad, kg*m, m"},
+        "methods": methods,
+    })
+
+
+def series_table(identification: Identification) -> tuple[pd.DataFrame, dict[str, str]]:
+    """Time series of an identification as a table with SI units.
+
+    Columns: ``t`` [s]; the measured ``ay`` [m/s^2], ``roll_rate`` [rad/s] and, if
+    present, ``roll_angle_ref`` [rad]; per method m: ``roll_angle_m`` (online,
+    causal) and ``roll_angle_final_m`` (re-simulated with the final model) [rad],
+    ``roll_rate_m``, ``roll_rate_final_m`` [rad/s] and the parameter histories
+    ``k1_m`` [1/s^2], ``k2_m`` [1/s], ``k_m`` [rad/m].  Methods run at another rate
+    than the record are interpolated onto the record's time base.
+    """
+    rec = identification.record
+    t = rec.t
+    cols: dict[str, np.ndarray] = {"t": t, "ay": rec.ay, "roll_rate": rec.roll_rate}
+    units = {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s"}
+    if rec.roll_angle is not None:
+        cols["roll_angle_ref"] = rec.roll_angle
+        units["roll_angle_ref"] = "rad"
+    for name, res in identification.methods.items():
+        same = res.t.size == t.size and np.allclose(res.t, t, rtol=0, atol=1e-9)
+        for key, unit in (("roll_angle", "rad"), ("roll_angle_final", "rad"),
+                          ("roll_rate", "rad/s"), ("roll_rate_final", "rad/s"),
+                          ("k1", "1/s^2"), ("k2", "1/s"), ("k", "rad/m")):
+            y = np.asarray(getattr(res, key), dtype=np.float64)
+            if not same:
+                y = np.interp(t, res.t, y, left=np.nan, right=np.nan)
+            cols[f"{key}_{name}"] = y
+            units[f"{key}_{name}"] = unit
+    return pd.DataFrame(cols), units
+
+
+def write_results(
+    identification: Identification,
+    json_path: str | Path | None = None,
+    series_path: str | Path | None = None,
+    *,
+    settle: float | None = None,
+    J_xs: float | None = None,
+    m_s: float | None = None,
+) -> list[Path]:
+    """Write the results as JSON (:func:`results_dict`) and/or the time series
+    (:func:`series_table`; CSV, .csv.gz or Parquet, column names as documented,
+    units in the Parquet schema or the ``.meta.json`` beside a CSV).  Returns the
+    files written."""
+    written: list[Path] = []
+    data = results_dict(identification, settle=settle, J_xs=J_xs, m_s=m_s)
+    if json_path is not None:
+        p = Path(json_path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        written.append(p)
+    if series_path is not None:
+        p = Path(series_path)
+        if _kind(p) not in ("csv", "parquet"):
+            raise ValueError(f"{p}: the series file must be .csv, .csv.gz or .parquet")
+        table, units = series_table(identification)
+        written += write_table(p, table, units, {"source": data["source"],
+                                                  "record": data["record"]},
+                               csv_units="sidecar")
+    return written

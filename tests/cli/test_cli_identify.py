@@ -1,0 +1,76 @@
+"""`rollid identify` end to end on a simulated drive written to a file."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from rollid.model import RollModel
+
+TRUE = RollModel(200.0, 12.0, 1.4)   # the plant of conftest.drive
+
+
+def test_identify_json_series_and_errors(cli, drive_file, tmp_path):
+    j, s = tmp_path / "out.json", tmp_path / "series.parquet"
+    code, out, err = cli("identify", drive_file, "--json", j, "--series", s, "--settle", "30",
+                         "--J-xs", "500")
+    assert code == 0, err
+    assert err == ""                                # no progress bar when not a terminal
+    # the channels picked and their units are always printed
+    assert "'ay' [g, from the file" in out and "'roll_rate' [deg/s, from the file" in out
+    for label in ("k1 [1/s²]", "damping ratio", "roll gradient [deg/g]", "roll gain at 1 Hz",
+                  "settle time", "max |e_φ| [deg]", "RMS e_φ", "max |e_φ̇|", "c_e"):
+        assert label in out
+    data = json.loads(j.read_text())
+    for name in ("rls", "smo"):
+        m = data["methods"][name]
+        assert m["valid"] is True
+        assert m["k1"] == pytest.approx(TRUE.k1, rel=0.01)
+        assert m["k2"] == pytest.approx(TRUE.k2, rel=0.02)
+        assert m["k"] == pytest.approx(TRUE.k, rel=0.01)
+        e = m["errors"]
+        assert e["t_from_s"] == 30.0
+        assert e["max_abs_e_phi_deg"] < 0.05 and e["max_abs_e_phi_pct"] < 2.0
+        assert e["max_abs_e_phidot_deg_s"] < 0.5
+    series = pd.read_parquet(s)
+    for col in ("t", "roll_angle_rls", "roll_angle_final_rls", "roll_rate_rls", "k1_rls",
+                "k2_rls", "k_rls", "roll_angle_smo", "roll_angle_final_smo", "k1_smo"):
+        assert col in series.columns
+    assert len(series) == 6001
+
+
+def test_identify_one_method_and_options(cli, drive_file, tmp_path):
+    j = tmp_path / "rls.json"
+    code, out, err = cli("identify", drive_file, "--method", "rls", "--forgetting", "constant",
+                         "--lambda", "0.999", "--json", j)
+    assert code == 0, err
+    data = json.loads(j.read_text())
+    assert list(data["methods"]) == ["rls"]
+    assert data["methods"]["rls"]["k1"] == pytest.approx(TRUE.k1, rel=0.05)
+
+
+def test_identify_observer_with_given_k(cli, drive_file, tmp_path):
+    j = tmp_path / "smo.json"
+    code, _, err = cli("identify", drive_file, "--method", "smo", "--observer-k", "1.4",
+                       "--json", j)
+    assert code == 0, err
+    m = json.loads(j.read_text())["methods"]["smo"]
+    assert m["k"] == 1.4 and m["k1"] == pytest.approx(TRUE.k1, rel=0.02)
+
+
+def test_several_files_give_a_results_list(cli, drive_file, tmp_path):
+    j, s = tmp_path / "all.json", tmp_path / "s.csv"
+    code, out, err = cli("identify", drive_file, drive_file, "--method", "rls", "--json", j,
+                         "--series", s)
+    assert code == 0, err
+    data = json.loads(j.read_text())
+    assert len(data["results"]) == 2
+    assert (tmp_path / "s.1.csv").exists() and (tmp_path / "s.2.csv").exists()
+
+
+def test_identify_writes_the_report(cli, drive_file, tmp_path):
+    code, out, err = cli("identify", drive_file, "--report", tmp_path / "rep")
+    assert code == 0, err
+    assert (tmp_path / "rep" / "index.html").stat().st_size > 1000
