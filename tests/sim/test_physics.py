@@ -109,10 +109,11 @@ def test_equivalent_parameters_match_a_fit_on_ground_truth(paper_runs):
         assert fit["k2"] == pytest.approx(eq.k2, rel=0.03), name
         assert fit["k"] == pytest.approx(eq.k, rel=0.01), name
         assert run.meta["ground_truth_fit"]["k1"] == pytest.approx(fit["k1"], rel=0.01)
-    small = simulate("midsize_sedan", "paper", ay_target=1.0, sensor="ideal")
-    fit, eq = small.meta["ground_truth_fit"], small.equivalent
-    for key in ("k1", "k2", "k"):  # small amplitude: everything nearly linear
-        assert fit[key] == pytest.approx(getattr(eq, key), rel=0.005), key
+    for name in paper_runs:
+        small = simulate(name, "paper", ay_target=1.0, sensor="ideal")
+        fit, eq = small.meta["ground_truth_fit"], small.equivalent
+        for key in ("k1", "k2", "k"):  # small amplitude: nearly linear (measured ≤ 0.11 %)
+            assert fit[key] == pytest.approx(getattr(eq, key), rel=0.003), (name, key)
 
 
 def test_halving_the_integration_step_changes_little():

@@ -82,8 +82,10 @@ _ROWS: list[tuple[str, str, int]] = [
     ("roll gradient [deg/(m/s²)]", "roll_gradient_deg_per_ms2", 4),
     ("roll gain at 1 Hz [deg/g]", "gain_1Hz_deg_per_g", 4),
     ("roll phase at 1 Hz [deg]", "phase_1Hz_deg", 4),
-    ("valid", "valid", 0),
+    ("valid (dynamic model)", "valid", 0),
     ("identifiable", "identifiable", 0),
+    ("model used for φ", "model_used", 0),
+    ("roll gradient used [deg/g]", "roll_gradient_used_deg_per_g", 4),
     ("settle time [s]", "settle_time_s", 3),
 ]
 _ERROR_ROWS: list[tuple[str, str, int]] = [
@@ -137,13 +139,18 @@ def errors_table(data: dict[str, Any], *, paper: dict[str, dict[str, float]] | N
     table = Table(title=title, title_justify="left")
     table.add_column("vs the reference roll angle", no_wrap=True)
     _method_columns(table, methods, paper)
-    for label, key, digits in _ERROR_ROWS:
-        cells = [label]
-        for name, m in methods.items():
-            cells.append(_f((m.get("errors") or {}).get(key), digits))
-            if paper is not None and name in paper:
-                cells.append(_f(paper[name].get(key), digits))
-        table.add_row(*map(Text, cells))
+    for which, prefix in (("errors", "online: "), ("errors_final", "final model: ")):
+        if not any(which in m for m in methods.values()):
+            continue
+        for label, key, digits in _ERROR_ROWS:
+            cells = [prefix + label]
+            for name, m in methods.items():
+                cells.append(_f((m.get(which) or {}).get(key), digits))
+                if paper is not None and name in paper:
+                    # the paper's figures are for its online, settled estimates
+                    cells.append(_f(paper[name].get(key), digits) if which == "errors"
+                                 else "")
+            table.add_row(*map(Text, cells))
     return table
 
 
@@ -159,6 +166,14 @@ def print_results(data: dict[str, Any], *, truth: dict[str, Any] | None = None,
 
 
 def print_reasons(data: dict[str, Any], console: Console = out) -> None:
+    for line in data.get("preprocessing_notes") or []:
+        console.print(Text(f"  note     {line}", style="dim"), soft_wrap=True)
+    verdict = data.get("identifiability") or {}
+    if verdict.get("identifiable"):
+        console.print(Text(f"  identifiable: {verdict['identifiable']}", style="bold"),
+                      soft_wrap=True)
+        for reason in verdict.get("reasons") or []:
+            console.print(Text(f"    {reason}", style="dim"), soft_wrap=True)
     for name, m in data["methods"].items():
         for reason in m.get("reasons") or []:
             style = "dim" if m.get("valid") else "yellow"

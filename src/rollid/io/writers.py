@@ -216,16 +216,20 @@ def results_dict(
         vals.pop("_gain_1Hz_rad_per_ms2", None)
         entry: dict[str, Any] = {
             "method": res.method, "config": res.config, "valid": bool(res.valid),
-            "reasons": list(res.reasons), "identifiable": res.identifiable, **vals,
+            "reasons": list(res.reasons), "identifiable": res.identifiable,
+            "model_used": res.model_used,
+            "roll_gradient_used_deg_per_g": res.gradient_deg_per_g, **vals,
             "settle_s": dict(res.settle), "settle_time_s": res.settle_time,
         }
         if res.model is not None and J_xs is not None:
             entry["physical"] = dataclasses.asdict(res.model.physical(J_xs, m_s))
         if rec.roll_angle is not None:
             entry["errors"] = res.errors(rec.roll_angle, rec.roll_rate, t_from).as_dict()
-            if res.model is not None:
-                entry["errors_final"] = res.errors(rec.roll_angle, rec.roll_rate, t_from,
-                                                   final=True).as_dict()
+            if np.isfinite(res.roll_angle_final).all():
+                # the roll angle of the model finally used, over the whole record
+                entry["errors_final"] = res.errors(
+                    rec.roll_angle, rec.roll_rate, float(rec.t[0]) if t_from is None
+                    else t_from, final=True).as_dict()
         entry["diagnostics"] = res.diagnostics
         methods[name] = entry
     meta = rec.meta
@@ -242,6 +246,8 @@ def results_dict(
         },
         "units": {"k1": "1/s^2", "k2": "1/s", "k": "rad/m", "f_n_Hz": "Hz",
                   "errors": "deg, %, deg/s", "physical": "N*m/rad, N*m*s/rad, kg*m, m"},
+        "identifiability": identification.identifiability,
+        "preprocessing_notes": list(identification.notes),
         "methods": methods,
     })
 
