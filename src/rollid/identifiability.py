@@ -572,7 +572,7 @@ def assess(
                                             *dyn), figs, gf, None)
     return Identifiability("dynamic", (
         f"dynamic model identifiable: f_n {m.natural_frequency_hz:.2f} Hz, zeta "
-        f"{m.damping_ratio:.2f}; held-out roll-rate error {figs['cv_ratio']:.2f}x the static "
+        f"{m.damping_ratio:.2f}; held-out roll-rate error {figs['cv_ratio']:.2g}x the static "
         "model's",), figs, gf, m)
 
 

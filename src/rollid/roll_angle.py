@@ -254,7 +254,7 @@ def choose_model(
     if ok_dyn:
         figs.update(dynamic.summary())
         return ModelChoice("dynamic", dynamic, gf, (
-            f"dynamic model accepted: held-out roll-rate error {cv['cv_ratio']:.2f}x the "
+            f"dynamic model accepted: held-out roll-rate error {cv['cv_ratio']:.2g}x the "
             "static gradient model's",), figs)
     if gf.r2 >= MIN_GRADIENT_R2 and gf.spread <= MAX_GRADIENT_SPREAD and gf.value > 0:
         return ModelChoice("gradient", None, gf, (

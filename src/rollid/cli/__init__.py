@@ -13,7 +13,9 @@ import sys
 
 import typer
 
+# No rich markup in help texts: units such as "[s]" and "[m/s^2]" must print as written.
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  rich_markup_mode=None,
                   help="Identify vehicle roll dynamics from lateral acceleration and roll rate.")
 
 #: Exit status for bad input (as click uses for usage errors).

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import inspect
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -13,42 +12,17 @@ from ..record import Record
 from . import _common, app
 from ._common import out, print_record, print_results, progress
 
-#: The linear plant of the feasibility study (SPEC §7), used until the simulator exists.
-FALLBACK_PLANT = RollModel(k1=200.0, k2=12.0, k=1.4)
-
 
 def demo_drive(vehicle: str, speed_kmh: float, fs: float, sensor: str, seed: int
                ) -> tuple[Record, RollModel, str]:
-    """The demo's record, the true (equivalent) model and a description of where it came from.
+    """The demo's record, the true (equivalent) model and a description of where it came from."""
+    from ..sim import simulate
 
-    Uses ``rollid.sim.simulate`` (a multibody car on the paper's manoeuvre); where that
-    is not available, a linear plant driven like the paper (noise-free), and says so.
-    """
-    try:
-        from ..sim import simulate
-    except ImportError:
-        simulate = None
-    if simulate is not None:
-        kw: dict[str, Any] = dict(vehicle=vehicle, manoeuvre="paper", speed_kmh=speed_kmh,
-                                  fs=fs, sensor=sensor, seed=seed)
-        with progress("simulating the drive") as cb:
-            if "progress" in inspect.signature(simulate).parameters:
-                kw["progress"] = cb
-            run = simulate(**kw)
-        return run.record, run.equivalent, (f"simulated {vehicle} at {speed_kmh:g} km/h, "
-                                            f"paper's manoeuvre, {sensor} sensors, seed {seed}")
-    from ..testing import linear_drive
-
-    d = linear_drive(FALLBACK_PLANT, fs=fs)
-    rec = Record(t=d.t, ay=d.ay, roll_rate=d.roll_rate, roll_angle=d.roll_angle,
-                 source="linear plant (rollid.sim not available yet)",
-                 channels={"t": "t", "ay": "ay", "roll_rate": "roll_rate",
-                           "roll_angle": "roll_angle"},
-                 units={"t": "s", "ay": "m/s^2", "roll_rate": "rad/s", "roll_angle": "rad"},
-                 meta={"notes": ["the vehicle simulator is not available: a noise-free linear "
-                                 f"plant k1={FALLBACK_PLANT.k1:g}, k2={FALLBACK_PLANT.k2:g}, "
-                                 f"k={FALLBACK_PLANT.k:g} on a paper-like a_y,m stands in"]})
-    return rec, FALLBACK_PLANT, "linear plant (the vehicle simulator is not available yet)"
+    with progress("simulating the drive") as cb:
+        run = simulate(vehicle=vehicle, manoeuvre="paper", speed_kmh=speed_kmh, fs=fs,
+                       sensor=sensor, seed=seed, progress=cb)
+    return run.record, run.equivalent, (f"simulated {vehicle} at {speed_kmh:g} km/h, "
+                                        f"paper's manoeuvre, {sensor} sensors, seed {seed}")
 
 
 def truth_values(model: RollModel) -> dict[str, Any]:
@@ -72,8 +46,9 @@ def demo_cmd(
     = "midsize_sedan",
     speed_kmh: Annotated[float, typer.Option("--speed", help="Speed [km/h].")] = 80.0,
     fs: Annotated[float, typer.Option("--fs", help="Sample rate [Hz].")] = 100.0,
-    sensor: Annotated[str, typer.Option("--sensor", help="Sensor model (noise, bias).")]
-    = "mems",
+    sensor: Annotated[str, typer.Option(
+        "--sensor", help="Sensor model: ideal (as the paper's simulated signals), mems "
+        "(automotive IMU: noise, bias, 30 Hz band, 10 ms latency) or ins.")] = "ideal",
     seed: Annotated[int, typer.Option("--seed", help="Random seed of the sensor noise.")] = 0,
     settle: Annotated[float | None, typer.Option(
         "--settle", help="Error figures from this many seconds after the start.")] = None,
@@ -96,6 +71,10 @@ def demo_cmd(
     out.print("identified models beside the true equivalent linear model; errors beside the "
               "paper's (Tafner et al. 2012, §6)", highlight=False)
     print_results(data, truth=truth_values(truth), paper=PAPER_FIGURES)
+    if sensor == "ideal":
+        out.print("  ideal sensors, as the paper's simulated signals; try --sensor mems for an "
+                  "automotive IMU (its 10 ms latency and 30 Hz filter alone put ~0.2° between "
+                  "φ̂ and the undelayed reference in the 4 Hz sweep)", highlight=False)
     if json_path is not None:
         for p in write_results(ident, json_path, settle=settle):
             out.print(f"wrote {p}", highlight=False)

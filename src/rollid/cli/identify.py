@@ -8,6 +8,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 
 from ..record import InputError
@@ -45,10 +46,66 @@ class Config(StrEnum):
     paper = "paper"
 
 
+class Offsets(StrEnum):
+    standstill = "standstill"
+    none = "none"
+
+
 class Forgetting(StrEnum):
     bounded_gain = "bounded-gain"
     variable = "variable"
     constant = "constant"
+
+
+def parse_skew(text: str | None) -> None | str | float:
+    """``--skew``: None, "auto" or a delay in ms -> identify_record's ``skew`` [s]."""
+    if text is None:
+        return None
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        ms = float(text)
+    except ValueError:
+        raise InputError(f"--skew must be 'auto' or a delay in ms (a_y late by it), got "
+                         f"'{text}'") from None
+    if not (math.isfinite(ms) and abs(ms) <= 1000.0):
+        raise InputError(f"--skew must be within ±1000 ms, got {text}")
+    return ms / 1000.0
+
+
+def apply_imu_frame(rec: Any, frame: str | None) -> Any:
+    """Turn the a_y and roll-rate channels of a sensor mounted in ``frame`` into ISO 8855.
+
+    The a_y channel is taken to be the sensor's lateral axis and the roll-rate channel
+    its longitudinal one; ``frame`` (e.g. "FRD") says where the sensor's x, y, z point.
+    """
+    if frame is None:
+        return rec
+    from ..preprocess import to_iso8855
+    from ..record import Record
+
+    f = frame.strip().upper()
+    try:
+        to_iso8855(np.zeros((1, 3)), f)
+    except ValueError as exc:
+        raise InputError(f"--imu-frame: {exc}") from None
+    lat = [c for c in f if c in "LR"]
+    lon = [c for c in f if c in "FB"]
+    if not lat or not lon:
+        raise InputError(f"--imu-frame {f}: needs a lateral (L/R) and a longitudinal (F/B) axis")
+    s_ay = 1.0 if lat[0] == "L" else -1.0
+    s_p = 1.0 if lon[0] == "F" else -1.0
+    note = (f"--imu-frame {f}: ISO 8855 a_y = {'+' if s_ay > 0 else '-'}"
+            f"'{rec.name_of('ay')}' (sensor axis {'y' if f[1] in 'LR' else 'x/z'} points "
+            f"{'left' if lat[0] == 'L' else 'right'}), roll rate = {'+' if s_p > 0 else '-'}"
+            f"'{rec.name_of('roll_rate')}' (longitudinal axis points "
+            f"{'forward' if lon[0] == 'F' else 'back'})")
+    meta = dict(rec.meta)
+    meta["notes"] = [*meta.get("notes", []), note]
+    return Record(t=rec.t, ay=s_ay * rec.ay, roll_rate=s_p * rec.roll_rate,
+                  roll_angle=rec.roll_angle, speed=rec.speed, steer=rec.steer,
+                  ay_frame=rec.ay_frame, source=rec.source, channels=rec.channels,
+                  units=rec.units, meta=meta)
 
 
 def method_settings(forgetting: str | None, lam: float | None, rate: float | None,
@@ -100,6 +157,22 @@ def identify_cmd(
     ay_frame: Annotated[Frame, typer.Option(
         "--ay-frame", help="body: chassis-fixed sensor (includes g*sin(phi)); road: "
         "gravity-compensated.")] = Frame.body,
+    imu_frame: Annotated[str | None, typer.Option(
+        "--imu-frame", help="Axes of the sensor the a_y and roll-rate channels come from, as "
+        "the directions of its x, y, z (F/B, L/R, U/D), e.g. FRD for a phone or aerospace "
+        "IMU; converted to ISO 8855 (FLU) and said so.")] = None,
+    skew: Annotated[str | None, typer.Option(
+        "--skew", help="Channel timing: 'auto' estimates the delay of a_y behind the roll "
+        "rate and compensates it when the data can tell it; a number compensates that "
+        "delay [ms].")] = None,
+    offsets: Annotated[Offsets, typer.Option(
+        "--offsets", help="standstill: take sensor offsets at standstill (from the speed "
+        "channel) and a roll-rate bias otherwise; none: leave the signals as read.")]
+    = Offsets.standstill,
+    check: Annotated[bool, typer.Option(
+        "--check/--no-check", help="Decide what the record identifies (dynamic | gradient | "
+        "none) and accept a dynamic model only if it beats the static one on held-out "
+        "data; --no-check trusts the estimators as the paper does.")] = True,
     fs: Annotated[float | None, typer.Option(
         "--fs", help="Resample the file to this rate [Hz] when reading.")] = None,
     on_gap: Annotated[OnGap, typer.Option(
@@ -146,6 +219,7 @@ def identify_cmd(
     given; units come from the file, else --unit, else an assumption that is printed.
     """
     units = parse_units(unit)
+    skew_s = parse_skew(skew)
     rls, k = method_settings(None if forgetting is None else forgetting.value, lam, rate,
                              observer_k)
     if series_path is not None and not series_path.name.lower().endswith(
@@ -179,10 +253,12 @@ def identify_cmd(
                                       f"{len(recs)} kept")
             recs = [best]
         for rec in recs:
+            rec = apply_imu_frame(rec, imu_frame)
             print_record(rec)
-            with progress(f"identifying {path.name}", stages=len(methods)) as cb:
+            with progress(f"identifying {path.name}", stages=len(methods) + 2) as cb:
                 ident = identify_record(rec, methods=methods, config=config.value,
-                                        rls=rls or None, k=k, progress=cb)
+                                        rls=rls or None, k=k, check=check,
+                                        offsets=offsets.value, skew=skew_s, progress=cb)
             data = results_dict(ident, settle=settle, J_xs=j_xs, m_s=m_s)
             print_results(data)
             out.print()
