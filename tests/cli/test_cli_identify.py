@@ -74,3 +74,45 @@ def test_identify_writes_the_report(cli, drive_file, tmp_path):
     code, out, err = cli("identify", drive_file, "--report", tmp_path / "rep")
     assert code == 0, err
     assert (tmp_path / "rep" / "index.html").stat().st_size > 1000
+
+
+def test_identify_reports_identifiability_and_model_used(cli, drive_file, tmp_path):
+    j = tmp_path / "v.json"
+    code, out, err = cli("identify", drive_file, "--json", j)
+    assert code == 0, err
+    data = json.loads(j.read_text())
+    assert data["identifiability"]["identifiable"] == "dynamic"
+    assert data["identifiability"]["reasons"]
+    for m in data["methods"].values():
+        assert m["identifiable"] == "dynamic" and m["model_used"] == "dynamic"
+        assert m["roll_gradient_used_deg_per_g"] == pytest.approx(
+            TRUE.roll_gradient_deg_per_g, rel=0.01)
+    assert "identifiable: dynamic" in out and "model used for φ" in out
+
+
+def test_imu_frame_flips_the_lateral_axis(cli, drive, tmp_path):
+    # the same drive logged by a sensor whose y axis points right (FRD)
+    from rollid.io import write_table
+
+    path = tmp_path / "frd.csv"
+    write_table(path, pd.DataFrame({"t": drive.t, "acc_y": -drive.ay, "gyro_x": drive.roll_rate}),
+                {"t": "s", "acc_y": "m/s^2", "gyro_x": "rad/s"}, {})
+    j = tmp_path / "frd.json"
+    code, out, err = cli("identify", path, "--ay", "acc_y", "--roll-rate", "gyro_x",
+                         "--imu-frame", "FRD", "--method", "rls", "--json", j)
+    assert code == 0, err
+    assert "--imu-frame FRD: ISO 8855 a_y = -'acc_y'" in out
+    m = json.loads(j.read_text())["methods"]["rls"]
+    assert m["k1"] == pytest.approx(TRUE.k1, rel=0.01) and m["k"] == pytest.approx(TRUE.k,
+                                                                                   rel=0.01)
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--skew", "soon"), "--skew must be 'auto' or a delay in ms"),
+    (("--imu-frame", "FRX"), "--imu-frame"),
+    (("--imu-frame", "FLD"), "right-handed"),
+])
+def test_bad_real_data_options(cli, drive_file, args, message):
+    code, out, err = cli("identify", drive_file, *args)
+    assert code == 2
+    assert message in err and "Traceback" not in err
