@@ -89,12 +89,21 @@ def foh_coefficients(k1, k2, k, h, buf):  # pragma: no cover - compiled
     buf[7] = g1b
 
 
+#: Relative parameter change that makes varying_simulate rebuild its step.
+REBUILD_REL = 1e-6
+
+
 @nb.njit(cache=True)
 def varying_simulate(u, k1h, k2h, kh, h, x0, prior):  # pragma: no cover - compiled
     """Roll angle and rate driven by u with parameters that change over time.
 
     Sample i → i+1 uses the last finite, stable (k1, k2, k) seen up to sample i
     (causal); before any, ``prior`` = (k1, k2, k).  Returns x (n, 2).
+
+    The step is rebuilt only when a parameter has moved by more than ``REBUILD_REL``
+    of its value since the last rebuild: a converged estimate creeps by far less
+    per sample, and rebuilding (exp, cos, sin) at every sample of a 1 kHz record
+    would cost more than the simulation itself.
     """
     n = u.shape[0]
     x = np.empty((n, 2))
@@ -111,7 +120,9 @@ def varying_simulate(u, k1h, k2h, kh, h, x0, prior):  # pragma: no cover - compi
         p1 = k1h[i]
         p2 = k2h[i]
         pk = kh[i]
-        if p1 > 0.0 and p2 > 0.0 and math.isfinite(pk) and (p1 != c1 or p2 != c2 or pk != ck):
+        if p1 > 0.0 and p2 > 0.0 and math.isfinite(pk) and (
+                abs(p1 - c1) > REBUILD_REL * c1 or abs(p2 - c2) > REBUILD_REL * c2
+                or abs(pk - ck) > REBUILD_REL * abs(ck)):
             c1 = p1
             c2 = p2
             ck = pk
