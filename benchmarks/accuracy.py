@@ -36,7 +36,8 @@ def one_run(drive, config, seed):
         rng = np.random.default_rng(seed)
         ay = ay + SIGMA_AY * rng.standard_normal(ay.size)
         p = p + SIGMA_P * rng.standard_normal(p.size)
-    res = identify(drive.t, ay, p, config=config)
+    # the paper's recipe is shown as it is: no identifiability check to reject its estimates
+    res = identify(drive.t, ay, p, config=config, check=config != "paper")
     rows = {}
     for name, r in res.methods.items():
         row = {"valid": r.valid}

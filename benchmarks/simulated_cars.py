@@ -11,7 +11,6 @@ Run:  python benchmarks/simulated_cars.py
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from pathlib import Path
