@@ -5,9 +5,9 @@ docs/benchmarks-real-data.md.  Run from the repository root:
 
     python benchmarks/real_data.py
 
-Loading is done here with pandas (the traps: stored angles are deg·3.14/180,
-BMW a_y is road frame, duplicated/irregular stamps -> uniform 100 Hz by linear
-interpolation).  TODO: switch to rollid.io.read_record once it is settled.
+Files are read with rollid.io.read_record (the traps: stored angles are
+deg·3.14/180, BMW a_y is road frame, duplicated/irregular stamps are merged and
+resampled) and offsets removed as identify does (rollid.identify.preprocess_record).
 """
 
 from __future__ import annotations
@@ -18,18 +18,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from rollid.identifiability import assess, gradient_fit
+from rollid.identify import preprocess_record
+from rollid.io import read_record
 from rollid.model import G
 from rollid.preprocess import (
     ay_road_to_body,
     bandpass,
-    detect_standstill,
-    estimate_offsets,
     estimate_skew,
-    remove_offsets,
-    roll_rate_bias,
     shift,
 )
 from rollid.roll_angle import RollAngleFusion, choose_model, static_roll_angle
@@ -37,43 +34,31 @@ from rollid.roll_angle import RollAngleFusion, choose_model, static_roll_angle
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "real"
 FS = 100.0
-K = math.pi / 3.14
+
+INS_UNITS = {"roll_rate": "deg314/s", "roll_angle": "deg314"}  # degrees·3.14/180
 
 
-def uniform(t, cols):
-    t = np.asarray(t, float)
-    o = np.argsort(t, kind="stable")
-    t = t[o]
-    keep = np.r_[True, np.diff(t) > 0]
-    tu = np.arange(t[0], t[-1], 1 / FS)
-    return tu, {k: np.interp(tu, t[keep], np.asarray(v, float)[o][keep])
-                for k, v in cols.items()}
+def _channels(rec):
+    # what the methods see: offsets at standstill (or a roll-rate bias) removed
+    rec, notes, figs = preprocess_record(rec)
+    c = {"ay": np.asarray(rec.ay), "rr": np.asarray(rec.roll_rate)}
+    if rec.roll_angle is not None:
+        c["roll"] = np.asarray(rec.roll_angle)
+    return np.asarray(rec.t), c, notes
 
 
 def load_bmw(name):
-    d = pd.read_csv(DATA / "roadview_bmw_m8_adma" / f"{name}_car.csv")
-    cols = {"ay": d.Acceleration_Y, "rr": d.Roll_Velocity * K, "roll": d.Roll * K}
-    if "Velocity_X" in d:
-        cols["v"] = d.Velocity_X
-    t, c = uniform(d.car_time, cols)
-    if "v" not in c:
-        i = pd.read_csv(DATA / "roadview_bmw_m8_adma" / f"{name}_input.csv",
-                        usecols=["time", "Velocity_X"])
-        c["v"] = np.interp(t, i.time.to_numpy(), i.Velocity_X.to_numpy())
-    st = detect_standstill(t, speed=c["v"])
-    o = estimate_offsets(c["ay"], c["rr"], st, c["roll"])
-    c["ay"], c["rr"], c["roll"] = remove_offsets(c["ay"], c["rr"], o, c["roll"])
-    return t, c, "road", f"ADMA, ISO 8855 axes; a_y road frame; standstill {o.n_samples} samples"
+    t, c, notes = _channels(read_record(DATA / "roadview_bmw_m8_adma" / f"{name}_car.csv",
+                                        units=INS_UNITS, ay_frame="road"))
+    return t, c, "road", "ADMA, ISO 8855 axes; a_y road frame; " + notes[0]
 
 
 def load_phone():
-    d = pd.read_csv(DATA / "comma2k19_example1" / "csv" / "imu.csv")
-    t, c = uniform(d.t_boot_s, {"ay": -d.acc_y_right_mps2, "rr": d.gyro_x_fwd_radps})
-    b, bound, src = roll_rate_bias(t, c["rr"])
-    c["rr"] = c["rr"] - b
+    t, c, notes = _channels(read_record(DATA / "comma2k19_example1" / "csv" / "imu.csv",
+                                        time="t_boot_s", ay="-acc_y_right_mps2",
+                                        roll_rate="gyro_x_fwd_radps"))
     return t, c, "body", ("phone FRD -> ISO 8855: a_y = -acc_y, roll rate = +gyro_x; gravity "
-                          f"included (body frame); no standstill: roll-rate bias from {src}, "
-                          "a_y offset (phone mount) not removable")
+                          "included (body frame); " + notes[0])
 
 
 def eqerr_fit(t, ay, rr, band=(0.1, 3.0)):

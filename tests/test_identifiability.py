@@ -5,7 +5,6 @@ import math
 import pickle
 
 import numpy as np
-import pandas as pd
 import scipy.signal
 
 from rollid.identifiability import (
@@ -15,13 +14,12 @@ from rollid.identifiability import (
     interleaved_folds,
     plausible,
 )
+from rollid.identify import preprocess_record
+from rollid.io import read_record
 from rollid.model import G, RollModel
 from rollid.preprocess import (
     ay_road_to_body,
-    detect_standstill,
-    estimate_offsets,
     model_body_to_road,
-    remove_offsets,
 )
 
 FS = 100.0
@@ -118,40 +116,28 @@ def test_folds_interleave_and_plausibility():
 
 
 # -- measured drives, read in place --------------------------------------------
-K = math.pi / 3.14   # stored "radians" are degrees·3.14/180
+INS_UNITS = {"roll_rate": "deg314/s", "roll_angle": "deg314"}  # degrees·3.14/180
 
 
-def uniform(t, cols):
-    """Sort, drop duplicate stamps, resample linearly to a uniform 100 Hz grid."""
-    t = np.asarray(t, float)
-    o = np.argsort(t, kind="stable")
-    t = t[o]
-    keep = np.r_[True, np.diff(t) > 0]
-    tu = np.arange(t[0], t[-1], 1 / FS)
-    return tu, {k: np.interp(tu, t[keep], np.asarray(v, float)[o][keep])
-                for k, v in cols.items()}
+def _channels(rec):
+    # what the methods see: offsets at standstill (or a roll-rate bias) removed
+    rec, _, _ = preprocess_record(rec)
+    c = {"ay": np.asarray(rec.ay), "rr": np.asarray(rec.roll_rate)}
+    if rec.roll_angle is not None:
+        c["roll"] = np.asarray(rec.roll_angle)
+    return np.asarray(rec.t), c
 
 
 def load_bmw(root, name):
-    d = pd.read_csv(root / "real" / "roadview_bmw_m8_adma" / f"{name}_car.csv")
-    cols = {"ay": d.Acceleration_Y, "rr": d.Roll_Velocity * K, "roll": d.Roll * K}
-    if "Velocity_X" in d:
-        cols["v"] = d.Velocity_X
-    t, c = uniform(d.car_time, cols)
-    if "v" not in c:   # Braking: speed is on the 1 kHz input base
-        i = pd.read_csv(root / "real" / "roadview_bmw_m8_adma" / f"{name}_input.csv",
-                        usecols=["time", "Velocity_X"])
-        c["v"] = np.interp(t, i.time.to_numpy(), i.Velocity_X.to_numpy())
-    st = detect_standstill(t, speed=c["v"])
-    o = estimate_offsets(c["ay"], c["rr"], st, c["roll"])
-    c["ay"], c["rr"], c["roll"] = remove_offsets(c["ay"], c["rr"], o, c["roll"])
-    return t, c
+    return _channels(read_record(root / "real" / "roadview_bmw_m8_adma" / f"{name}_car.csv",
+                                 units=INS_UNITS, ay_frame="road"))
 
 
 def load_phone(root):
-    d = pd.read_csv(root / "real" / "comma2k19_example1" / "csv" / "imu.csv")
     # Frame forward/right/down, gravity included: ISO a_y = −acc_y (body frame).
-    return uniform(d.t_boot_s, {"ay": -d.acc_y_right_mps2, "rr": d.gyro_x_fwd_radps})
+    return _channels(read_record(root / "real" / "comma2k19_example1" / "csv" / "imu.csv",
+                                 time="t_boot_s", ay="-acc_y_right_mps2",
+                                 roll_rate="gyro_x_fwd_radps"))
 
 
 def test_bmw_lane_change_gradient_only(shared_data):
