@@ -87,3 +87,12 @@ def test_bad_settings(kwargs, message):
     d = linear_drive(LIGHT, fs=100.0, duration=20.0)
     with pytest.raises(ValueError, match=message):
         identify(d.t, d.ay, d.roll_rate, **kwargs)
+
+
+def test_online_verdict_per_window_follows_the_excitation():
+    d = linear_drive(LIGHT, fs=100.0, duration=60.0, straight=40.0)
+    res = identify(d.t, d.ay, d.roll_rate, methods=["rls"], windows=20.0)
+    wins = res.identifiability["windows"]
+    assert [w["t_start_s"] for w in wins][:3] == [0.0, 10.0, 20.0]
+    assert any(w["identifiable"] == "dynamic" for w in wins if w["t_end_s"] <= 60.0)
+    assert wins[-1]["t_start_s"] >= 70.0 and wins[-1]["identifiable"] == "none"

@@ -439,7 +439,10 @@ def _coherent_shares(ay: np.ndarray, rr: np.ndarray, fs: float, f_edge: float,
                      band: tuple[float, float]) -> tuple[float, float, float]:
     """(share of coherent a_y power at f ≥ f_edge, mean coherence below, above)."""
     nper = int(min(max(64, ay.size // 4), 4 * fs))
-    f, coh = scipy.signal.coherence(ay, rr, fs, nperseg=nper)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f, coh = scipy.signal.coherence(ay, rr, fs, nperseg=nper)
+    # a band with no power at all (noise-free straight driving) is not coherent
+    coh = np.nan_to_num(coh, nan=0.0)
     _, paa = scipy.signal.welch(ay, fs, nperseg=nper)
     inb = (f >= band[0]) & (f <= band[1])
     pc = paa * coh

@@ -149,7 +149,7 @@ class _Check:
     """The per-record identifiability verdict and the model choice, on a view of the
     record at no more than ANALYSIS_FS (the verdict needs no more bandwidth)."""
 
-    def __init__(self, record: Record) -> None:
+    def __init__(self, record: Record, windows: float | None = None) -> None:
         q = max(1, int(record.fs // ANALYSIS_FS))
         if q > 1:
             # zero-phase anti-alias filter: the analysis is offline and must not add lag
@@ -160,6 +160,13 @@ class _Check:
             t, ay, rr = record.t, record.ay, record.roll_rate
         self.t, self.ay, self.rr, self.frame = t, ay, rr, record.ay_frame
         self.verdict = idf.assess(t, ay, rr, ay_frame=record.ay_frame)
+        self.windows: list[dict[str, Any]] = []
+        if windows is not None:
+            for w in idf.assess_windows(t, ay, rr, window=windows, step=windows / 2,
+                                        ay_frame=record.ay_frame):
+                self.windows.append({"t_start_s": w.t_start, "t_end_s": w.t_end,
+                                     "identifiable": w.result.verdict,
+                                     "reasons": list(w.result.reasons)})
 
     def choose(self, body: RollModel | None) -> ModelChoice:
         if self.verdict.verdict == "none":
@@ -291,6 +298,7 @@ def identify_record(
     smo: dict[str, Any] | None = None,
     k: float | str = "rls",
     check: bool = True,
+    windows: float | None = None,
     offsets: str = "standstill",
     skew: None | str | float = None,
     progress: Callable[[str], None] | None = None,
@@ -310,6 +318,9 @@ def identify_record(
     check : decide what the record identifies (dynamic | gradient | none) and accept
         a dynamic model only if it predicts held-out roll rate better than the static
         gradient model; off = trust the estimators (the paper's behaviour).
+    windows : also give the verdict online, on sliding windows of this length [s]
+        (step half a window; each verdict known at its window's end), in
+        ``identifiability["windows"]``.
     offsets, skew : see :func:`preprocess_record`.
     progress : called with the name of each stage as it starts.
     """
@@ -335,11 +346,17 @@ def identify_record(
     if record.ay_frame == "road":
         notes.append("road-frame a_y: identified as k1' = k1 − g·k, reported in the body "
                      "frame (small angles)")
+    if windows is not None and not (windows > 0 and math.isfinite(windows)):
+        raise ValueError(f"windows must be a positive window length in s, got {windows!r}")
     chk = None
-    if check:
+    window_verdicts: list[dict[str, Any]] = []
+    if check or windows is not None:
         if progress:
             progress("identifiability")
-        chk = _Check(record)
+        chk = _Check(record, windows)
+        window_verdicts = chk.windows
+        if not check:
+            chk = None
     results: dict[str, MethodResult] = {}
     rls_result = None
     if "rls" in methods or k_user is None:
@@ -362,10 +379,11 @@ def identify_record(
                 results["smo"] = _run_smo(record, config, cand.k, dict(smo or {}), "rls", chk)
         else:
             results["smo"] = _run_smo(record, config, k_user, dict(smo or {}), "user", chk)
+    verdict = chk.verdict.as_dict() if chk else {}
+    if window_verdicts:
+        verdict["windows"] = window_verdicts
     return Identification(record=record, methods=results, original=original,
-                          notes=tuple(notes),
-                          identifiability={**(chk.verdict.as_dict() if chk else {}),
-                                           "preprocessing": figs})
+                          notes=tuple(notes), identifiability={**verdict, "preprocessing": figs})
 
 
 def _no_prior(record: Record, config: str, rls_result: MethodResult,

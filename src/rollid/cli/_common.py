@@ -174,6 +174,9 @@ def print_reasons(data: dict[str, Any], console: Console = out) -> None:
                       soft_wrap=True)
         for reason in verdict.get("reasons") or []:
             console.print(Text(f"    {reason}", style="dim"), soft_wrap=True)
+    for w in verdict.get("windows") or []:
+        console.print(Text(f"  window {w['t_start_s']:.1f}-{w['t_end_s']:.1f} s: "
+                           f"{w['identifiable']}"), soft_wrap=True)
     for name, m in data["methods"].items():
         for reason in m.get("reasons") or []:
             style = "dim" if m.get("valid") else "yellow"

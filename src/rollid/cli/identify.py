@@ -173,6 +173,9 @@ def identify_cmd(
         "--check/--no-check", help="Decide what the record identifies (dynamic | gradient | "
         "none) and accept a dynamic model only if it beats the static one on held-out "
         "data; --no-check trusts the estimators as the paper does.")] = True,
+    windows: Annotated[float | None, typer.Option(
+        "--windows", help="Also give the verdict online, on sliding windows of this many "
+        "seconds (each known at its window's end).")] = None,
     fs: Annotated[float | None, typer.Option(
         "--fs", help="Resample the file to this rate [Hz] when reading.")] = None,
     on_gap: Annotated[OnGap, typer.Option(
@@ -257,7 +260,7 @@ def identify_cmd(
             print_record(rec)
             with progress(f"identifying {path.name}", stages=len(methods) + 2) as cb:
                 ident = identify_record(rec, methods=methods, config=config.value,
-                                        rls=rls or None, k=k, check=check,
+                                        rls=rls or None, k=k, check=check, windows=windows,
                                         offsets=offsets.value, skew=skew_s, progress=cb)
             data = results_dict(ident, settle=settle, J_xs=j_xs, m_s=m_s)
             print_results(data)
