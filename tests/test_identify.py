@@ -33,6 +33,7 @@ def test_default_methods_recover_the_plant(case, method):
     late = d.t > r.settle_time + 2.0
     assert np.abs(d.roll_angle - r.roll_angle)[late].max() < 0.01 * peak
     assert np.abs(d.roll_angle - r.roll_angle_final).max() < 0.01 * peak
+    assert np.abs(d.roll_angle - r.roll_angle_fused)[late].max() < 0.01 * peak
     err = r.errors(d.roll_angle, d.roll_rate)
     assert err.max_phi_pct < 1.0
 

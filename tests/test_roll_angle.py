@@ -85,3 +85,20 @@ def test_bmw_lane_change_roll_angle_from_rate_and_ay(shared_data):
     e = np.degrees(phi - c["roll"])
     assert np.sqrt(np.mean(e**2)) < 0.15
     assert np.max(np.abs(e)) < 0.5
+
+
+def test_fuse_reference_is_the_complementary_filter():
+    # A reference that is right at low and the roll rate right at high frequencies: the
+    # fusion of a biased-at-high-frequency reference with the true rate recovers the truth.
+    t = np.arange(0, 30, 0.01)
+    truth = 0.02 * np.sin(2 * np.pi * 0.2 * t) + 0.005 * np.sin(2 * np.pi * 3.0 * t)
+    rate = np.gradient(truth, t)
+    ref = 0.02 * np.sin(2 * np.pi * 0.2 * t)        # misses the 3 Hz part entirely
+    from rollid.roll_angle import fuse_reference
+
+    fused = fuse_reference(ref, rate, 0.01, tau=1.0)
+    late = t > 5
+    assert np.abs(fused - truth)[late].max() < 0.25 * np.abs(ref - truth)[late].max()
+    # and it is exactly the static-gradient fusion with K0 = 1
+    np.testing.assert_array_equal(fused, RollAngleFusion(0.01, gradient=1.0, tau=1.0).run(ref,
+                                                                                       rate))

@@ -29,7 +29,7 @@ from .estimators.rls import DEFAULT_PRIOR, RecursiveLeastSquares
 from .model import RollModel
 from .record import InputError, Record
 from .result import Identification, MethodResult, settle_time
-from .roll_angle import ModelChoice, choose_model
+from .roll_angle import ModelChoice, choose_model, fuse_reference
 
 __all__ = ["METHODS", "identify", "identify_record", "preprocess_record", "roll_angle_offline",
            "roll_angle_online"]
@@ -133,12 +133,19 @@ def _finish(
         phi_f, phid_f = fusion.run(record.ay, record.roll_rate), record.roll_rate.copy()
     else:
         phi_f, phid_f = nan, nan.copy()
+    if used == "dynamic" and valid:
+        fused = fuse_reference(phi, record.roll_rate, record.dt)
+    elif used == "gradient":
+        fused = phi_f
+    else:
+        fused = nan.copy()
     hist = {"k1": k1, "k2": k2, "k": k}
     return MethodResult(
         method=method, config=config, model=body if valid else None, valid=valid,
         reasons=tuple(reasons) if reasons else ("ok",), t=record.t, k1=k1, k2=k2, k=k,
         settle=_settle(record.t, hist), roll_angle=phi, roll_rate=phid,
-        roll_angle_final=phi_f, roll_rate_final=phid_f, identifiable=identifiable,
+        roll_angle_final=phi_f, roll_rate_final=phid_f, roll_angle_fused=fused,
+        identifiable=identifiable,
         model_used=used, gradient=gradient,
         diagnostics={**diagnostics, "rejected_model": body if not valid else None,
                      "candidate_in_record_frame": model},

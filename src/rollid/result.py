@@ -117,6 +117,10 @@ class MethodResult:
         model finally used: for "dynamic", re-simulated with the final model; for
         "gradient", K0·a_y fused with the integrated roll rate (φ̂̇ is then the
         measured roll rate); ``nan`` for "none".
+    roll_angle_fused : the online φ̂ of the model used, fused causally with the
+        measured roll rate (complementary filter: roll rate above, model below
+        1/(2π·0.3 s) for a dynamic model; the gradient fusion for "gradient");
+        ``nan`` for "none".
     identifiable : "dynamic", "gradient" or "none": what the record supports.
     model_used : "dynamic", "gradient" or "none": what gives the roll angle, after the
         honest model choice (a dynamic model must beat the static one on held-out data).
@@ -139,6 +143,7 @@ class MethodResult:
     roll_rate: np.ndarray
     roll_angle_final: np.ndarray
     roll_rate_final: np.ndarray
+    roll_angle_fused: np.ndarray | None = None
     identifiable: str = "dynamic"
     model_used: str = "dynamic"
     gradient: float = math.nan
@@ -157,18 +162,23 @@ class MethodResult:
 
     def errors(
         self, roll_angle_ref: np.ndarray, roll_rate_ref: np.ndarray | None = None,
-        t_from: float | None = None, final: bool = False,
+        t_from: float | None = None, final: bool = False, fused: bool = False,
     ) -> ErrorFigures:
         """Error figures against a reference roll angle [rad] (and roll rate [rad/s]).
 
         ``t_from`` defaults to this method's settle time plus ``SETTLE_MARGIN``
         (the record's start when it never settles); ``final`` selects the
-        series re-simulated with the final model instead of the online one.
+        series re-simulated with the final model instead of the online one,
+        ``fused`` the online one fused with the roll rate.
         """
         if t_from is None:
             t_from = self.settle_time + SETTLE_MARGIN
             if math.isnan(t_from):
                 t_from = float(self.t[0])
+        if fused and self.roll_angle_fused is not None:
+            # the fusion gives no roll-rate estimate of its own: φ̂̇ is the measured one
+            return error_figures(self.t, roll_angle_ref, self.roll_angle_fused, None, None,
+                                 t_from)
         phi = self.roll_angle_final if final else self.roll_angle
         phid = self.roll_rate_final if final else self.roll_rate
         return error_figures(self.t, roll_angle_ref, phi, roll_rate_ref, phid, t_from)

@@ -46,13 +46,20 @@ from .model import G, RollModel
 from .preprocess import model_body_to_road
 from .record import check_signal
 
-__all__ = ["ModelChoice", "RollAngleFusion", "choose_model", "static_roll_angle"]
+__all__ = ["ModelChoice", "RollAngleFusion", "choose_model", "fuse_reference",
+           "static_roll_angle"]
 
 #: Default time constant [s] of the complementary filter: crossover 0.16 Hz, well
 #: below any car's roll eigenfrequency (≥ 1 Hz), so the static model's error
 #: ((f/f_n)² in gain, the lag k2/k1) is weighted out, while a residual gyro
 #: bias of 0.1 °/s costs only 0.1°.
 TAU_DEFAULT = 1.0
+#: Time constant [s] for fusing a *dynamic* model's roll angle with the roll rate: the
+#: model already carries the roll dynamics, so the roll rate need only correct what the
+#: model gets wrong around and above f_n (measured in docs/method.md: 0.3 s roughly
+#: halved the model-mismatch error on the simulated cars and cut the a_y-noise error by
+#: 30 % on the linear plant, where 1 s was already worse than the model alone).
+TAU_DYNAMIC = 0.3
 
 
 def static_roll_angle(ay: np.ndarray, gradient: float) -> np.ndarray:
@@ -152,6 +159,17 @@ class RollAngleFusion:
     def run(self, ay: np.ndarray, roll_rate: np.ndarray) -> np.ndarray:
         """φ̂ over a whole record from the initial state."""
         return self.process(ay, roll_rate, self.initial_state())[0]
+
+
+def fuse_reference(reference: np.ndarray, roll_rate: np.ndarray, dt: float,
+                   tau: float = TAU_DYNAMIC) -> np.ndarray:
+    """The complementary filter of a given roll-angle reference r [rad] (e.g. a model's
+    online φ̂, itself causal) with the measured roll rate [rad/s]; causal.
+
+    It is :class:`RollAngleFusion` with the static reference K0·a_y for K0 = 1 and r
+    fed in place of a_y.
+    """
+    return RollAngleFusion(dt, gradient=1.0, tau=tau).run(reference, roll_rate)
 
 
 @dataclass(frozen=True)

@@ -290,3 +290,35 @@ def test_psi_choice():
     assert SlidingModeObserver(dt, 1.4, psi=7.0).kappa2 == pytest.approx(7.7)
     rr = RollModel(*LIGHT).simulate(paper_excitation(0.01, 20.0), 0.01)[1]
     assert SlidingModeObserver.suggest_psi(rr, 0.01, 200.0, 12.0) > 0
+
+
+@pytest.mark.parametrize("order", range(1, 9))
+def test_lowpass_cascade_matches_scipy(order):
+    # The kernel runs the Butterworth cascade (1-4 sections) on scalars; with align="none"
+    # the filtered regressor is the roll rate from the second sample on.
+    import scipy.signal
+
+    obs = SlidingModeObserver(_SHORT_DT, LIGHT[2], align="none", lowpass_order=order)
+    out = obs.run(_SHORT_AY, _SHORT_RR)
+    ref = scipy.signal.sosfilt(obs._sos, _SHORT_RR[1:])
+    np.testing.assert_allclose(out["z1_reg"][1:], ref, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("kwargs", [
+    dict(solver="delayed", align="central", lowpass_order=5),
+    dict(discretization="explicit", lowpass_order=8, forgetting=0.99),
+    dict(drive="dudt", align="none", filter_regressors=False, lowpass_order=3),
+])
+def test_streaming_invariance_other_settings(kwargs):
+    # The generic copy of the loop, and filter states of several sections, survive the
+    # unpack/pack of the state between chunks exactly.
+    obs = SlidingModeObserver(_SHORT_DT, LIGHT[2], 150.0, 10.0, warmup=0.05,
+                              min_excited=0.1, T_u=0.05, **kwargs)
+    whole = obs.run(_SHORT_AY, _SHORT_RR)
+    state = obs.initial_state()
+    parts = []
+    for a, b in ((0, 1), (1, 2), (2, 57), (57, 58), (58, 400)):
+        out, state = obs.process(_SHORT_AY[a:b], _SHORT_RR[a:b], state)
+        parts.append(out)
+    for key, arr in whole.items():
+        np.testing.assert_array_equal(np.concatenate([p[key] for p in parts]), arr)

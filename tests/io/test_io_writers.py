@@ -123,11 +123,12 @@ def test_series_columns(tmp_path, identification, name):
     df = pd.read_csv(path) if name.endswith(".csv") else pd.read_parquet(path)
     expected = {"t", "ay", "roll_rate", "roll_angle_ref"}
     for m in ("rls", "smo"):
-        expected |= {f"roll_angle_{m}", f"roll_angle_final_{m}", f"roll_rate_{m}",
-                     f"roll_rate_final_{m}", f"k1_{m}", f"k2_{m}", f"k_{m}"}
+        expected |= {f"roll_angle_{m}", f"roll_angle_final_{m}", f"roll_angle_fused_{m}",
+                     f"roll_rate_{m}", f"roll_rate_final_{m}", f"k1_{m}", f"k2_{m}", f"k_{m}"}
     assert set(df.columns) == expected
     res = identification["rls"]
     np.testing.assert_allclose(df["roll_angle_rls"], res.roll_angle, rtol=1e-15)
+    np.testing.assert_allclose(df["roll_angle_fused_rls"], res.roll_angle_fused, rtol=1e-15)
     np.testing.assert_allclose(df["k1_rls"], res.k1, rtol=1e-15, equal_nan=True)
     units = json.loads((tmp_path / (name + ".meta.json")).read_text())["units"]
     assert units["roll_angle_final_smo"] == "rad" and units["k1_smo"] == "1/s^2"

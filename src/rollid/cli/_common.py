@@ -139,7 +139,8 @@ def errors_table(data: dict[str, Any], *, paper: dict[str, dict[str, float]] | N
     table = Table(title=title, title_justify="left")
     table.add_column("vs the reference roll angle", no_wrap=True)
     _method_columns(table, methods, paper)
-    for which, prefix in (("errors", "online: "), ("errors_final", "final model: ")):
+    for which, prefix in (("errors", "online: "), ("errors_fused", "online, fused: "),
+                          ("errors_final", "final model: ")):
         if not any(which in m for m in methods.values()):
             continue
         for label, key, digits in _ERROR_ROWS:

@@ -359,10 +359,10 @@ class SlidingModeObserver:
             par[_k.P_EXT_V] = 1.0
         else:
             v = u
-        out = np.empty((len(_OUT_NAMES), u.size))
+        # One array per output, written by the kernel in place: no copies of rows.
+        out = tuple(np.empty(u.size) for _ in _OUT_NAMES)
         _k.observer_process(u, z1, v, par, self._sos, st, out)
-        res = {name: out[i].copy() for i, name in enumerate(_OUT_NAMES)}
-        return res, st
+        return dict(zip(_OUT_NAMES, out, strict=True)), st
 
     def run(self, ay: Any, roll_rate: Any, *, dudt: Any = None) -> dict[str, np.ndarray]:
         """:meth:`process` over a whole record from a fresh state."""

@@ -225,6 +225,9 @@ def results_dict(
             entry["physical"] = dataclasses.asdict(res.model.physical(J_xs, m_s))
         if rec.roll_angle is not None:
             entry["errors"] = res.errors(rec.roll_angle, rec.roll_rate, t_from).as_dict()
+            if res.roll_angle_fused is not None and np.isfinite(res.roll_angle_fused).all():
+                entry["errors_fused"] = res.errors(rec.roll_angle, rec.roll_rate, t_from,
+                                                   fused=True).as_dict()
             if np.isfinite(res.roll_angle_final).all():
                 # the roll angle of the model finally used, over the whole record
                 entry["errors_final"] = res.errors(
@@ -257,7 +260,8 @@ def series_table(identification: Identification) -> tuple[pd.DataFrame, dict[str
 
     Columns: ``t`` [s]; the measured ``ay`` [m/s^2], ``roll_rate`` [rad/s] and, if
     present, ``roll_angle_ref`` [rad]; per method m: ``roll_angle_m`` (online,
-    causal) and ``roll_angle_final_m`` (re-simulated with the final model) [rad],
+    causal), ``roll_angle_final_m`` (re-simulated with the final model) and
+    ``roll_angle_fused_m`` (online, fused with the measured roll rate) [rad],
     ``roll_rate_m``, ``roll_rate_final_m`` [rad/s] and the parameter histories
     ``k1_m`` [1/s^2], ``k2_m`` [1/s], ``k_m`` [rad/m].  Methods run at another rate
     than the record are interpolated onto the record's time base.
@@ -272,9 +276,12 @@ def series_table(identification: Identification) -> tuple[pd.DataFrame, dict[str
     for name, res in identification.methods.items():
         same = res.t.size == t.size and np.allclose(res.t, t, rtol=0, atol=1e-9)
         for key, unit in (("roll_angle", "rad"), ("roll_angle_final", "rad"),
+                          ("roll_angle_fused", "rad"),
                           ("roll_rate", "rad/s"), ("roll_rate_final", "rad/s"),
                           ("k1", "1/s^2"), ("k2", "1/s"), ("k", "rad/m")):
-            y = np.asarray(getattr(res, key), dtype=np.float64)
+            val = getattr(res, key)
+            y = (np.full(res.t.size, np.nan) if val is None
+                 else np.asarray(val, dtype=np.float64))
             if not same:
                 y = np.interp(t, res.t, y, left=np.nan, right=np.nan)
             cols[f"{key}_{name}"] = y

@@ -58,23 +58,84 @@ def state_size(n_sections, delay):
     return S_FILT + 6 * n_sections + 3 * (delay + 1)
 
 
+# Low-pass cascades of up to this many biquads (Butterworth order ≤ 8) run on scalars.
+MAX_SECTIONS = 4
+
+
 @nb.njit(cache=True)
-def _sos_step(sos, st, base, x):  # pragma: no cover - compiled
-    for i in range(sos.shape[0]):
-        j = base + 2 * i
-        y = sos[i, 0] * x + st[j]
-        st[j] = sos[i, 1] * x - sos[i, 4] * y + st[j + 1]
-        st[j + 1] = sos[i, 2] * x - sos[i, 5] * y
-        x = y
-    return x
+def _biquad(b0, b1, b2, a1, a2, s0, s1, x):  # pragma: no cover - compiled
+    """One direct-form-II-transposed section (a0 = 1): (y, new s0, new s1)."""
+    y = b0 * x + s0
+    return y, b1 * x - a1 * y + s1, b2 * x - a2 * y
+
+
+@nb.njit(cache=True)
+def _cascade(nsec, cf, s, x):  # pragma: no cover - compiled
+    """``x`` through ``nsec`` ≤ 4 sections; ``cf`` holds (b0, b1, b2, a1, a2) per section and
+    ``s`` the two states per section, both as tuples so that the whole filter stays in
+    registers (an array would be reloaded at every sample, see ``observer_process``)."""
+    s0, s1, s2, s3, s4, s5, s6, s7 = s
+    x, s0, s1 = _biquad(cf[0], cf[1], cf[2], cf[3], cf[4], s0, s1, x)
+    if nsec > 1:
+        x, s2, s3 = _biquad(cf[5], cf[6], cf[7], cf[8], cf[9], s2, s3, x)
+        if nsec > 2:
+            x, s4, s5 = _biquad(cf[10], cf[11], cf[12], cf[13], cf[14], s4, s5, x)
+            if nsec > 3:
+                x, s6, s7 = _biquad(cf[15], cf[16], cf[17], cf[18], cf[19], s6, s7, x)
+    return x, (s0, s1, s2, s3, s4, s5, s6, s7)
+
+
+@nb.njit(cache=True)
+def _load_filter(st, base, nsec):  # pragma: no cover - compiled
+    v = np.zeros(2 * MAX_SECTIONS)
+    for j in range(2 * nsec):
+        v[j] = st[base + j]
+    return (v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7])
+
+
+@nb.njit(cache=True)
+def _store_filter(st, base, nsec, s):  # pragma: no cover - compiled
+    for j in range(2 * nsec):
+        st[base + j] = s[j]
 
 
 @nb.njit(cache=True)
 def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - compiled
     """Run the observer and the Δ solver over one chunk.
 
-    ``out`` has shape (11, n): k1, k2, ẑ1, ẑ2, e1, raw injection κ2·s, filtered b,
-    filtered z1 regressor, filtered ẑ2 regressor, excitation flag, sliding flag.
+    ``out`` is a tuple of 11 arrays of length n: k1, k2, ẑ1, ẑ2, e1, raw injection κ2·s,
+    filtered b, filtered z1 regressor, filtered ẑ2 regressor, excitation flag, sliding
+    flag (separate arrays, so the caller hands them out without copying rows).
+    """
+    implicit = par[P_IMPLICIT] > 0.5
+    ext_v = par[P_EXT_V] > 0.5
+    v_lag = par[P_V_LAG] > 0.5
+    use_rls = par[P_RLS] > 0.5
+    align = int(par[P_ALIGN] + 0.5)
+    filt_reg = par[P_FILT_REG] > 0.5
+    # _run is inlined at each call: with the switches as constants the compiler drops the
+    # unused branches from the loop (about 15 % faster for the default and the paper's
+    # recipe); other combinations share the generic copy.
+    if implicit and not ext_v and align == 2 and filt_reg and use_rls:
+        _run(u, z1, vext, par, sos, st, out, True, False, False, True, 2, True)
+    elif not implicit and align == 0 and not filt_reg and not use_rls and v_lag:
+        _run(u, z1, vext, par, sos, st, out, False, ext_v, True, False, 0, False)
+    else:
+        _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align, filt_reg)
+
+
+@nb.njit(inline="always")
+def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
+         filt_reg):  # pragma: no cover - compiled
+    """The loop of :func:`observer_process`, with its switches as arguments.
+
+    The state is unpacked into local scalars (filter states and coefficients into
+    tuples) for the loop and packed back at the end: held in ``st``, which may alias
+    ``out`` and the inputs, every value would be reloaded from memory at each sample
+    (about 2× slower).  Only the ring of the delayed solver stays in ``st``; its
+    entries are read m samples after they are written, so they live in memory anyway.
+    The arithmetic is the same, operation for operation, as the array version, so the
+    results are bit-identical.
     """
     T = par[P_DT]
     k = par[P_K]
@@ -82,13 +143,10 @@ def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - comp
     k2n = par[P_K2N]
     ka1 = par[P_KAPPA1]
     ka2 = par[P_KAPPA2]
-    implicit = par[P_IMPLICIT] > 0.5
-    ext_v = par[P_EXT_V] > 0.5
-    v_lag = par[P_V_LAG] > 0.5
-    use_rls = par[P_RLS] > 0.5
-    align = int(par[P_ALIGN] + 0.5)
-    filt_reg = par[P_FILT_REG] > 0.5
     lam = par[P_LAMBDA]
+    # x / 1.0 == x exactly, so the growing window (λ = 1, the default) skips three
+    # divisions that sit on the covariance's loop-carried dependency chain.
+    lam_one = lam == 1.0
     gate = par[P_GATE]
     warmup = par[P_WARMUP]
     min_upd = par[P_MIN_UPD]
@@ -96,6 +154,8 @@ def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - comp
     det_min = par[P_DET_MIN]
     om = par[P_OMEGA]
     nsec = sos.shape[0]
+    if nsec > MAX_SECTIONS:
+        raise ValueError("observer_process: at most 4 second-order sections")
     fb = S_FILT
     f1 = S_FILT + 2 * nsec
     f2 = S_FILT + 4 * nsec
@@ -104,44 +164,95 @@ def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - comp
     # Backward Euler of the linear −k̄2·ẑ2 term keeps the step stable for any T·k̄2.
     c = 1.0 / (1.0 + T * k2n)
     thr = c * T * T * ka2
+    ctk = c * T * ka2  # == the left-to-right product c·T·κ2 of the update below
+    a = T * ka1
+    off = 0 if implicit else 1
+
+    # --- unpack: filter coefficients (b0, b1, b2, a1, a2 per section, unused ones 0) ---
+    cfa = np.zeros(5 * MAX_SECTIONS)
+    for i in range(nsec):
+        cfa[5 * i] = sos[i, 0]
+        cfa[5 * i + 1] = sos[i, 1]
+        cfa[5 * i + 2] = sos[i, 2]
+        cfa[5 * i + 3] = sos[i, 4]
+        cfa[5 * i + 4] = sos[i, 5]
+    cf = (cfa[0], cfa[1], cfa[2], cfa[3], cfa[4], cfa[5], cfa[6], cfa[7], cfa[8], cfa[9],
+          cfa[10], cfa[11], cfa[12], cfa[13], cfa[14], cfa[15], cfa[16], cfa[17], cfa[18],
+          cfa[19])
+    # --- unpack: state ---
+    cnt = st[S_COUNT]
+    zh1 = st[S_ZH1]
+    h1s, h2s, h3s, h4s = st[S_ZH2], st[S_ZH2 + 1], st[S_ZH2 + 2], st[S_ZH2 + 3]  # ẑ2, i−1..i−4
+    z1a, z1b, z1c = st[S_Z1], st[S_Z1 + 1], st[S_Z1 + 2]  # z1 at i−1, i−2, i−3
+    u_prev = st[S_U]
+    v1s, v2s = st[S_V], st[S_V + 1]  # v at i−1, i−2
+    th0, th1 = st[S_TH0], st[S_TH1]
+    p00, p01, p11 = st[S_P00], st[S_P01], st[S_P11]
+    nupd = st[S_NUPD]
+    have_f = st[S_HAVE]
+    wcount = int(st[S_RING_FILL])
+    # Ring write slot w = wcount mod (m + 1) and the slot after it, advanced without modulo.
+    w = wcount % nring
+    wr = w + 1 if w + 1 < nring else 0
+    sb = _load_filter(st, fb, nsec)
+    s1f = _load_filter(st, f1, nsec)
+    s2f = _load_filter(st, f2, nsec)
+    nan = np.nan
+    # The reported (k1, k2) only change with θ: kept up to date at each update, which
+    # saves a division at the samples without one.
+    ok1 = k1n + th0
+    ok2 = k2n + th1 / om
+    # √ is monotone, so ‖φ‖² ≥ g_hi ⇒ ‖φ‖ ≥ gate and ‖φ‖² < g_lo ⇒ ‖φ‖ < gate exactly (both
+    # bounds verified here); only in the thin band between them is the root taken.
+    g_hi = gate * gate * (1.0 + 1e-6)
+    if not math.sqrt(g_hi) >= gate:
+        g_hi = np.inf
+    g_lo = gate * gate * (1.0 - 1e-6)
+    if not math.sqrt(g_lo) < gate:
+        g_lo = -1.0
+    o_k1, o_k2, o_zh1, o_zh2, o_e1, o_inj, o_bf, o_r1f, o_r2f, o_exc, o_sl = out
 
     n = u.shape[0]
-    for i in range(n):
+    start = 0
+    if n > 0 and cnt == 0.0:
+        # Start on the measurement (e1 = 0) with ẑ2 = 0: the observer then slides from
+        # the first step whenever the initial roll acceleration is within Ψ.  Peeled off
+        # the loop so that the loop carries no start-up branch.
+        zi = z1[0]
+        zh1 = zi
+        h1s = 0.0
+        h2s = 0.0
+        h3s = 0.0
+        h4s = 0.0
+        z1a = zi
+        z1b = zi
+        z1c = zi
+        u_prev = u[0]
+        v1s = vext[0] if ext_v else 0.0
+        v2s = v1s
+        cnt = 1.0
+        o_k1[0] = nan
+        o_k2[0] = nan
+        o_zh1[0] = zi
+        o_zh2[0] = 0.0
+        o_e1[0] = 0.0
+        o_inj[0] = 0.0
+        o_bf[0] = 0.0
+        o_r1f[0] = 0.0
+        o_r2f[0] = 0.0
+        o_exc[0] = 0.0
+        o_sl[0] = 1.0
+        start = 1
+    for i in range(start, n):
         ui = u[i]
         zi = z1[i]
-        cnt = st[S_COUNT]
-        if cnt == 0.0:
-            # Start on the measurement (e1 = 0) with ẑ2 = 0: the observer then slides from
-            # the first step whenever the initial roll acceleration is within Ψ.
-            st[S_ZH1] = zi
-            for j in range(4):
-                st[S_ZH2 + j] = 0.0
-            for j in range(3):
-                st[S_Z1 + j] = zi
-            st[S_U] = ui
-            st[S_V] = vext[i] if ext_v else 0.0
-            st[S_V + 1] = st[S_V]
-            st[S_COUNT] = 1.0
-            out[0, i] = np.nan
-            out[1, i] = np.nan
-            out[2, i] = zi
-            out[3, i] = 0.0
-            out[4, i] = 0.0
-            out[5, i] = 0.0
-            out[6, i] = 0.0
-            out[7, i] = 0.0
-            out[8, i] = 0.0
-            out[9, i] = 0.0
-            out[10, i] = 1.0
-            continue
-        zh1 = st[S_ZH1]
-        zh2 = st[S_ZH2]
-        z1_prev = st[S_Z1]
-        v_prev = st[S_V]
+        zh2 = h1s
+        z1_prev = z1a
+        v_prev = v1s
         # In x2 = z2 − k·u coordinates the observer is driven by u itself; stepping w with
         # backward Euler is algebraically the same as feeding v = (u_i − u_{i−1})/T, which
         # is exact for a first-order-hold input: no differentiator, no delay.
-        vi = vext[i] if ext_v else (ui - st[S_U]) / T
+        vi = vext[i] if ext_v else (ui - u_prev) / T
 
         if implicit:
             zp = c * (zh2 + T * (-k1n * zi + k * vi))
@@ -153,12 +264,11 @@ def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - comp
             else:
                 sg = 1.0 if q > 0.0 else -1.0
                 r = abs(q) - thr
-                a = T * ka1
                 x = 0.5 * (-a + math.sqrt(a * a + 4.0 * r))
                 e1 = sg * x * x
                 s = sg
                 sliding = 0.0
-            zh2_new = zp + c * T * ka2 * s
+            zh2_new = zp + ctk * s
             zh1_new = zi - e1
             inj = ka2 * s
         else:
@@ -183,11 +293,10 @@ def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - comp
         if align > 0:
             # s_{m+½}: the ẑ2 that equals (z1_{m+1} − z1_m)/T on the sliding set, i.e. z2
             # at the half step; implicit: ẑ2_{m+1}, explicit: ẑ2_m.
-            off = 0 if implicit else 1
-            h0 = zh2_new if off == 0 else zh2
-            h1 = st[S_ZH2 + off]
-            h2 = st[S_ZH2 + off + 1]
-            h3 = st[S_ZH2 + off + 2]
+            if off == 0:
+                h0, h1, h2, h3 = zh2_new, h1s, h2s, h3s
+            else:
+                h0, h1, h2, h3 = h1s, h2s, h3s, h4s
             if align == 1:
                 # Common instant t_{i−1}: ż2 by the central second difference, z2 and v
                 # by half-step means.  Error O(T²·ω²).
@@ -205,19 +314,19 @@ def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - comp
                 # 5-point rule (7/12, −1/24): both O(T⁴).
                 sp = h1
                 sm = h2
-                vbar = 0.5 * (st[S_V + 1] + v_prev)
+                vbar = 0.5 * (v2s + v_prev)
                 r2 = (13.0 * (h1 + h2) - (h0 + h3)) / 24.0
-                r1 = (st[S_Z1 + 2] + 10.0 * st[S_Z1 + 1] + z1_prev) / 12.0
+                r1 = (z1c + 10.0 * z1b + z1_prev) / 12.0
             b = (sp - sm) / T - k * vbar + k1n * r1 + k2n * r2
         else:
             b = inj
             r1 = zi
             r2 = zh2_new
 
-        bf = _sos_step(sos, st, fb, b)
+        bf, sb = _cascade(nsec, cf, sb, b)
         if filt_reg:
-            r1f = _sos_step(sos, st, f1, r1)
-            r2f = _sos_step(sos, st, f2, r2)
+            r1f, s1f = _cascade(nsec, cf, s1f, r1)
+            r2f, s2f = _cascade(nsec, cf, s2f, r2)
         else:
             r1f = r1
             r2f = r2
@@ -226,38 +335,43 @@ def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - comp
         ph0 = r1f
         ph1 = r2f / om
         y = -bf
-        nrm = math.sqrt(ph0 * ph0 + ph1 * ph1)
-        excited = 1.0 if (cnt >= warmup and nrm >= gate) else 0.0
+        n2 = ph0 * ph0 + ph1 * ph1
+        excited = 0.0
+        if cnt >= warmup:
+            if n2 >= g_hi:
+                excited = 1.0
+            elif not n2 < g_lo and math.sqrt(n2) >= gate:
+                excited = 1.0
 
         if use_rls:
             if excited > 0.0:
-                p00 = st[S_P00]
-                p01 = st[S_P01]
-                p11 = st[S_P11]
                 g0 = p00 * ph0 + p01 * ph1
                 g1 = p01 * ph0 + p11 * ph1
                 den = lam + ph0 * g0 + ph1 * g1
-                g0 /= den
-                g1 /= den
-                err = y - (ph0 * st[S_TH0] + ph1 * st[S_TH1])
-                st[S_TH0] += g0 * err
-                st[S_TH1] += g1 * err
-                q00 = p00 - g0 * (p00 * ph0 + p01 * ph1)
-                q01 = p01 - g0 * (p01 * ph0 + p11 * ph1)
-                q11 = p11 - g1 * (p01 * ph0 + p11 * ph1)
-                st[S_P00] = q00 / lam
-                st[S_P01] = q01 / lam
-                st[S_P11] = q11 / lam
-                st[S_NUPD] += 1.0
-            have = st[S_NUPD] >= min_upd
+                g0n = g0 / den
+                g1n = g1 / den
+                err = y - (ph0 * th0 + ph1 * th1)
+                th0 += g0n * err
+                th1 += g1n * err
+                # (p·φ) is g0, g1 before the division, as in the textbook form.
+                q00 = p00 - g0n * g0
+                q01 = p01 - g0n * g1
+                q11 = p11 - g1n * g1
+                if lam_one:
+                    p00, p01, p11 = q00, q01, q11
+                else:
+                    p00, p01, p11 = q00 / lam, q01 / lam, q11 / lam
+                nupd += 1.0
+                ok1 = k1n + th0
+                ok2 = k2n + th1 / om
+            have = nupd >= min_upd
         else:
             if cnt >= warmup:
                 # Ring of m + 1 slots: after writing W entries, the one written m samples
                 # (T_u) ago sits in the slot after the current write slot.
-                wcount = int(st[S_RING_FILL])
-                w = wcount % nring
                 if wcount >= m:
-                    j = ring + 3 * ((w + 1) % nring)
+                    nrm = math.sqrt(n2)
+                    j = ring + 3 * wr
                     yd = st[j]
                     d0 = st[j + 1]
                     d1 = st[j + 2]
@@ -267,40 +381,55 @@ def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - comp
                     # angle between the two regressors); otherwise keep the last solution.
                     if (nrm >= gate and nd >= gate and nrm > 0.0 and nd > 0.0
                             and abs(det) >= det_min * nrm * nd):
-                        st[S_TH0] = (y * d1 - ph1 * yd) / det
-                        st[S_TH1] = (ph0 * yd - y * d0) / det
-                        st[S_HAVE] = 1.0
+                        th0 = (y * d1 - ph1 * yd) / det
+                        th1 = (ph0 * yd - y * d0) / det
+                        have_f = 1.0
+                        ok1 = k1n + th0
+                        ok2 = k2n + th1 / om
                 j = ring + 3 * w
                 st[j] = y
                 st[j + 1] = ph0
                 st[j + 2] = ph1
-                st[S_RING_FILL] = wcount + 1.0
-            have = st[S_HAVE] > 0.5
+                wcount += 1
+                w = wr
+                wr = w + 1 if w + 1 < nring else 0
+            have = have_f > 0.5
 
         if have:
-            out[0, i] = k1n + st[S_TH0]
-            out[1, i] = k2n + st[S_TH1] / om
+            o_k1[i] = ok1
+            o_k2[i] = ok2
         else:
-            out[0, i] = np.nan
-            out[1, i] = np.nan
-        out[2, i] = zh1_new
-        out[3, i] = zh2_new
-        out[4, i] = e1
-        out[5, i] = inj
-        out[6, i] = bf
-        out[7, i] = r1f
-        out[8, i] = r2f
-        out[9, i] = excited
-        out[10, i] = sliding
+            o_k1[i] = nan
+            o_k2[i] = nan
+        o_zh1[i] = zh1_new
+        o_zh2[i] = zh2_new
+        o_e1[i] = e1
+        o_inj[i] = inj
+        o_bf[i] = bf
+        o_r1f[i] = r1f
+        o_r2f[i] = r2f
+        o_exc[i] = excited
+        o_sl[i] = sliding
 
-        for j in range(3, 0, -1):
-            st[S_ZH2 + j] = st[S_ZH2 + j - 1]
-        st[S_ZH2] = zh2_new
-        st[S_Z1 + 2] = st[S_Z1 + 1]
-        st[S_Z1 + 1] = st[S_Z1]
-        st[S_Z1] = zi
-        st[S_ZH1] = zh1_new
-        st[S_U] = ui
-        st[S_V + 1] = st[S_V]
-        st[S_V] = vi
-        st[S_COUNT] = cnt + 1.0
+        h4s, h3s, h2s, h1s = h3s, h2s, h1s, zh2_new
+        z1c, z1b, z1a = z1b, z1a, zi
+        zh1 = zh1_new
+        u_prev = ui
+        v2s, v1s = v1s, vi
+        cnt = cnt + 1.0
+
+    # --- pack ---
+    st[S_COUNT] = cnt
+    st[S_ZH1] = zh1
+    st[S_ZH2], st[S_ZH2 + 1], st[S_ZH2 + 2], st[S_ZH2 + 3] = h1s, h2s, h3s, h4s
+    st[S_Z1], st[S_Z1 + 1], st[S_Z1 + 2] = z1a, z1b, z1c
+    st[S_U] = u_prev
+    st[S_V], st[S_V + 1] = v1s, v2s
+    st[S_TH0], st[S_TH1] = th0, th1
+    st[S_P00], st[S_P01], st[S_P11] = p00, p01, p11
+    st[S_NUPD] = nupd
+    st[S_HAVE] = have_f
+    st[S_RING_FILL] = float(wcount)
+    _store_filter(st, fb, nsec, sb)
+    _store_filter(st, f1, nsec, s1f)
+    _store_filter(st, f2, nsec, s2f)
