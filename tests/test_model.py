@@ -70,3 +70,20 @@ def test_simulate_steady_state_and_pickle():
 def test_rejects_non_finite():
     with pytest.raises(ValueError, match="k1"):
         RollModel(float("nan"), 1.0, 1.0)
+
+
+@pytest.mark.parametrize("m", [LIGHT, REAL, RollModel(100.0, 20.0, 1.0), RollModel(-5.0, 2.0, 1.0)])
+def test_closed_form_discretisation_equals_the_matrix_exponential(m):
+    import scipy.linalg
+
+    dt = 0.01
+    a, b = m.state_space()
+    aug = np.zeros((4, 4))
+    aug[:2, :2] = a * dt
+    aug[:2, 2] = b * dt
+    aug[2, 3] = 1.0
+    e = scipy.linalg.expm(aug)
+    phi, g0, g1 = m.discretize_foh(dt)
+    np.testing.assert_allclose(phi, e[:2, :2], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(g0, e[:2, 2], rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(g1, e[:2, 3], rtol=1e-10, atol=1e-15)

@@ -166,7 +166,9 @@ class _Check:
         else:
             t, ay, rr = record.t, record.ay, record.roll_rate
         self.t, self.ay, self.rr, self.frame = t, ay, rr, record.ay_frame
-        self.verdict = idf.assess(t, ay, rr, ay_frame=record.ay_frame)
+        self._fold_fits: dict[bytes, RollModel | None] = {}
+        self.verdict = idf.assess(t, ay, rr, ay_frame=record.ay_frame,
+                                  fit_dynamic=self._fit_fold)
         self.windows: list[dict[str, Any]] = []
         if windows is not None:
             for w in idf.assess_windows(t, ay, rr, window=windows, step=windows / 2,
@@ -175,12 +177,22 @@ class _Check:
                                      "identifiable": w.result.verdict,
                                      "reasons": list(w.result.reasons)})
 
+    def _fit_fold(self, t: np.ndarray, ay: np.ndarray, rr: np.ndarray,
+                  train: np.ndarray) -> RollModel | None:
+        # The verdict and each method's model choice cross-validate on the same folds:
+        # fit each fold's output-error model once per record, not once per question.
+        key = np.packbits(train).tobytes()
+        if key not in self._fold_fits:
+            self._fold_fits[key] = idf.fit_output_error(t, ay, rr, mask=train).model_in_frame
+        return self._fold_fits[key]
+
     def choose(self, body: RollModel | None) -> ModelChoice:
         if self.verdict.verdict == "none":
             return ModelChoice("none", None, self.verdict.gradient,
                                tuple(f"not identifiable: {r}" for r in self.verdict.reasons))
         return choose_model(self.t, self.ay, self.rr, dynamic=body,
-                            gradient=self.verdict.gradient, ay_frame=self.frame)
+                            gradient=self.verdict.gradient, ay_frame=self.frame,
+                            fit_dynamic=self._fit_fold)
 
 
 def _run_rls(record: Record, config: str, options: dict[str, Any],

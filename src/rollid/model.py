@@ -25,7 +25,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .estimators._kernels.lti import foh_simulate
+from .estimators._kernels.lti import foh_coefficients, foh_simulate
 
 __all__ = ["G", "PhysicalParameters", "RollModel", "StepInfo"]
 
@@ -210,7 +210,13 @@ class RollModel:
         """Exact discretisation for an input linear between samples (first-order hold).
 
         Returns (Φ, Γ0, Γ1) with x[k+1] = Φ·x[k] + Γ0·u[k] + Γ1·(u[k+1] − u[k]).
+        Closed form for the 2×2 companion matrix (the fitting loops call this often);
+        the matrix exponential of the augmented system only where k1 = 0.
         """
+        if self.k1 != 0.0:
+            buf = np.empty(8)
+            foh_coefficients(self.k1, self.k2, self.k, float(dt), buf)
+            return buf[:4].reshape(2, 2), buf[4:6].copy(), buf[6:8].copy()
         a, b = self.state_space()
         m = np.zeros((4, 4))
         m[:2, :2] = a * dt
