@@ -130,7 +130,8 @@ def _finish(
         phi_f, phid_f = roll_angle_offline(in_frame, record)
     elif used == "gradient" and choice is not None:
         fusion = choice.fusion(record.dt, record.ay_frame)
-        phi_f, phid_f = fusion.run(record.ay, record.roll_rate), record.roll_rate.copy()
+        # the fusion estimates φ only; there is no model roll rate to offer
+        phi_f, phid_f = fusion.run(record.ay, record.roll_rate), nan.copy()
     else:
         phi_f, phid_f = nan, nan.copy()
     if used == "dynamic" and valid:

@@ -35,7 +35,7 @@ def test_report_of_a_real_identification(e2e) -> None:
         assert first_number(next(v for k, v in rows.items()
                                  if k.startswith("vs data: median gain"))[i]) < 2.0
     errs = html_tables(text)["errors"]
-    assert len(errs) == 1 + 2 * len(ident.methods)
+    assert len(errs) == 1 + 3 * len(ident.methods)  # online, online fused, final model
 
 
 def test_identified_models_sit_on_the_h1_estimate(e2e) -> None:
@@ -45,3 +45,11 @@ def test_identified_models_sit_on_the_h1_estimate(e2e) -> None:
     for r in ident:
         ratio = est.h[sel] / r.model.frequency_response(est.f[sel])
         assert np.median(np.abs(np.abs(ratio) - 1)) < 0.02
+
+
+def test_report_states_the_verdict_and_the_model_used(e2e) -> None:
+    ident, _, text = e2e
+    assert ident.identifiability["identifiable"] == "dynamic"
+    assert 'id="verdict"' in text and "<b>dynamic</b>" in text
+    rows = {r[0]: r[1:] for r in html_tables(text)["models"][1:]}
+    assert [c.strip() for c in rows["model used for φ"][:2]] == ["dynamic", "dynamic"]

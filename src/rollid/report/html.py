@@ -124,6 +124,8 @@ def _model_table(ident: Identification, truth: RollModel | None,
     verdict_row("reasons", lambda r: ('<ul class="reasons">' + "".join(
         f"<li>{_e(x)}</li>" for x in r.reasons) + "</ul>") if r.reasons else "—")
     verdict_row("identifiable", lambda r: _e(r.identifiable))
+    verdict_row("model used for φ", lambda r: _e(r.model_used))
+    verdict_row("roll gradient used [deg/g]", lambda r: _fmt(r.gradient_deg_per_g))
     verdict_row("configuration", lambda r: _e(r.config))
     for p, lab in (("k1", "k<sub>1</sub>"), ("k2", "k<sub>2</sub>"), ("k", "k")):
         verdict_row(f"settle time {lab} [s]", lambda r, p=p: _fmt(r.settle.get(p)))
@@ -191,11 +193,16 @@ def _error_table(ident: Identification, settle: float | None,
     out = ['<table id="errors"><tr>' + "".join(head) + "</tr>"]
     for key, r in ident.methods.items():
         t0 = error_start(r, settle)
-        for final in (False, True):
-            ef = r.errors(rec.roll_angle, rec.roll_rate, t_from=t0, final=final).as_dict()
-            ref = refs[key] if not final else None
+        for which in ("online", "online, fused", "final model"):
+            final, fused = which == "final model", which == "online, fused"
+            if fused and (r.roll_angle_fused is None
+                          or not np.isfinite(r.roll_angle_fused).all()):
+                continue
+            ef = r.errors(rec.roll_angle, rec.roll_rate, t_from=t0, final=final,
+                          fused=fused).as_dict()
+            ref = refs[key] if which == "online" else None
             cells = [f'<td class="l">{_e(method_label(key, r))}</td>',
-                     f'<td class="l">{"final model" if final else "online"}</td>',
+                     f'<td class="l">{which}</td>',
                      f"<td>{_fmt(t0)}</td>"]
             for col, _ in _ERROR_COLS:
                 cells.append(f"<td>{_fmt(ef[col], 3)}</td>")
@@ -206,8 +213,10 @@ def _error_table(ident: Identification, settle: float | None,
     out.append("</table>")
     note = ("<p>Errors after each method's settle time (or the given start) against the "
             "record's reference; <i>online</i> is φ̂ computed causally with the parameters as "
-            "they evolved (the paper's figures), <i>final model</i> re-simulates the whole "
-            "record with the final parameters.")
+            "they evolved (the paper's figures), <i>online, fused</i> is that estimate fused "
+            "causally with the measured roll rate (complementary filter), <i>final model</i> "
+            "is the roll angle of the model finally used over the whole record (a dynamic "
+            "model re-simulated, or the roll gradient fused with the roll rate).")
     if with_ref:
         note += " The <i>reference</i> columns are the figures supplied for comparison."
     return note + "</p>\n" + "\n".join(out)
@@ -242,6 +251,28 @@ def _record_section(ident: Identification) -> str:
         out.append("<details><summary>Other metadata</summary><table>" + "".join(
             f'<tr><th class="l">{_e(k)}</th><td class="l">{_e(v)}</td></tr>'
             for k, v in extra.items()) + "</table></details>")
+    return "\n".join(out)
+
+
+def _verdict_section(ident: Identification) -> str:
+    """What the record identifies, why, and what was done to the signals first."""
+    v = ident.identifiability or {}
+    out = []
+    if v.get("identifiable"):
+        out.append(f'<p id="verdict">Identifiable from this record: <b>{_e(v["identifiable"])}'
+                   "</b> (dynamic: k1, k2, k; gradient: only k/k1; none: nothing).</p>")
+        out.append('<ul id="verdict-reasons">' + "".join(
+            f"<li>{_e(x)}</li>" for x in v.get("reasons", [])) + "</ul>")
+    wins = v.get("windows") or []
+    if wins:
+        out.append('<table id="windows"><tr><th>window [s]</th><th class="l">identifiable</th>'
+                   "</tr>" + "".join(
+                       f"<tr><td>{w['t_start_s']:.1f}–{w['t_end_s']:.1f}</td>"
+                       f'<td class="l">{_e(w["identifiable"])}</td></tr>' for w in wins)
+                   + "</table>")
+    if ident.notes:
+        out.append('<h3>Preprocessing</h3><ul id="preprocessing">' + "".join(
+            f"<li>{_e(n)}</li>" for n in ident.notes) + "</ul>")
     return "\n".join(out)
 
 
@@ -318,6 +349,7 @@ def render_html(
         f'<p class="sub">Roll model φ̈ = −k<sub>1</sub>·φ − k<sub>2</sub>·φ̇ + k·a<sub>y,m</sub>, '
         f"G<sub>φ</sub>(s) = k/(s² + k<sub>2</sub>s + k<sub>1</sub>). Methods: {_e(methods)}.</p>",
         "<h2>Identified models</h2>",
+        _verdict_section(ident),
         _model_table(ident, truth, frf),
         _frf_note(frf),
         "<h2>Roll-angle and roll-rate errors</h2>",
