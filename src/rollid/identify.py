@@ -44,9 +44,19 @@ MIN_ROLL_RATE_RMS = 1e-4  # rad/s
 ANALYSIS_FS = 200.0      # Hz
 
 
+#: Length [s] of the start of a record averaged for the offline initial state.
+INITIAL_WINDOW = 0.1
+
+
 def roll_angle_offline(model: RollModel, record: Record) -> tuple[np.ndarray, np.ndarray]:
-    """φ̂, φ̂̇ over the whole record with a fixed model, started in steady state."""
-    x0 = (model.roll_gradient * record.ay[0], record.roll_rate[0])
+    """φ̂, φ̂̇ over the whole record with a fixed model, started in steady state.
+
+    The initial state is taken from the first INITIAL_WINDOW seconds averaged, not the
+    first sample alone: one noisy a_y sample would put K0·noise into φ̂ at the start.
+    """
+    n0 = max(1, min(record.n, int(round(INITIAL_WINDOW / record.dt))))
+    x0 = (model.roll_gradient * float(np.mean(record.ay[:n0])),
+          float(np.mean(record.roll_rate[:n0])))
     return model.simulate(record.ay, record.dt, x0)
 
 
