@@ -1,3 +1,4 @@
+import math
 import pickle
 
 import numpy as np
@@ -97,3 +98,23 @@ def test_online_verdict_per_window_follows_the_excitation():
     assert [w["t_start_s"] for w in wins][:3] == [0.0, 10.0, 20.0]
     assert any(w["identifiable"] == "dynamic" for w in wins if w["t_end_s"] <= 60.0)
     assert wins[-1]["t_start_s"] >= 70.0 and wins[-1]["identifiable"] == "none"
+
+
+def test_a_single_frequency_gives_no_dynamic_model_even_if_one_fits():
+    # A 0.8 Hz sine: gain and phase at one frequency, two numbers for three unknowns.
+    t = np.arange(0, 40, 0.01)
+    ay = 3.0 * np.sin(2 * np.pi * 0.8 * t) * np.clip(t / 2, 0, 1)
+    phi, p = LIGHT.simulate(ay, 0.01)
+    res = identify(t, ay, p, roll_angle=phi)
+    assert res.identifiability["identifiable"] == "gradient"
+    for r in res:
+        assert r.model is None and r.model_used == "gradient"
+        assert any("only the roll gradient" in x for x in r.reasons)
+
+
+def test_short_record_roll_rate_is_not_debiased_by_its_mean():
+    # 8 s that end rolled: the mean roll rate is the roll change, not a sensor bias
+    d = linear_drive(LIGHT, fs=100.0, duration=8.0)
+    res = identify(d.t, d.ay, d.roll_rate + math.radians(0.2), methods=["rls"], check=False)
+    assert any("too short to take a roll-rate bias" in n for n in res.notes)
+    np.testing.assert_allclose(res.record.roll_rate, d.roll_rate + math.radians(0.2))

@@ -131,6 +131,7 @@ class GradientFit:
         of independent samples, widened to the fold disagreement).
     r2 : share of the band-passed roll-angle variance explained.
     folds : the value on each interleaved fold; spread : |K_a − K_b|/|K|.
+    rate_bias : the roll-rate bias [rad/s] fitted alongside (the ramp it makes in ∫φ̇).
     """
 
     value: float
@@ -142,6 +143,7 @@ class GradientFit:
     spread: float
     ay_rms: float
     band: tuple[float, float]
+    rate_bias: float = 0.0
 
     @property
     def deg_per_g(self) -> float:
@@ -152,6 +154,14 @@ class GradientFit:
 def _integrate(rate: np.ndarray, dt: float) -> np.ndarray:
     """Trapezoidal running integral (the band-pass removes its constant and drift)."""
     return np.r_[0.0, np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)]
+
+
+def _lstsq2(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """(coefficients, gradient, bias) of y = K·x + b·r; nan where x carries no power."""
+    if not float(X[:, 0] @ X[:, 0]) > 0:
+        return np.full(2, np.nan), math.nan, math.nan
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    return coef, float(coef[0]), float(coef[1])
 
 
 def gradient_fit(
@@ -173,20 +183,31 @@ def gradient_fit(
     # Order 4 (8 after filtfilt): a steep upper edge keeps the resonance out.
     x = bandpass(ay, fs, *band, order=4)
     y = bandpass(_integrate(rr, 1.0 / fs), fs, *band, order=4)
+    # A roll-rate bias b is a ramp b·t in θ. The band-pass removes most of it, but not on a
+    # record of a few periods of the lower edge, so b is fitted as a second regressor
+    # (SPEC §7: "a bias on the roll rate can be removed by a constant regressor").
+    r = bandpass(t - t[0], fs, *band, order=4)
+    X = np.column_stack([x, r])
     sxx = float(x @ x)
-    k = float(x @ y) / sxx if sxx > 0 else math.nan
-    e = y - k * x
+    coef, k, b = _lstsq2(X, y)
+    e = y - X @ coef if np.all(np.isfinite(coef)) else y
     r2 = 1.0 - float(e @ e) / float(y @ y) if float(y @ y) > 0 else math.nan
     fold = interleaved_folds(t.size, fs, block)
     ks = []
     for f in (0, 1):
         s = fold == f
-        d = float(x[s] @ x[s])
-        ks.append(float(x[s] @ y[s]) / d if d > 0 else math.nan)
+        ks.append(_lstsq2(X[s], y[s])[1])
     spread = abs(ks[0] - ks[1]) / abs(k) if k else math.inf
     # Band-limited residuals are correlated: ~2·(hi − lo)·T independent samples.
     n_eff = max(2.0, 2.0 * (band[1] - band[0]) * float(t[-1] - t[0]))
-    se = math.sqrt(float(e @ e) / max(n_eff - 1, 1.0) / sxx) if sxx > 0 else math.inf
+    if sxx > 0:
+        # the gradient's share of (XᵀX)⁻¹: the bias regressor widens it where it competes
+        xtx = X.T @ X
+        det = float(xtx[0, 0] * xtx[1, 1] - xtx[0, 1] ** 2)
+        inv00 = float(xtx[1, 1]) / det if det > 0 else 1.0 / sxx
+        se = math.sqrt(float(e @ e) / max(n_eff - 2, 1.0) * inv00)
+    else:
+        se = math.inf
     half = max(1.96 * se, 0.5 * abs(ks[0] - ks[1]))
     conv = gradient_road_to_body if ay_frame == "road" else (lambda v: v)
     if ay_frame not in ("body", "road"):
@@ -195,7 +216,7 @@ def gradient_fit(
         value=conv(k), value_in_frame=k, ay_frame=ay_frame,
         ci95=(conv(k - half), conv(k + half)), r2=r2,
         folds=(conv(ks[0]), conv(ks[1])), spread=spread,
-        ay_rms=float(np.std(x)), band=tuple(band))
+        ay_rms=float(np.std(x)), band=tuple(band), rate_bias=b)
 
 
 # -- the dynamic model by output error ----------------------------------------------

@@ -42,6 +42,9 @@ MIN_AY_RMS = 0.05        # m/s²
 MIN_ROLL_RATE_RMS = 1e-4  # rad/s
 #: The identifiability analysis (output-error fits, coherence) needs no more than this.
 ANALYSIS_FS = 200.0      # Hz
+#: A roll-rate bias is taken from the record mean only when that is this good: the mean
+#: is off by (φ_end − φ_start)/T, bounded by 3°/T, so only records of a minute or more.
+MAX_BIAS_BOUND = math.radians(0.05)  # rad/s
 
 
 #: Length [s] of the start of a record averaged for the offline initial state.
@@ -140,7 +143,10 @@ def _finish(
         phi_f, phid_f = roll_angle_offline(in_frame, record)
     elif used == "gradient" and choice is not None:
         fusion = choice.fusion(record.dt, record.ay_frame)
-        # the fusion estimates φ only; there is no model roll rate to offer
+        # The roll-rate bias fitted with the gradient is not subtracted here: on a short
+        # manoeuvre it also takes up part of a real roll change (measured: worse on the
+        # simulated step and circle with ideal sensors, and on the lane change).
+        # The fusion estimates φ only; there is no model roll rate to offer.
         phi_f, phid_f = fusion.run(record.ay, record.roll_rate), nan.copy()
     else:
         phi_f, phid_f = nan, nan.copy()
@@ -201,6 +207,16 @@ class _Check:
         if self.verdict.verdict == "none":
             return ModelChoice("none", None, self.verdict.gradient,
                                tuple(f"not identifiable: {r}" for r in self.verdict.reasons))
+        if self.verdict.verdict == "gradient":
+            # The record cannot separate k1 and k2 (e.g. a single frequency, or all of it
+            # below f_n): a dynamic candidate that happens to beat the static model on
+            # held-out data still carries numbers the data do not hold. Only the gradient.
+            gf = self.verdict.gradient
+            return ModelChoice("gradient", None, gf, (
+                "the record identifies only the roll gradient: "
+                + "; ".join(self.verdict.reasons),
+                f"static gradient model used for the roll angle: {gf.deg_per_g:.2f} deg/g "
+                "(body frame)"))
         return choose_model(self.t, self.ay, self.rr, dynamic=body,
                             gradient=self.verdict.gradient, ay_frame=self.frame,
                             fit_dynamic=self._fit_fold)
@@ -279,10 +295,17 @@ def preprocess_record(
                                     f", reference roll {math.degrees(off.roll_angle):+.3f} deg"))
         else:
             bias, bound, _ = pre.roll_rate_bias(record.t, rr)
-            rr = rr - bias
-            notes.append(f"no standstill: roll-rate bias taken as the record mean, "
-                         f"{math.degrees(bias):+.4f} deg/s (error ≤ "
-                         f"{math.degrees(bound):.3f} deg/s)")
+            if bound <= MAX_BIAS_BOUND:
+                rr = rr - bias
+                notes.append(f"no standstill: roll-rate bias taken as the record mean, "
+                             f"{math.degrees(bias):+.4f} deg/s (error ≤ "
+                             f"{math.degrees(bound):.3f} deg/s)")
+            else:
+                # a short manoeuvre rarely ends at the roll angle it started from: its mean
+                # roll rate is roll change over time, not a sensor bias
+                notes.append(f"no standstill and the record is too short to take a roll-rate "
+                             f"bias from its mean (error bound {math.degrees(bound):.2f} deg/s "
+                             f"> {math.degrees(MAX_BIAS_BOUND):.2f}); roll rate left as read")
         notes.extend(off.notes)
         figs["offsets"] = {"ay_mps2": off.ay, "roll_rate_rad_s": off.roll_rate,
                            "roll_angle_rad": off.roll_angle, "standstill_samples": off.n_samples,
