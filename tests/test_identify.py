@@ -106,10 +106,13 @@ def test_a_single_frequency_gives_no_dynamic_model_even_if_one_fits():
     ay = 3.0 * np.sin(2 * np.pi * 0.8 * t) * np.clip(t / 2, 0, 1)
     phi, p = LIGHT.simulate(ay, 0.01)
     res = identify(t, ay, p, roll_angle=phi)
-    assert res.identifiability["identifiable"] == "gradient"
+    assert res.identifiability["identifiable"] != "dynamic"
     for r in res:
-        assert r.model is None and r.model_used == "gradient"
-        assert any("only the roll gradient" in x for x in r.reasons)
+        assert r.model is None and r.model_used != "dynamic"
+        assert any("not used" in x for x in r.reasons)
+    # and at 0.8 Hz the roll of this 2.25 Hz plant is not static either: no gradient
+    assert res.identifiability["identifiable"] == "none"
+    assert any("near the roll eigenfrequency" in x for x in res.identifiability["reasons"])
 
 
 def test_short_record_roll_rate_is_not_debiased_by_its_mean():

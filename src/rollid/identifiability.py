@@ -66,6 +66,10 @@ MIN_COHERENCE = 0.6
 MIN_GRADIENT_R2 = 0.7
 #: Interleaved folds must agree on the gradient within this relative spread.
 MAX_GRADIENT_SPREAD = 0.15
+#: Highest power-weighted frequency [Hz] of a_y in the gradient band at which the roll may
+#: be read as static: the static model's gain error is about (f/f_n)², 36 % at 0.6 Hz for
+#: the softest car (f_n = 1 Hz), 9-16 % for usual ones (1.5-2 Hz).
+MAX_STATIC_FREQUENCY = 0.6
 #: Coherent a_y power share above 0.5·f_n needed to see k1 and k2 separately.
 MIN_DYNAMIC_SHARE = 0.05
 #: Fold agreement for f_n and ζ, and the output-error CRB limits (relative).
@@ -132,6 +136,8 @@ class GradientFit:
     r2 : share of the band-passed roll-angle variance explained.
     folds : the value on each interleaved fold; spread : |K_a − K_b|/|K|.
     rate_bias : the roll-rate bias [rad/s] fitted alongside (the ramp it makes in ∫φ̇).
+    f_eff : power-weighted frequency [Hz] of a_y between the band's lower edge and 5 Hz:
+        the static reading holds only well below f_n.
     """
 
     value: float
@@ -144,6 +150,7 @@ class GradientFit:
     ay_rms: float
     band: tuple[float, float]
     rate_bias: float = 0.0
+    f_eff: float = 0.0
 
     @property
     def deg_per_g(self) -> float:
@@ -154,6 +161,14 @@ class GradientFit:
 def _integrate(rate: np.ndarray, dt: float) -> np.ndarray:
     """Trapezoidal running integral (the band-pass removes its constant and drift)."""
     return np.r_[0.0, np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)]
+
+
+def _mean_frequency(x: np.ndarray, fs: float) -> float:
+    """Power-weighted mean frequency [Hz] of x."""
+    X = np.abs(np.fft.rfft(x)) ** 2
+    f = np.fft.rfftfreq(x.size, 1.0 / fs)
+    tot = float(X.sum())
+    return float((f * X).sum() / tot) if tot > 0 else math.nan
 
 
 def _lstsq2(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -216,7 +231,10 @@ def gradient_fit(
         value=conv(k), value_in_frame=k, ay_frame=ay_frame,
         ci95=(conv(k - half), conv(k + half)), r2=r2,
         folds=(conv(ks[0]), conv(ks[1])), spread=spread,
-        ay_rms=float(np.std(x)), band=tuple(band), rate_bias=b)
+        ay_rms=float(np.std(x)), band=tuple(band), rate_bias=b,
+        # where the lateral excitation lies overall, not only inside the gradient band,
+        # whose upper edge would hide a sine just above it
+        f_eff=_mean_frequency(bandpass(ay, fs, band[0], min(5.0, 0.4 * fs), order=4), fs))
 
 
 # -- the dynamic model by output error ----------------------------------------------
@@ -503,6 +521,7 @@ def assess(
         "gradient_in_frame_deg_per_g": math.degrees(gf.value_in_frame) * G,
         "gradient_ci95_deg_per_g": [math.degrees(v) * G for v in gf.ci95],
         "gradient_r2": gf.r2, "gradient_fold_spread": gf.spread,
+        "gradient_band_frequency_Hz": gf.f_eff,
     }
     none: list[str] = []
     if not gf.ay_rms >= MIN_AY_RMS:
@@ -585,6 +604,10 @@ def assess(
                        f"{math.degrees(gf.folds[0]) * G:.2f} and "
                        f"{math.degrees(gf.folds[1]) * G:.2f} deg/g "
                        f"(spread {gf.spread:.0%} > {MAX_GRADIENT_SPREAD:.0%})")
+        if not gf.f_eff <= MAX_STATIC_FREQUENCY:
+            bad.append(f"the lateral excitation sits near the roll eigenfrequency "
+                       f"(power-weighted {gf.f_eff:.2f} Hz > {MAX_STATIC_FREQUENCY} Hz): the "
+                       "roll there is not static, so neither k/k1 nor k1, k2 can be read off")
         lo_g, hi_g = PLAUSIBLE_GRADIENT_DEG_PER_G
         if not lo_g <= gf.deg_per_g <= hi_g:
             bad.append(f"gradient {gf.deg_per_g:.2f} deg/g outside the plausible "
