@@ -73,3 +73,12 @@ def test_real_entry_point_has_no_traceback(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines() == [f"error: {tmp_path / 'x.mf4'}: file not found"]
+
+
+def test_usage_errors_end_cleanly(cli):
+    code, out, err = cli()                      # no command: the help, not a traceback
+    assert "Commands" in out + err and "Traceback" not in out + err
+    code, out, err = cli("identify", "--no-such-option")
+    assert code == 2 and "Traceback" not in out + err and "no-such-option" in out + err
+    code, out, err = cli("identify", "x.csv", "--method", "kalman")
+    assert code == 2 and "Traceback" not in out + err

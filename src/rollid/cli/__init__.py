@@ -48,9 +48,10 @@ def run(argv: list[str] | None = None) -> int:
         _print_error("interrupted")
         return 130
     except Exception as exc:
-        import click
-
-        if isinstance(exc, click.ClickException):
+        # Usage errors (unknown option, no command, bad choice) are click exceptions; typer
+        # may carry its own copy of click, so they are recognised by what they can do.
+        if callable(getattr(exc, "show", None)) and isinstance(getattr(exc, "exit_code", None),
+                                                                int):
             exc.show()
             return exc.exit_code
         if isinstance(exc, ValueError) and not os.environ.get("ROLLID_DEBUG"):
