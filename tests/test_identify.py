@@ -121,3 +121,18 @@ def test_short_record_roll_rate_is_not_debiased_by_its_mean():
     res = identify(d.t, d.ay, d.roll_rate + math.radians(0.2), methods=["rls"], check=False)
     assert any("too short to take a roll-rate bias" in n for n in res.notes)
     np.testing.assert_allclose(res.record.roll_rate, d.roll_rate + math.radians(0.2))
+
+
+def test_estimators_and_their_states_pickle_mid_stream():
+    # what a Dask worker or a car's process restart needs: settings and state as values
+    from rollid.estimators.observer import SlidingModeObserver
+    from rollid.estimators.rls import RecursiveLeastSquares
+
+    d = linear_drive(LIGHT, fs=100.0, duration=30.0)
+    for est in (RecursiveLeastSquares(0.01), SlidingModeObserver(0.01, LIGHT.k)):
+        whole, _ = est.process(d.ay, d.roll_rate, est.initial_state())
+        first, state = est.process(d.ay[:1000], d.roll_rate[:1000], est.initial_state())
+        est2, state2 = pickle.loads(pickle.dumps((est, state)))
+        rest, _ = est2.process(d.ay[1000:], d.roll_rate[1000:], state2)
+        k1 = lambda o: o["k1"] if isinstance(o, dict) else o.k1  # noqa: E731
+        np.testing.assert_array_equal(np.concatenate([k1(first), k1(rest)]), k1(whole))
