@@ -428,7 +428,9 @@ def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
         _say(grouped, ch, f"{int(dup.sum())} duplicate time stamp(s) merged by averaging")
     if t.size < 2:
         raise InputError(f"too short: {t.size} usable sample(s)", source=src, channel=ch.name)
-    clip = _clipping(x)
+    # Held steering angles and speeds are how manoeuvres are driven, not clipping; only
+    # the channels the identification reads are checked.
+    clip = _clipping(x) if ch.role in ("ay", "roll_rate", "roll_angle") else None
     if clip:
         warnings.append(f"{word}: {clip} - looks saturated (sensor range exceeded); "
                         "estimates there are biased")
