@@ -257,7 +257,8 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
         model = RollModel(float(k1[-1]), float(k2[-1]), float(k))
     else:
         reasons.append("the observer produced no estimate (injection never solvable)")
-    diag = {"k_source": k_source, "k": float(k)}
+    diag = {"k_source": k_source, "k": float(k), "k1_nominal": float(obs.k1_nominal),
+            "k2_nominal": float(obs.k2_nominal), "psi": float(obs.psi)}
     return _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag, check)
 
 

@@ -116,3 +116,15 @@ def test_bad_real_data_options(cli, drive_file, args, message):
     code, out, err = cli("identify", drive_file, *args)
     assert code == 2
     assert message in err and "Traceback" not in err
+
+
+def test_observer_nominal_values(cli, drive_file, tmp_path):
+    j = tmp_path / "nom.json"
+    code, _, err = cli("identify", drive_file, "--method", "smo", "--observer-k", "1.4",
+                       "--k1-nominal", "150", "--k2-nominal", "8", "--json", j)
+    assert code == 0, err
+    m = json.loads(j.read_text())["methods"]["smo"]
+    assert m["k1"] == pytest.approx(TRUE.k1, rel=0.02)
+    assert m["diagnostics"]["k1_nominal"] == 150.0 and m["diagnostics"]["k2_nominal"] == 8.0
+    code, _, err = cli("identify", drive_file, "--k1-nominal", "-3")
+    assert code == 2 and "--k1-nominal must be positive" in err

@@ -202,6 +202,12 @@ def identify_cmd(
     observer_k: Annotated[str | None, typer.Option(
         "--observer-k", help="k [rad/m] for the observer: a value, or 'rls' (default) to take "
         "Method 1's.")] = None,
+    k1_nominal: Annotated[float | None, typer.Option(
+        "--k1-nominal", help="Observer's nominal k1 [1/s^2] (default: a car with f_n 1.5 Hz).")]
+    = None,
+    k2_nominal: Annotated[float | None, typer.Option(
+        "--k2-nominal", help="Observer's nominal k2 [1/s] (default: damping ratio 0.3).")]
+    = None,
     j_xs: Annotated[float | None, typer.Option(
         "--J-xs", "--jxs", help="Roll inertia J_xs [kg m^2], for physical values.")] = None,
     m_s: Annotated[float | None, typer.Option(
@@ -232,6 +238,13 @@ def identify_cmd(
         raise InputError(f"--J-xs must be a positive roll inertia in kg m^2, got {j_xs}")
     if m_s is not None and j_xs is None:
         raise InputError("--m-s needs --J-xs as well")
+    smo: dict[str, Any] = {}
+    for flag, name, val in (("--k1-nominal", "k1_nominal", k1_nominal),
+                            ("--k2-nominal", "k2_nominal", k2_nominal)):
+        if val is not None:
+            if not (val > 0 and math.isfinite(val)):
+                raise InputError(f"{flag} must be positive, got {val}")
+            smo[name] = val
     methods = ("rls", "smo") if method is Method.all else (method.value,)
     identify_record = _common.identifier()
     from ..io import read_records, results_dict, write_results
@@ -260,7 +273,8 @@ def identify_cmd(
             print_record(rec)
             with progress(f"identifying {path.name}", stages=len(methods) + 2) as cb:
                 ident = identify_record(rec, methods=methods, config=config.value,
-                                        rls=rls or None, k=k, check=check, windows=windows,
+                                        rls=rls or None, smo=smo or None, k=k, check=check,
+                                        windows=windows,
                                         offsets=offsets.value, skew=skew_s, progress=cb)
             data = results_dict(ident, settle=settle, J_xs=j_xs, m_s=m_s)
             print_results(data)
