@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
@@ -23,17 +23,6 @@ def demo_drive(vehicle: str, speed_kmh: float, fs: float, sensor: str, seed: int
                        sensor=sensor, seed=seed, progress=cb)
     return run.record, run.equivalent, (f"simulated {vehicle} at {speed_kmh:g} km/h, "
                                         f"paper's manoeuvre, {sensor} sensors, seed {seed}")
-
-
-def truth_values(model: RollModel) -> dict[str, Any]:
-    """The true model's characteristic values under the keys of the results table."""
-    gain = float(model.gain_deg_per_g(1.0))
-    _, phase = model.gain_phase(1.0)
-    return {"k1": model.k1, "k2": model.k2, "k": model.k, "f_n_Hz": model.natural_frequency_hz,
-            "damping_ratio": model.damping_ratio,
-            "roll_gradient_deg_per_g": model.roll_gradient_deg_per_g,
-            "roll_gradient_deg_per_ms2": model.roll_gradient_deg_per_ms2,
-            "gain_1Hz_deg_per_g": gain, "phase_1Hz_deg": float(phase)}
 
 
 @app.command("demo")
@@ -59,7 +48,7 @@ def demo_cmd(
     Prints the results beside the true equivalent linear model and the paper's reported
     errors, and writes the report (figures and index.html) to --report.
     """
-    from ..io import results_dict, write_results
+    from ..io import model_values, results_dict, write_results
     from ..report import PAPER_FIGURES  # the paper's reported errors (§6)
 
     rec, truth, what = demo_drive(vehicle, speed_kmh, fs, sensor, seed)
@@ -70,7 +59,7 @@ def demo_cmd(
     data = results_dict(ident, settle=settle)
     out.print("identified models beside the true equivalent linear model; errors beside the "
               "paper's (Tafner et al. 2012, §6)", highlight=False)
-    print_results(data, truth=truth_values(truth), paper=PAPER_FIGURES)
+    print_results(data, truth=model_values(truth), paper=PAPER_FIGURES)
     if sensor == "ideal":
         out.print("  ideal sensors, as the paper's simulated signals; try --sensor mems for an "
                   "automotive IMU (its 10 ms latency and 30 Hz filter alone put ~0.2° between "

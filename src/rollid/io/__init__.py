@@ -10,7 +10,7 @@ results into files.  See ``docs/io.md``.
 from .formats import FORMATS, RawData, open_raw
 from .reader import AY_MIN_STD, DEFAULT_MAX_GAP, check_excitation, read_record, read_records
 from .units import known_units, parse_unit
-from .writers import results_dict, series_table, write_results, write_table
+from .writers import model_values, results_dict, series_table, write_results, write_table
 
 __all__ = [
     "AY_MIN_STD",
@@ -19,6 +19,7 @@ __all__ = [
     "RawData",
     "check_excitation",
     "known_units",
+    "model_values",
     "open_raw",
     "parse_unit",
     "read_record",

@@ -19,7 +19,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..result import Identification, MethodResult
+from ..model import RollModel
+from ..result import Identification
 
 __all__ = ["jsonable", "results_dict", "series_table", "write_results", "write_table"]
 
@@ -170,14 +171,15 @@ def _write_mdf(path: Path, table: pd.DataFrame, units: dict[str, str],
 
 # -- identification results -------------------------------------------------------------
 
-def _model_values(res: MethodResult) -> dict[str, Any]:
-    m = res.model
+def model_values(m: RollModel | None) -> dict[str, Any]:
+    """A model's parameters and characteristic values under the JSON keys (``None`` each
+    when there is no model)."""
     keys = ("k1", "k2", "k", "f_n_Hz", "damping_ratio", "roll_gradient_deg_per_g",
             "roll_gradient_deg_per_ms2", "gain_1Hz_deg_per_g", "phase_1Hz_deg",
             "response_time_90_s", "overshoot")
     if m is None:
         return dict.fromkeys(keys)
-    gain, phase = m.gain_phase(1.0)
+    _, phase = m.gain_phase(1.0)
     si = m.step_info()
     return {
         "k1": m.k1, "k2": m.k2, "k": m.k,
@@ -189,7 +191,6 @@ def _model_values(res: MethodResult) -> dict[str, Any]:
         "phase_1Hz_deg": float(phase),
         "response_time_90_s": si.response_time,
         "overshoot": si.overshoot,
-        "_gain_1Hz_rad_per_ms2": float(gain),
     }
 
 
@@ -212,8 +213,7 @@ def results_dict(
     t_from = None if settle is None else float(rec.t[0] + settle)
     methods: dict[str, Any] = {}
     for name, res in identification.methods.items():
-        vals = _model_values(res)
-        vals.pop("_gain_1Hz_rad_per_ms2", None)
+        vals = model_values(res.model)
         entry: dict[str, Any] = {
             "method": res.method, "config": res.config, "valid": bool(res.valid),
             "reasons": list(res.reasons), "identifiable": res.identifiable,
