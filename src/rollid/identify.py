@@ -337,10 +337,7 @@ def preprocess_record(
             ay = pre.shift(ay, record.dt, -delay)
     if ay is record.ay and rr is record.roll_rate:
         return record, notes, figs
-    new = Record(t=record.t, ay=ay, roll_rate=rr, roll_angle=ref, speed=record.speed,
-                 steer=record.steer, ay_frame=record.ay_frame, source=record.source,
-                 channels=record.channels, units=record.units, meta=record.meta)
-    return new, notes, figs
+    return record.replace(ay=ay, roll_rate=rr, roll_angle=ref), notes, figs
 
 
 def identify_record(

@@ -11,6 +11,7 @@ Units inside a Record are SI: s, m/s², rad, rad/s, m/s.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -160,9 +161,13 @@ class Record:
         """The channel name to quote in a message about ``role``."""
         return self.channels.get(role, role)
 
+    def replace(self, **changes: Any) -> Record:
+        """A new Record with some fields changed, validated like any other."""
+        return dataclasses.replace(self, **changes)
+
     def slice(self, start: int, stop: int) -> Record:
         """The samples ``start:stop`` as a new Record (same source and metadata)."""
-        kw = {r: (None if getattr(self, r) is None else getattr(self, r)[start:stop])
-              for r in ("t", "ay", "roll_rate", "roll_angle", "speed", "steer")}
-        return Record(**kw, ay_frame=self.ay_frame, source=self.source,
-                      channels=self.channels, units=self.units, meta=self.meta)
+        return self.replace(**{r: (None if getattr(self, r) is None
+                                   else getattr(self, r)[start:stop])
+                               for r in ("t", "ay", "roll_rate", "roll_angle", "speed",
+                                         "steer")})

@@ -82,7 +82,6 @@ def apply_imu_frame(rec: Any, frame: str | None) -> Any:
     if frame is None:
         return rec
     from ..preprocess import to_iso8855
-    from ..record import Record
 
     f = frame.strip().upper()
     try:
@@ -102,10 +101,7 @@ def apply_imu_frame(rec: Any, frame: str | None) -> Any:
             f"{'forward' if lon[0] == 'F' else 'back'})")
     meta = dict(rec.meta)
     meta["notes"] = [*meta.get("notes", []), note]
-    return Record(t=rec.t, ay=s_ay * rec.ay, roll_rate=s_p * rec.roll_rate,
-                  roll_angle=rec.roll_angle, speed=rec.speed, steer=rec.steer,
-                  ay_frame=rec.ay_frame, source=rec.source, channels=rec.channels,
-                  units=rec.units, meta=meta)
+    return rec.replace(ay=s_ay * rec.ay, roll_rate=s_p * rec.roll_rate, meta=meta)
 
 
 def method_settings(forgetting: str | None, lam: float | None, rate: float | None,
