@@ -27,7 +27,7 @@ from . import preprocess as pre
 from .estimators._kernels.lti import varying_simulate
 from .estimators.rls import DEFAULT_PRIOR, RecursiveLeastSquares
 from .model import RollModel
-from .record import InputError, Record
+from .record import Record, check_excitation
 from .result import Identification, MethodResult, settle_time
 from .roll_angle import ModelChoice, choose_model, fuse_reference
 
@@ -37,9 +37,6 @@ __all__ = ["METHODS", "identify", "identify_record", "preprocess_record", "roll_
 METHODS = ("rls", "smo")
 CONFIGS = ("default", "paper")
 
-#: Below these RMS levels the record carries no lateral excitation at all.
-MIN_AY_RMS = 0.05        # m/s²
-MIN_ROLL_RATE_RMS = 1e-4  # rad/s
 #: The identifiability analysis (output-error fits, coherence) needs no more than this.
 ANALYSIS_FS = 200.0      # Hz
 #: A roll-rate bias is taken from the record mean only when that is this good: the mean
@@ -75,18 +72,6 @@ def roll_angle_online(
                          np.ascontiguousarray(k, dtype=float), record.dt, x0,
                          np.array([prior.k1, prior.k2, prior.k]))
     return x[:, 0].copy(), x[:, 1].copy()
-
-
-def _check_excitation(record: Record) -> None:
-    ay_rms = float(np.std(record.ay))
-    if ay_rms < MIN_AY_RMS:
-        raise InputError(f"no lateral excitation: a_y varies by only {ay_rms:.3g} m/s² RMS "
-                         f"(at least {MIN_AY_RMS} needed)", source=record.source,
-                         channel=record.name_of("ay"))
-    p_rms = float(np.std(record.roll_rate))
-    if p_rms < MIN_ROLL_RATE_RMS:
-        raise InputError(f"roll rate is constant ({p_rms:.3g} rad/s RMS): nothing to identify",
-                         source=record.source, channel=record.name_of("roll_rate"))
 
 
 def _plausibility(model: RollModel) -> list[str]:
@@ -390,7 +375,7 @@ def identify_record(
         if not (k_user > 0 and math.isfinite(k_user)):
             raise ValueError(f"k must be positive and finite (rad/m), got {k!r}")
     original = record
-    _check_excitation(record)
+    check_excitation(record)
     if progress:
         progress("preprocess")
     record, notes, figs = preprocess_record(record, offsets=offsets, skew=skew)

@@ -17,12 +17,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["InputError", "Record", "check_signal", "check_time"]
+__all__ = ["InputError", "Record", "check_excitation", "check_signal", "check_time"]
 
 #: Relative jitter of the sample interval that still counts as uniform.
 UNIFORM_TOLERANCE = 1e-3
 #: Fewest samples an identification can work with (a few eigen-periods at 100 Hz).
 MIN_SAMPLES = 50
+#: Below these RMS levels (about the mean) a record carries no lateral excitation at all.
+MIN_AY_RMS = 0.05         # m/s²
+MIN_ROLL_RATE_RMS = 1e-4  # rad/s
 
 
 class InputError(ValueError):
@@ -171,3 +174,19 @@ class Record:
                                    else getattr(self, r)[start:stop])
                                for r in ("t", "ay", "roll_rate", "roll_angle", "speed",
                                          "steer")})
+
+
+def check_excitation(record: Record) -> None:
+    """Refuse a record with nothing to identify: an a_y that does not vary (no lateral
+    excitation) or a roll rate that is constant. Raises :class:`InputError`."""
+    ay_rms = float(np.std(record.ay))
+    if ay_rms < MIN_AY_RMS:
+        raise InputError(f"no lateral excitation: a_y varies by only {ay_rms:.3g} m/s² RMS "
+                         f"about its mean (at least {MIN_AY_RMS} needed, e.g. steering steps, "
+                         "a slalom or a sine sweep)", source=record.source,
+                         channel=record.name_of("ay"))
+    p_rms = float(np.std(record.roll_rate))
+    if p_rms < MIN_ROLL_RATE_RMS:
+        raise InputError(f"constant signal: the roll rate is constant ({p_rms:.3g} rad/s RMS "
+                         "about its mean): nothing to identify", source=record.source,
+                         channel=record.name_of("roll_rate"))

@@ -27,7 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..record import MIN_SAMPLES, UNIFORM_TOLERANCE, InputError, Record
+from ..record import (
+    MIN_AY_RMS,
+    MIN_SAMPLES,
+    UNIFORM_TOLERANCE,
+    InputError,
+    Record,
+    check_excitation,
+)
 from .aliases import Alias, find_alias
 from .formats import RawData, open_raw
 from .units import Unit, split_name_unit, unit_for_role, unit_from_suffix
@@ -37,8 +44,8 @@ __all__ = ["AY_MIN_STD", "DEFAULT_MAX_GAP", "check_excitation", "read_record", "
 #: Longest gap [s] bridged by interpolation by default (10 samples at 100 Hz).
 DEFAULT_MAX_GAP = 0.1
 #: Below this RMS of a_y about its mean [m/s²] there is no lateral excitation to learn from
-#: (a good MEMS accelerometer's noise is about 0.01–0.02 m/s² RMS).
-AY_MIN_STD = 0.05
+#: (a good MEMS accelerometer's noise is about 0.01–0.02 m/s² RMS); the core's threshold.
+AY_MIN_STD = MIN_AY_RMS
 
 ROLES = ("ay", "roll_rate", "roll_angle", "speed", "steer")
 REQUIRED = ("ay", "roll_rate")
@@ -158,24 +165,6 @@ def read_record(path: str | Path, **options) -> Record:
         f"the file has {len(recs)} segments; using the longest, "
         f"{best.duration:.2f} s from t = {best.t[0]:.3f} s (read_records gives all)")
     return best
-
-
-def check_excitation(record: Record) -> None:
-    """Refuse a record with nothing to identify: a constant a_y or roll rate, or an
-    a_y that does not vary (no lateral excitation).  Raises :class:`InputError`."""
-    src = record.source
-    for role, unit in (("ay", "m/s^2"), ("roll_rate", "rad/s")):
-        x = getattr(record, role)
-        if np.ptp(x) == 0:
-            raise InputError(f"constant signal: all {x.size} samples are {x[0]:g} {unit}; "
-                             f"a {_ROLE_WORDS[role]} that never changes carries no information",
-                             source=src, channel=record.name_of(role))
-    std = float(np.std(record.ay))
-    if std < AY_MIN_STD:
-        raise InputError(f"no lateral excitation: the lateral acceleration varies by only "
-                         f"{std:.3g} m/s^2 RMS about its mean (at least {AY_MIN_STD} needed, "
-                         "e.g. steering steps, a slalom or a sine sweep)",
-                         source=src, channel=record.name_of("ay"))
 
 
 # -- channels and units -----------------------------------------------------------
