@@ -136,3 +136,12 @@ def test_estimators_and_their_states_pickle_mid_stream():
         rest, _ = est2.process(d.ay[1000:], d.roll_rate[1000:], state2)
         k1 = lambda o: o["k1"] if isinstance(o, dict) else o.k1  # noqa: E731
         np.testing.assert_array_equal(np.concatenate([k1(first), k1(rest)]), k1(whole))
+
+
+def test_a_method_without_a_model_never_reports_a_dynamic_one():
+    # well excited, but Method 1 is forced to fail (no update: the gate never opens)
+    d = linear_drive(LIGHT, fs=100.0)
+    res = identify(d.t, d.ay, d.roll_rate, rls={"gate_roll_rate": 10.0})
+    assert res.identifiability["identifiable"] == "dynamic"
+    for r in res:
+        assert r.model is None and r.model_used != "dynamic"

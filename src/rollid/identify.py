@@ -117,6 +117,9 @@ def _finish(
             "figures": dict(choice.figures)}}
         if used != "dynamic" and body is not None:
             reasons = reasons + [f"dynamic model not used: {r}" for r in choice.reasons]
+        if used == "dynamic" and body is None:
+            # choose_model proposed its own fit; this method has no model to stand behind
+            used = "none"
         if used == "gradient" and choice.gradient is not None:
             gradient = choice.gradient.value
         elif used == "none":
