@@ -1,7 +1,7 @@
 """Accuracy, delay and speed of the a_y,m differentiators at 100 Hz and 1 kHz.
 
-Not run by CI.  ``python benchmarks/differentiators.py`` prints the tables and writes
-``docs/benchmarks-differentiators.md``.
+Not run by CI.  ``python benchmarks/differentiators.py`` prints the tables; with
+``--write`` it also replaces ``docs/benchmarks-differentiators.md``.
 
 Test signal (a_y,m of a test drive like the paper's, SPEC §5): steps of the
 lateral acceleration smoothed by a first-order lag of 0.1 s, then a linear sine
@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
+from _bench import parser, write
 from scipy.optimize import minimize_scalar
 
 from rollid.estimators.differentiators import (
@@ -165,12 +165,11 @@ def run() -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    args = parser(__doc__, "benchmarks-differentiators.md").parse_args(argv)
     text = run()
     print(text)
-    path = Path(__file__).resolve().parent.parent / "docs" / "benchmarks-differentiators.md"
-    path.write_text(text, encoding="utf-8")
-    print(f"wrote {path}", file=sys.stderr)
+    write(args, text)
     return 0
 
 

@@ -10,17 +10,17 @@ linear parameters.  Single-threaded (numba kernels are serial).
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
+from _bench import parser
 
 from rollid.sim import list_vehicles, simulate
 from rollid.sim import run as sim_run
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__, None)  # prints only: its numbers are quoted in docs/simulator.md
     ap.add_argument("--repeat", type=int, default=3, help="timed repetitions per car")
     args = ap.parse_args()
 
