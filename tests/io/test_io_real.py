@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +12,11 @@ import pytest
 
 from rollid.io import read_record, read_records
 
-#: The real measured drives, read in place (never copied into the repo).
-REAL = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "real"
+#: The real measured drives, read in place (never copied into the repo); the tests/conftest.py
+#: rule says where they are and skips every test here where they are absent.
+REAL = Path(os.environ.get("ROLLID_SHARED_DATA")
+            or Path(__file__).resolve().parents[3] / "shared" / "data") / "real"
+pytestmark = pytest.mark.usefixtures("shared_data")
 
 BMW = REAL / "roadview_bmw_m8_adma"
 COMMA = REAL / "comma2k19_example1" / "csv"
