@@ -24,8 +24,8 @@ import scipy.signal
 
 from . import identifiability as idf
 from . import preprocess as pre
-from .estimators._kernels.lti import varying_simulate
 from .estimators.rls import DEFAULT_PRIOR, RecursiveLeastSquares
+from .lti import varying_simulate
 from .model import RollModel
 from .record import Record, check_excitation
 from .result import Identification, MethodResult, settle_time

@@ -22,10 +22,9 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-import scipy.linalg
 import scipy.optimize
 
-from .estimators._kernels.lti import foh_coefficients, foh_simulate
+from . import lti
 
 __all__ = ["G", "PhysicalParameters", "RollModel", "StepInfo"]
 
@@ -209,21 +208,10 @@ class RollModel:
     def discretize_foh(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact discretisation for an input linear between samples (first-order hold).
 
-        Returns (Φ, Γ0, Γ1) with x[k+1] = Φ·x[k] + Γ0·u[k] + Γ1·(u[k+1] − u[k]).
-        Closed form for the 2×2 companion matrix (the fitting loops call this often);
-        the matrix exponential of the augmented system only where k1 = 0.
+        Returns (Φ, Γ0, Γ1) with x[k+1] = Φ·x[k] + Γ0·u[k] + Γ1·(u[k+1] − u[k]), from
+        the one LTI core (:mod:`rollid.lti`), valid for every k1 ≥ 0.
         """
-        if self.k1 != 0.0:
-            buf = np.empty(8)
-            foh_coefficients(self.k1, self.k2, self.k, float(dt), buf)
-            return buf[:4].reshape(2, 2), buf[4:6].copy(), buf[6:8].copy()
-        a, b = self.state_space()
-        m = np.zeros((4, 4))
-        m[:2, :2] = a * dt
-        m[:2, 2] = b * dt
-        m[2, 3] = 1.0
-        e = scipy.linalg.expm(m)
-        return e[:2, :2], e[:2, 2].copy(), e[:2, 3].copy()
+        return lti.discretize_foh(self.k1, self.k2, self.k, dt)
 
     def simulate(
         self, ay: np.ndarray, dt: float, x0: tuple[float, float] = (0.0, 0.0)
@@ -239,8 +227,7 @@ class RollModel:
             raise ValueError("RollModel.simulate: ay must be a non-empty 1-D array")
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"RollModel.simulate: dt must be positive, got {dt!r}")
-        phi_d, g0, g1 = self.discretize_foh(dt)
-        x = foh_simulate(phi_d, g0, g1, u, np.asarray(x0, dtype=np.float64))
+        x = lti.simulate_foh(self.k1, self.k2, self.k, u, dt, x0)
         return x[:, 0].copy(), x[:, 1].copy()
 
     def steady_state(self, ay: float) -> float:

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 import scipy.signal
 
+from ..lti import zoh_transfer
 from ..model import G, RollModel
 from ..record import check_signal
 from ._kernels import rls as K
@@ -80,10 +81,7 @@ STATUS_REASON = {
 
 def discretize(model: RollModel, T: float) -> np.ndarray:
     """θ = [a1, a0, b1, b0] of the exact ZOH discretisation of k/(s² + k2·s + k1) at T [s]."""
-    num, den, _ = scipy.signal.cont2discrete(([model.k], [1.0, model.k2, model.k1]), T,
-                                              method="zoh")
-    num = np.atleast_1d(np.squeeze(num))
-    return np.array([den[1], den[2], num[-2], num[-1]], dtype=float)
+    return zoh_transfer(model.k1, model.k2, model.k, T)
 
 
 def to_continuous(theta: np.ndarray, T: float) -> tuple[RollModel | None, str]:

@@ -10,7 +10,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .lti import foh_coefficients
+from ...lti import foh_coefficients, foh_step
 
 # -- cfg layout ---------------------------------------------------------------
 C_FB0, C_FB1, C_FB2, C_FA1, C_FA2 = 0, 1, 2, 3, 4  # biquad pre-filter (DF2T); identity = 1,0,0,0,0
@@ -186,10 +186,7 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
             if hasv == 1.0 and (vk1 != mk1 or vk2 != mk2 or vkk != mkk):
                 mk1, mk2, mkk = vk1, vk2, vkk
                 foh_coefficients(mk1, mk2, mkk, h, fo)
-            du = ui - uprev
-            na = fo[0] * phi + fo[1] * phid + fo[4] * uprev + fo[6] * du
-            phid = fo[2] * phi + fo[3] * phid + fo[5] * uprev + fo[7] * du
-            phi = na
+            phi, phid = foh_step(fo, phi, phid, uprev, ui - uprev)
             uprev = ui
         # --- identical pre-filter on both sides of the regression (DF2T biquads) ---
         uf = fb0 * ui + fu0

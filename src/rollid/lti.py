@@ -1,0 +1,232 @@
+"""The one LTI core: exact discretisation and simulation of the roll model.
+
+Ground floor, beside :mod:`rollid.model` and :mod:`rollid.record`: no I/O, nothing from
+the layers above. For ẋ = A·x + B·u with x = [φ, φ̇], A = [[0, 1], [−k1, −k2]], B = [0, k]
+and an input linear between samples (first-order hold, FOH), one step is::
+
+    x[k+1] = Φ·x[k] + Γ0·u[k] + Γ1·(u[k+1] − u[k])
+
+with Φ, Γ0, Γ1 read off the exponential of the augmented matrix (Van Loan 1978)::
+
+    exp([[A·h, B·h, 0], [0, 0, 1], [0, 0, 0]]) = [[Φ, Γ0, Γ1], [0, 1, 1], [0, 0, 1]]
+
+Γ0 alone is the zero-order-hold (ZOH) input matrix. The exponential is computed by
+scaling and squaring of a Taylor series (compiled, so the estimators can rebuild the step
+inside their loops whenever an estimate moves). It never divides by k1, by a pole
+difference or by a frequency, so it holds for every k1 ≥ 0 — real, repeated or complex
+poles, an integrator (k1 = 0) or a double integrator (k1 = k2 = 0) alike — where a
+closed form in the poles loses all its digits as k1 → 0.
+
+Every simulation of the roll model goes through here: :meth:`RollModel.simulate`
+(fitting, the offline roll angle), the fusion filter, the online roll angle of both
+methods (:func:`varying_simulate` and the RLS kernel's own step, :func:`foh_step`), and
+the ZOH transfer function the RLS regression starts from (:func:`zoh_transfer`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+#: Taylor terms after scaling ‖M‖∞ ≤ 1/4: the first term left out is below 1e-20.
+_TAYLOR_TERMS = 14
+#: Relative parameter change that makes :func:`varying_simulate` rebuild its step.
+REBUILD_REL = 1e-6
+
+
+@nb.njit(cache=True)
+def foh_coefficients(k1, k2, k, h, buf):  # pragma: no cover - compiled
+    """First-order-hold step of the roll model over ``h`` [s] into ``buf[0:8]``.
+
+    buf[0:4] = Φ (row-major), buf[4:6] = Γ0, buf[6:8] = Γ1 (see the module docstring).
+    Valid for any finite k1, k2, k and h > 0.
+
+    The augmented matrix M is scaled by 2^-s to ‖M‖∞ ≤ 1/4, exponentiated by its Taylor
+    series and squared back s times. Only the top two rows [Φ | Γ0 Γ1] are carried: the
+    bottom rows of exp(M/2^s) are [[1, σ], [0, 1]] with σ = 2^-s, and the top rows of a
+    product depend on the top rows of its left factor alone, which keeps this cheap enough
+    to run at every update of an estimator.
+    """
+    # ‖M‖∞ (max row sum of [[0, h, 0, 0], [−k1h, −k2h, kh, 0], [0, 0, 0, 1], 0])
+    nrm = max(abs(h), abs(k1 * h) + abs(k2 * h) + abs(k * h), 1.0)
+    s = 0
+    while nrm > 0.25:
+        nrm *= 0.5
+        s += 1
+    sc = 0.5 ** s
+    m01 = h * sc
+    m10 = -k1 * h * sc
+    m11 = -k2 * h * sc
+    m12 = k * h * sc
+    m23 = sc
+    # top rows of the current Taylor term (j = 0: [I | 0]) and of the running sum
+    t00, t01, t02, t03 = 1.0, 0.0, 0.0, 0.0
+    t10, t11, t12, t13 = 0.0, 1.0, 0.0, 0.0
+    e00, e01, e02, e03 = 1.0, 0.0, 0.0, 0.0
+    e10, e11, e12, e13 = 0.0, 1.0, 0.0, 0.0
+    # (t·M)[r, :] = [t[r,1]·m10, t[r,0]·m01 + t[r,1]·m11, t[r,1]·m12, t[r,2]·m23]: the only
+    # non-zeros of M are m01, m10, m11, m12 and m23
+    for j in range(1, _TAYLOR_TERMS + 1):
+        inv = 1.0 / j
+        n00 = t01 * m10 * inv
+        n01 = (t00 * m01 + t01 * m11) * inv
+        n02 = t01 * m12 * inv
+        n03 = t02 * m23 * inv
+        n10 = t11 * m10 * inv
+        n11 = (t10 * m01 + t11 * m11) * inv
+        n12 = t11 * m12 * inv
+        n13 = t12 * m23 * inv
+        t00, t01, t02, t03 = n00, n01, n02, n03
+        t10, t11, t12, t13 = n10, n11, n12, n13
+        e00 += t00
+        e01 += t01
+        e02 += t02
+        e03 += t03
+        e10 += t10
+        e11 += t11
+        e12 += t12
+        e13 += t13
+    # square back: [P Q; 0 R]² = [P², P·Q + Q·R; 0, R²] with R = [[1, σ], [0, 1]]
+    sig = sc
+    for _ in range(s):
+        p00 = e00 * e00 + e01 * e10
+        p01 = e00 * e01 + e01 * e11
+        p10 = e10 * e00 + e11 * e10
+        p11 = e10 * e01 + e11 * e11
+        # P·Q
+        q02 = e00 * e02 + e01 * e12
+        q03 = e00 * e03 + e01 * e13
+        q12 = e10 * e02 + e11 * e12
+        q13 = e10 * e03 + e11 * e13
+        # + Q·R: column 2 unchanged, column 3 gains σ·column 2
+        q03 += e03 + sig * e02
+        q13 += e13 + sig * e12
+        q02 += e02
+        q12 += e12
+        e00, e01, e10, e11 = p00, p01, p10, p11
+        e02, e03, e12, e13 = q02, q03, q12, q13
+        sig *= 2.0
+    buf[0] = e00
+    buf[1] = e01
+    buf[2] = e10
+    buf[3] = e11
+    buf[4] = e02
+    buf[5] = e12
+    buf[6] = e03
+    buf[7] = e13
+
+
+@nb.njit(inline="always")
+def foh_step(buf, a, b, u0, du):  # pragma: no cover - compiled
+    """One FOH step from (φ, φ̇) = (a, b) with input u0 at the start and u0 + du at the end."""
+    na = buf[0] * a + buf[1] * b + buf[4] * u0 + buf[6] * du
+    nb_ = buf[2] * a + buf[3] * b + buf[5] * u0 + buf[7] * du
+    return na, nb_
+
+
+@nb.njit(cache=True)
+def foh_simulate(buf, u, x0):  # pragma: no cover - compiled
+    """States (n, 2) of the FOH recursion with the step in ``buf``; x[0] = x0."""
+    n = u.shape[0]
+    x = np.empty((n, 2))
+    a = x0[0]
+    b = x0[1]
+    x[0, 0] = a
+    x[0, 1] = b
+    for i in range(n - 1):
+        a, b = foh_step(buf, a, b, u[i], u[i + 1] - u[i])
+        x[i + 1, 0] = a
+        x[i + 1, 1] = b
+    return x
+
+
+@nb.njit(cache=True)
+def varying_simulate(u, k1h, k2h, kh, h, x0, prior):  # pragma: no cover - compiled
+    """Roll angle and rate driven by u with parameters that change over time.
+
+    Sample i → i+1 uses the last finite, stable (k1, k2, k) seen up to sample i
+    (causal); before any, ``prior`` = (k1, k2, k).  Returns x (n, 2).
+
+    The step is rebuilt only when a parameter has moved by more than ``REBUILD_REL``
+    of its value since the last rebuild: a converged estimate creeps by far less per
+    sample, and rebuilding at every sample of a 1 kHz record would cost more than the
+    simulation itself.
+    """
+    n = u.shape[0]
+    x = np.empty((n, 2))
+    buf = np.empty(8)
+    c1 = prior[0]
+    c2 = prior[1]
+    ck = prior[2]
+    foh_coefficients(c1, c2, ck, h, buf)
+    a = x0[0]
+    b = x0[1]
+    x[0, 0] = a
+    x[0, 1] = b
+    for i in range(n - 1):
+        p1 = k1h[i]
+        p2 = k2h[i]
+        pk = kh[i]
+        if p1 > 0.0 and p2 > 0.0 and math.isfinite(pk) and (
+                abs(p1 - c1) > REBUILD_REL * c1 or abs(p2 - c2) > REBUILD_REL * c2
+                or abs(pk - ck) > REBUILD_REL * abs(ck)):
+            c1 = p1
+            c2 = p2
+            ck = pk
+            foh_coefficients(c1, c2, ck, h, buf)
+        a, b = foh_step(buf, a, b, u[i], u[i + 1] - u[i])
+        x[i + 1, 0] = a
+        x[i + 1, 1] = b
+    return x
+
+
+# -- numpy-facing wrappers ---------------------------------------------------------------
+
+def _check_dt(dt: float) -> float:
+    dt = float(dt)
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be positive and finite, got {dt!r}")
+    return dt
+
+
+def step_buffer(k1: float, k2: float, k: float, dt: float) -> np.ndarray:
+    """The packed FOH step ``[Φ (row-major), Γ0, Γ1]`` for the compiled loops."""
+    buf = np.empty(8)
+    foh_coefficients(float(k1), float(k2), float(k), _check_dt(dt), buf)
+    return buf
+
+
+def discretize_foh(k1: float, k2: float, k: float,
+                   dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Φ, Γ0, Γ1) of the exact first-order-hold step over ``dt`` [s]."""
+    buf = step_buffer(k1, k2, k, dt)
+    return buf[:4].reshape(2, 2).copy(), buf[4:6].copy(), buf[6:8].copy()
+
+
+def discretize_zoh(k1: float, k2: float, k: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Φ, Γ) of the exact zero-order-hold step over ``dt`` [s] (Γ = Γ0 of the FOH step)."""
+    phi, g0, _ = discretize_foh(k1, k2, k, dt)
+    return phi, g0
+
+
+def zoh_transfer(k1: float, k2: float, k: float, dt: float) -> np.ndarray:
+    """[a1, a0, b1, b0] of the ZOH discretisation of k/(s² + k2·s + k1) at ``dt`` [s].
+
+    G(z) = (b1·z + b0)/(z² + a1·z + a0) = [1, 0]·(zI − Φ)⁻¹·Γ: the denominator is the
+    characteristic polynomial of Φ and the numerator the first row of its adjugate.
+    """
+    phi, g = discretize_zoh(k1, k2, k, dt)
+    a1 = -(phi[0, 0] + phi[1, 1])
+    a0 = phi[0, 0] * phi[1, 1] - phi[0, 1] * phi[1, 0]
+    b1 = g[0]
+    b0 = phi[0, 1] * g[1] - phi[1, 1] * g[0]
+    return np.array([a1, a0, b1, b0], dtype=float)
+
+
+def simulate_foh(k1: float, k2: float, k: float, u: np.ndarray, dt: float,
+                 x0: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """States x = [φ, φ̇] (n, 2) for the sampled input ``u`` taken as linear between samples."""
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    return foh_simulate(step_buffer(k1, k2, k, dt), u, np.asarray(x0, dtype=np.float64))
