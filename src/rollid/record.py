@@ -176,16 +176,25 @@ class Record:
                                          "steer")})
 
 
+def rms_about_mean(x: np.ndarray) -> float:
+    """Standard deviation that cannot overflow: computed on ``x`` scaled to at most 1
+    (``np.std`` of a constant 1e308 is inf or NaN, which would pass any ``<`` test)."""
+    scale = float(np.max(np.abs(x))) if x.size else 0.0
+    if scale == 0.0 or not np.isfinite(scale):
+        return 0.0 if scale == 0.0 else float("nan")
+    return float(np.std(x / scale)) * scale
+
+
 def check_excitation(record: Record) -> None:
     """Refuse a record with nothing to identify: an a_y that does not vary (no lateral
     excitation) or a roll rate that is constant. Raises :class:`InputError`."""
-    ay_rms = float(np.std(record.ay))
+    ay_rms = rms_about_mean(record.ay)
     if ay_rms < MIN_AY_RMS:
         raise InputError(f"no lateral excitation: a_y varies by only {ay_rms:.3g} m/s² RMS "
                          f"about its mean (at least {MIN_AY_RMS} needed, e.g. steering steps, "
                          "a slalom or a sine sweep)", source=record.source,
                          channel=record.name_of("ay"))
-    p_rms = float(np.std(record.roll_rate))
+    p_rms = rms_about_mean(record.roll_rate)
     if p_rms < MIN_ROLL_RATE_RMS:
         raise InputError(f"constant signal: the roll rate is constant ({p_rms:.3g} rad/s RMS "
                          "about its mean): nothing to identify", source=record.source,

@@ -234,6 +234,13 @@ def identify_cmd(
         raise InputError(f"--J-xs must be a positive roll inertia in kg m^2, got {j_xs}")
     if m_s is not None and j_xs is None:
         raise InputError("--m-s needs --J-xs as well")
+    if windows is not None:
+        from ..identifiability import BLOCK_S
+
+        # A verdict fits the roll gradient on blocks of BLOCK_S: a shorter window holds none.
+        if not (math.isfinite(windows) and windows >= BLOCK_S):
+            raise InputError(f"--windows {windows:g}: a window must be at least {BLOCK_S:g} s "
+                             "(one block of the gradient fit)")
     smo: dict[str, Any] = {}
     for flag, name, val in (("--k1-nominal", "k1_nominal", k1_nominal),
                             ("--k2-nominal", "k2_nominal", k2_nominal)):

@@ -27,8 +27,17 @@ class Alias:
 
     def matches(self, name: str) -> bool:
         if self.regex:
-            return re.fullmatch(self.pattern, name, flags=re.IGNORECASE) is not None
+            return _compiled(self.pattern).fullmatch(name) is not None
         return name.lower() == self.pattern.lower()
+
+
+_PATTERNS: dict[str, re.Pattern[str]] = {}
+
+
+def _compiled(pattern: str) -> re.Pattern[str]:
+    if pattern not in _PATTERNS:
+        _PATTERNS[pattern] = re.compile(pattern, flags=re.IGNORECASE)
+    return _PATTERNS[pattern]
 
 
 _ROAD_AY = ("INS accelerations are often gravity-compensated (road frame), not what a "
@@ -113,12 +122,39 @@ ALIASES: dict[str, list[Alias]] = {
 def find_alias(role: str, names: list[str], base_of: dict[str, str]) -> list[tuple[str, Alias]]:
     """All channels in ``names`` that match an alias of ``role``, in alias priority order.
 
-    ``base_of`` maps a channel name to its name without a bracketed unit.
+    ``base_of`` maps a channel name to its name without a bracketed unit.  Linear in the
+    number of names (a file may have 100 000 columns): plain aliases are looked up in an
+    index of lower-cased names, only the few regular expressions scan them.
     """
+    index = _index(names, base_of)
     hits: list[tuple[str, Alias]] = []
+    taken: set[str] = set()
     for alias in ALIASES[role]:
-        for name in names:
-            if (alias.matches(name) or alias.matches(base_of.get(name, name))) and \
-                    name not in [h[0] for h in hits]:
+        if alias.regex:
+            rx = _compiled(alias.pattern).fullmatch
+            found = [n for n in names if rx(n) or (base_of.get(n, n) != n and rx(base_of[n]))]
+        else:
+            found = sorted(set(index.get(alias.pattern.lower(), [])), key=names.index) \
+                if alias.pattern.lower() in index else []
+        for name in found:
+            if name not in taken:
+                taken.add(name)
                 hits.append((name, alias))
     return hits
+
+
+_LAST_INDEX: list = [None, None, {}]
+
+
+def _index(names: list[str], base_of: dict[str, str]) -> dict[str, list[str]]:
+    """Lower-cased name (and name without unit) -> channels; kept for the file's next role."""
+    if _LAST_INDEX[0] is names and _LAST_INDEX[1] is base_of:
+        return _LAST_INDEX[2]
+    index: dict[str, list[str]] = {}
+    for name in names:
+        index.setdefault(name.lower(), []).append(name)
+    for name, base in base_of.items():
+        if base != name:
+            index.setdefault(base.lower(), []).append(name)
+    _LAST_INDEX[:] = [names, base_of, index]
+    return index

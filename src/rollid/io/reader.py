@@ -133,16 +133,19 @@ def read_records(
         raise InputError(f"max_gap must be a positive time in s, got {max_gap!r}", source=src)
     if fs is not None and not (fs > 0 and math.isfinite(fs)):
         raise InputError(f"fs must be a positive sample rate in Hz, got {fs!r}", source=src)
-    raw = open_raw(path)
-    notes: list[str] = [f"read {Path(src).name} as {raw.format.upper()}", *raw.notes]
-    warnings: list[str] = []
-    user_units = _user_units(units, raw, src)
-    given = {"ay": ay, "roll_rate": roll_rate, "roll_angle": roll_angle, "speed": speed,
-             "steer": steer}
-    chans = _pick_channels(raw, given, user_units, notes, warnings)
-    if ay_frame == "road":   # the hint to pass --ay-frame road has been followed
-        warnings[:] = [w for w in warnings if "--ay-frame road" not in w]
-    tinfo = _load_time(raw, chans, time, user_units, fs, notes, warnings)
+    if ay_frame not in ("body", "road"):
+        raise InputError(f"ay_frame must be 'body' or 'road', not {ay_frame!r}", source=src)
+    with open_raw(path) as raw:
+        notes: list[str] = [f"read {Path(src).name} as {raw.format.upper()}", *raw.notes]
+        warnings: list[str] = list(raw.warnings)
+        user_units = _user_units(units, raw, src)
+        given = {"ay": ay, "roll_rate": roll_rate, "roll_angle": roll_angle, "speed": speed,
+                 "steer": steer}
+        chans = _pick_channels(raw, given, user_units, notes, warnings)
+        if ay_frame == "road":   # the hint to pass --ay-frame road has been followed
+            warnings[:] = [w for w in warnings if "--ay-frame road" not in w]
+        # Everything needed is read before the file is closed (and its temporaries removed).
+        tinfo = _load_time(raw, chans, time, user_units, fs, notes, warnings)
     grouped: dict[str, list[str]] = {}
     for ch in chans.values():
         _clean_channel(ch, raw, grouped, warnings)
@@ -207,6 +210,16 @@ def _find(raw: RawData, spec: str, role: str) -> str:
     base = [n for n in raw.names if split_name_unit(n)[0].lower() == spec.lower()]
     if len(base) == 1:
         return base[0]
+    if raw.masters:
+        known = ", ".join(f"'{n}' ({what})" for n, what in list(raw.masters.items())[:4])
+        hint = (f"; the file's time channels are its MDF masters, {known}: every channel is "
+                "read on its own master, so --time is not needed")
+        if role == "t":
+            raise InputError(f"channel not found for the time (--time){hint}",
+                             source=raw.source, channel=spec)
+        if spec in raw.masters:
+            raise InputError(f"is an MDF master (time) channel, not a {_ROLE_WORDS[role]}",
+                             source=raw.source, channel=spec)
     raise InputError(f"channel not found for the {_ROLE_WORDS[role]} ({_OPTION[role]}); "
                      f"candidates: {_candidates(raw, spec, role)}",
                      source=raw.source, channel=spec)
@@ -303,11 +316,23 @@ def _load_time(raw: RawData, chans: dict[str, _Channel], time: str | None,
                warnings: list[str]) -> _TimeInfo:
     """Give every chosen channel its time stamps [s] (in ``ch.t``) and its values."""
     src = raw.source
-    for ch in chans.values():
-        ch.x = ch.sign * ch.unit.factor * np.asarray(raw.values(ch.name), dtype=np.float64)
     tname: str | None = None
     alias = None
-    if time:
+    master_given = None
+    if time and raw.time_of is not None:
+        spec = time.strip()
+        masters = {m.lower(): m for m in raw.masters}
+        in_names = spec in raw.names or spec.lower() in {n.lower() for n in raw.names}
+        if spec.lower() in masters:
+            master_given = masters[spec.lower()]   # MDF: the masters are the time
+        elif not in_names and raw.masters and find_alias("t", [spec], {spec: spec}):
+            # "--time t" on a file whose master is called "time": the same thing, said so.
+            master_given = next(iter(raw.masters))
+            notes.append(f"time: there is no channel '{spec}'; the time is the MDF master "
+                         f"'{master_given}'")
+        else:
+            tname = _find(raw, spec, "t")
+    elif time:
         tname = _find(raw, time, "t")
     elif raw.time_of is None:
         base_of = {n: split_name_unit(n)[0] for n in raw.names}
@@ -323,11 +348,21 @@ def _load_time(raw: RawData, chans: dict[str, _Channel], time: str | None,
         else:
             heur = [n for n in raw.names if _looks_like_time(n) and n not in used]
             tname = heur[0] if heur else None
+    # One pass over the file for all the channels used (and only those).
+    raw.prefetch([c.name for c in chans.values()] + ([tname] if tname else []))
+    for ch in chans.values():
+        ch.x = _scaled(raw.values(ch.name), ch.sign * ch.unit.factor, src, ch.name, ch.unit_text)
     if raw.time_of is not None and tname is None:
         for ch in chans.values():
             ch.t = np.asarray(raw.time_of(ch.name), dtype=np.float64)
-        notes.append("time: each channel's MDF master (s)")
-        return _TimeInfo("master time", "s")
+            _check_time_scale(ch.t, f"MDF master of '{ch.name}'", "s", "from the file", src,
+                              ch.name)
+        if master_given:
+            notes.append(f"time: '{master_given}' is {raw.masters[master_given]}; each channel "
+                         "on its own group's master (s)")
+        else:
+            notes.append("time: each channel's MDF master (s)")
+        return _TimeInfo(master_given or "master time", "s")
     if tname is None:
         n = chans["ay"].x.size
         if fs is None:
@@ -345,7 +380,8 @@ def _load_time(raw: RawData, chans: dict[str, _Channel], time: str | None,
         return _TimeInfo("sample index / fs", "s", synthetic=True)
     unit, text, origin = _resolve_unit(raw, "t", tname, alias, user_units, notes)
     notes.append(f"time: '{tname}' [{text}, {origin}]")
-    tvals = unit.factor * np.asarray(raw.values(tname), dtype=np.float64)
+    tvals = _scaled(raw.values(tname), unit.factor, src, tname, text)
+    _check_time_scale(tvals, tname, text, origin, src, tname)
     for ch in chans.values():
         tv = tvals
         if raw.time_candidates is not None and ch.x.size != tvals.size:
@@ -354,22 +390,73 @@ def _load_time(raw: RawData, chans: dict[str, _Channel], time: str | None,
                 raise InputError(f"has {ch.x.size} samples but the time '{tname}' has "
                                  f"{tvals.size}, and no time vector of its length was found",
                                  source=src, channel=ch.name)
-            tv = unit.factor * np.asarray(raw.values(alt[0]), dtype=np.float64)
+            tv = _scaled(raw.values(alt[0]), unit.factor, src, alt[0], text)
             notes.append(f"{_ROLE_WORDS[ch.role]} '{ch.name}': on its own time '{alt[0]}'")
         elif ch.x.size != tvals.size:
             raise InputError(f"has {ch.x.size} samples but the time '{tname}' has "
                              f"{tvals.size}", source=src, channel=ch.name)
         ch.t = tv
-    finite = tvals[np.isfinite(tvals)]
-    if finite.size > 2:
-        dt = float(np.median(np.diff(np.sort(finite))))
-        if origin.startswith("assumed") and dt >= 0.5:
-            warnings.append(f"time '{tname}': the median step is {dt:g} s, slow for a vehicle "
-                            "measurement; if it is in milliseconds pass --unit t=ms")
-        elif origin.startswith("assumed") and 0 < dt < 2e-5:
-            warnings.append(f"time '{tname}': the median step is {dt:g} s; if that is not "
-                            "right pass --unit t=... (ms, us, ns)")
     return _TimeInfo(tname, text)
+
+
+def _scaled(values: np.ndarray, factor: float, src: str, name: str, unit: str) -> np.ndarray:
+    """``values * factor`` as float64 (no copy when the factor is 1); a finite value that
+    overflows in the conversion is refused, not turned into a gap."""
+    x = np.asarray(values, dtype=np.float64)
+    if factor == 1.0:
+        return x
+    with np.errstate(over="ignore", invalid="ignore"):
+        y = x * factor
+    over = np.isfinite(x) & ~np.isfinite(y)
+    if over.any():
+        i = int(np.flatnonzero(over)[0])
+        raise InputError(f"value {x[i]:.6g} {unit} at sample {i} overflows when converted to "
+                         "SI: corrupt data", source=src, channel=name)
+    return y
+
+
+#: Plausible sample intervals of a vehicle measurement [s]: 10 kHz to 1 Hz.
+TIME_STEP_RANGE = (1e-4, 1.0)
+#: Time stamps beyond this many seconds are absolute (epoch) times.
+EPOCH_LIKE_S = 1e8
+
+
+def _check_time_scale(t: np.ndarray, tname: str, text: str, origin: str, src: str,
+                      channel: str) -> None:
+    """Refuse a time channel whose unit is evidently wrong, naming the fix.
+
+    A time in ms labelled s steps by 10 "s" at 100 Hz; epoch nanoseconds read as s step by
+    1e7 "s".  Both would end deep in the filters with an error that names nothing."""
+    finite = t[np.isfinite(t)]
+    if finite.size < 3:
+        return
+    step = np.diff(finite)
+    pos = step[step > 0]
+    if pos.size == 0:
+        return   # no increasing stamps: the per-channel checks say what is wrong
+    dt = float(np.median(pos))
+    lo, hi = TIME_STEP_RANGE
+    if lo <= dt <= hi:
+        big = float(np.max(np.abs(finite)))
+        if big > EPOCH_LIKE_S and np.spacing(big) > dt / 100:
+            raise InputError(f"time stamps of {big:.4g} s (absolute, epoch-like) cannot "
+                             f"resolve the {dt:.3g} s step in float64; store the time "
+                             "relative to the start", source=src, channel=channel)
+        return
+    fixes = []
+    for unit, factor in (("ms", 1e-3), ("us", 1e-6), ("ns", 1e-9), ("min", 60.0)):
+        if lo <= dt * factor <= hi:
+            fixes.append(f"--unit t={unit}")
+    epoch = float(np.max(np.abs(finite))) > EPOCH_LIKE_S
+    what = " (epoch-like stamps)" if epoch else ""
+    fix = (f"if the time is not in {text}, pass {' or '.join(fixes[:2])}" if fixes else
+           "check the time channel")
+    if origin == "given" and dt < lo:
+        return   # a very fast logger the user vouches for
+    raise InputError(f"the time steps by {dt:.4g} s (median, read as {text}, "
+                     f"{origin}){what}: "
+                     f"outside {lo * 1e3:g} ms ... {hi:g} s for a vehicle measurement; {fix}",
+                     source=src, channel=channel)
 
 
 # -- per channel: NaN, order, duplicates, saturation --------------------------------------
@@ -417,6 +504,7 @@ def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
         _say(grouped, ch, f"{int(dup.sum())} duplicate time stamp(s) merged by averaging")
     if t.size < 2:
         raise InputError(f"too short: {t.size} usable sample(s)", source=src, channel=ch.name)
+    _check_magnitude(ch, x, src)
     # Held steering angles and speeds are how manoeuvres are driven, not clipping; only
     # the channels the identification reads are checked.
     clip = _clipping(x) if ch.role in ("ay", "roll_rate", "roll_angle") else None
@@ -426,17 +514,44 @@ def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
     ch.t, ch.x = t, x
 
 
+#: Magnitudes [SI] no car reaches even with a wrong unit (mg read as m/s², deg/s read as
+#: rad/s stay below them): beyond them the data are corrupt, and refused before any
+#: statistic overflows (a constant a_y of 1e308 has an infinite standard deviation).
+HARD_LIMITS = {"ay": 1e4, "roll_rate": 1e4, "roll_angle": 1e4, "speed": 1e5, "steer": 1e5}
+
+
+def _check_magnitude(ch: _Channel, x: np.ndarray, src: str) -> None:
+    limit = HARD_LIMITS.get(ch.role)
+    if limit is None:
+        return
+    peak = float(np.max(np.abs(x)))
+    if peak > limit:
+        i = int(np.argmax(np.abs(x)))
+        fix = _IMPLAUSIBLE.get(ch.role, (0, "", ""))[2]
+        raise InputError(f"the {_ROLE_WORDS[ch.role]} reaches {peak:.4g} (SI, read as "
+                         f"{ch.unit_text}) at sample {i}, beyond {limit:g}, which no vehicle "
+                         f"reaches even with a wrong unit: corrupt data"
+                         + (f" (or pass --unit {ch.role}={fix} if the file holds {fix})"
+                            if fix and ch.unit.name != fix else ""),
+                         source=src, channel=ch.name)
+
+
 def _clipping(x: np.ndarray) -> str | None:
     """Describe stretches pinned at the extreme value that are entered and left steeply.
 
-    A natural peak flattens out (steps into it shrink to the quantisation step);
-    a clipped signal runs into the rail at full slope and sticks there.
+    A natural peak flattens out (steps into it shrink to the quantisation step, or for
+    floating-point data to a small fraction of the signal's usual step); a clipped signal
+    runs into the rail at full slope, sticks there and leaves it at full slope.  Both
+    ends must be steep: a record that starts at rest (a run-in before a step) or comes to
+    rest is pinned at its extreme too, but is not entered (or left) at full slope.
     """
     if x.size < 10 or np.ptp(x) == 0:
         return None
     steps = np.abs(np.diff(x))
     nz = steps[steps > 0]
     quantum = float(nz.min()) if nz.size else 0.0
+    # For float data the smallest step is ~1e-17: judge steepness by the usual step too.
+    steep_step = max(3 * quantum, 0.25 * float(np.median(nz))) if nz.size else 0.0
     found = []
     for level in (float(x.max()), float(x.min())):
         at = x == level
@@ -451,7 +566,7 @@ def _clipping(x: np.ndarray) -> str | None:
                 continue
             enter = steps[s - 1] if s > 0 else 0.0
             leave = steps[e] if e < x.size - 1 else 0.0
-            if max(enter, leave) >= 3 * quantum:
+            if min(enter, leave) >= steep_step:
                 steep += 1
                 pinned += int(e - s + 1)
         if steep:
