@@ -24,6 +24,7 @@ import scipy.signal
 
 from . import identifiability as idf
 from . import preprocess as pre
+from . import road as rd
 from .estimators.rls import DEFAULT_PRIOR, RecursiveLeastSquares
 from .lti import varying_simulate
 from .model import RollModel
@@ -328,6 +329,57 @@ def preprocess_record(
     return record.replace(ay=ay, roll_rate=rr, roll_angle=ref), notes, figs
 
 
+BANK_MODES = ("auto", "off")
+REFERENCE_FRAMES = ("road", "horizontal")
+
+
+def road_step(record: Record, *, bank: str = "auto", reference_frame: str = "road"
+              ) -> tuple[Record, rd.RoadEstimate | None, list[str]]:
+    """Roll to the horizontal and road bank (:mod:`rollid.road`) when the record has speed
+    and yaw rate; the record handed on has the bank's rate taken out of its roll rate
+    (where the bank is seen to change) and, for a reference roll angle to the horizontal,
+    the estimated bank taken out of the reference, so that body roll meets body roll."""
+    if bank not in BANK_MODES:
+        raise ValueError(f"bank must be one of {', '.join(BANK_MODES)}, got {bank!r}")
+    if reference_frame not in REFERENCE_FRAMES:
+        raise ValueError(f"reference_frame must be one of {', '.join(REFERENCE_FRAMES)}, "
+                         f"got {reference_frame!r}")
+    notes: list[str] = []
+    have = record.speed is not None and record.yaw_rate is not None
+    if bank == "off" or not have or record.ay_frame != "body":
+        if not have:
+            text = ("no speed and yaw rate: the road's bank cannot be separated from body "
+                    "roll (a changing bank reaches the roll rate as its rate and biases the "
+                    "model: 16–20 % on the simulated banked paper drive, docs/real-roads.md)")
+            if reference_frame == "horizontal" and record.roll_angle is not None:
+                text += "; the reference roll angle, to the horizontal, includes the bank"
+            notes.append(text)
+        return record, None, notes
+    first = _run_rls(record, "default", {}, None)
+    est = rd.estimate_road(record.t, record.ay, record.roll_rate, record.speed,
+                           record.yaw_rate, record.ax, first.model)
+    figs = est.as_dict()
+    if est.applied:
+        what = "the roll rate was corrected for its rate"
+    elif est.body_model == "dynamic":
+        what = "the roll rate left as measured (the bank is too steady to matter)"
+    else:
+        what = "the roll rate left as measured (a bank from a static body model is not "
+        what += "trusted for that)"
+    notes.append(f"road bank from speed and yaw rate ({est.body_model} body model): "
+                 f"{figs['bank_deg_min']:+.2f} to {figs['bank_deg_max']:+.2f} deg, "
+                 f"rate {figs['bank_rate_deg_s_rms']:.3f} deg/s RMS; {what}")
+    changes: dict[str, Any] = {}
+    if est.applied:
+        changes["roll_rate"] = est.body_roll_rate
+    if reference_frame == "horizontal" and record.roll_angle is not None:
+        changes["roll_angle"] = record.roll_angle - est.bank
+        notes.append("reference roll angle to the horizontal: the estimated bank taken out "
+                     "to compare with the body roll; roll_angle_abs is compared with the "
+                     "reference as given")
+    return (record.replace(**changes) if changes else record), est, notes
+
+
 def identify_record(
     record: Record,
     *,
@@ -340,6 +392,8 @@ def identify_record(
     windows: float | None = None,
     offsets: str = "standstill",
     skew: None | str | float = None,
+    bank: str = "auto",
+    reference_frame: str = "road",
     progress: Callable[[str], None] | None = None,
 ) -> Identification:
     """Identify the roll model of one record with the chosen methods.
@@ -361,6 +415,10 @@ def identify_record(
         (step half a window; each verdict known at its window's end), in
         ``identifiability["windows"]``.
     offsets, skew : see :func:`preprocess_record`.
+    bank : "auto" — with speed and yaw rate, estimate the road bank and the roll to the
+        horizontal, and take a changing bank's rate out of the roll rate; "off".
+    reference_frame : the reference roll angle is "road" (body roll relative to the road,
+        as the simulator logs it) or "horizontal" (an INS: body roll plus bank).
     progress : called with the name of each stage as it starts.
     """
     methods = tuple(methods)
@@ -382,6 +440,8 @@ def identify_record(
     if progress:
         progress("preprocess")
     record, notes, figs = preprocess_record(record, offsets=offsets, skew=skew)
+    record, road, road_notes = road_step(record, bank=bank, reference_frame=reference_frame)
+    notes.extend(road_notes)
     if record.ay_frame == "road":
         notes.append("road-frame a_y: identified as k1' = k1 − g·k, reported in the body "
                      "frame (small angles)")
@@ -421,8 +481,11 @@ def identify_record(
     verdict = chk.verdict.as_dict() if chk else {}
     if window_verdicts:
         verdict["windows"] = window_verdicts
+    if road is not None:
+        figs["road"] = road.as_dict()
     return Identification(record=record, methods=results, original=original,
-                          notes=tuple(notes), identifiability={**verdict, "preprocessing": figs})
+                          notes=tuple(notes), identifiability={**verdict, "preprocessing": figs},
+                          road=road)
 
 
 def _no_prior(record: Record, config: str, rls_result: MethodResult,

@@ -26,6 +26,8 @@ MIN_SAMPLES = 50
 #: Below these RMS levels (about the mean) a record carries no lateral excitation at all.
 MIN_AY_RMS = 0.05         # m/s²
 MIN_ROLL_RATE_RMS = 1e-4  # rad/s
+# every optional or required signal a Record carries besides time, in one order
+SIGNAL_ROLES = ("ay", "roll_rate", "roll_angle", "speed", "steer", "yaw_rate", "ax")
 
 
 class InputError(ValueError):
@@ -105,6 +107,9 @@ class Record:
     roll_angle : optional reference roll angle [rad] (ground truth, INS).
     speed : optional longitudinal speed [m/s].
     steer : optional steering-wheel angle [rad].
+    yaw_rate : optional yaw rate r [rad/s] (with speed: road bank, roll to the horizontal).
+    ax : optional longitudinal acceleration a_x,m [m/s²] as a chassis-fixed sensor reads it
+        (with speed: pitch, for the Euler kinematics of the roll to the horizontal).
     source : where it came from (file name, "simulation", ...), used in messages.
     channels : the original channel name behind each role ("ay" -> "Car.ay").
     units : the unit each role was read in ("roll_rate" -> "deg/s").
@@ -117,6 +122,8 @@ class Record:
     roll_angle: np.ndarray | None = None
     speed: np.ndarray | None = None
     steer: np.ndarray | None = None
+    yaw_rate: np.ndarray | None = None
+    ax: np.ndarray | None = None
     ay_frame: str = "body"
     source: str = "arrays"
     channels: dict[str, str] = field(default_factory=dict)
@@ -127,7 +134,7 @@ class Record:
         src = self.source
         t = check_time(self.t, source=src, name=self.channels.get("t", "time"))
         object.__setattr__(self, "t", t)
-        for role in ("ay", "roll_rate", "roll_angle", "speed", "steer"):
+        for role in SIGNAL_ROLES:
             val = getattr(self, role)
             if val is None:
                 continue
@@ -172,8 +179,7 @@ class Record:
         """The samples ``start:stop`` as a new Record (same source and metadata)."""
         return self.replace(**{r: (None if getattr(self, r) is None
                                    else getattr(self, r)[start:stop])
-                               for r in ("t", "ay", "roll_rate", "roll_angle", "speed",
-                                         "steer")})
+                               for r in ("t", *SIGNAL_ROLES)})
 
 
 def rms_about_mean(x: np.ndarray) -> float:

@@ -199,6 +199,9 @@ class Identification:
     original: Record | None = None
     notes: tuple[str, ...] = ()
     identifiability: dict[str, Any] = field(default_factory=dict)
+    #: roll to the horizontal and road bank (:class:`rollid.road.RoadEstimate`), when the
+    #: record had speed and yaw rate
+    road: Any = None
 
     def __getitem__(self, method: str) -> MethodResult:
         return self.methods[method]

@@ -236,7 +236,7 @@ def test_input_file_is_never_modified(tmp_path, digest):
 
 def test_units_option_for_unknown_role_is_refused(tmp_path):
     with pytest.raises(InputError, match="not a role"):
-        read_records(_ok_csv(tmp_path), units={"yaw_rate": "deg/s"})
+        read_records(_ok_csv(tmp_path), units={"pitch_rate": "deg/s"})
 
 
 def test_roll_angle_and_rate_disagreement_is_flagged(tmp_path):

@@ -29,7 +29,8 @@ def test_bmw_double_lane_change(digest):
     rec = read_record(path, units=DEG314)
     raw = pd.read_csv(path)
     assert rec.channels == {"t": "car_time", "ay": "Acceleration_Y", "roll_rate": "Roll_Velocity",
-                            "roll_angle": "Roll", "speed": "Velocity_X"}
+                            "roll_angle": "Roll", "speed": "Velocity_X",
+                            "yaw_rate": "Yaw_Velocity"}
     assert rec.fs == 100.0 and rec.duration == pytest.approx(raw.car_time.iloc[-1], abs=0.01)
     # SOURCE.md: roll -2.20 ... +1.14 deg exactly on the ADMA 0.01 deg grid once 3.14 is undone
     assert math.degrees(rec.roll_angle.min()) == pytest.approx(-2.20, abs=1e-9)

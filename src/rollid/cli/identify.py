@@ -51,6 +51,16 @@ class Offsets(StrEnum):
     none = "none"
 
 
+class BankMode(StrEnum):
+    auto = "auto"
+    off = "off"
+
+
+class RefFrame(StrEnum):
+    road = "road"
+    horizontal = "horizontal"
+
+
 class Forgetting(StrEnum):
     bounded_gain = "bounded-gain"
     variable = "variable"
@@ -147,6 +157,19 @@ def identify_cmd(
     speed: Annotated[str | None, typer.Option("--speed", help="Speed channel.")] = None,
     steer: Annotated[str | None, typer.Option("--steer", help="Steering angle channel.")]
     = None,
+    yaw_rate: Annotated[str | None, typer.Option(
+        "--yaw-rate", help="Yaw rate channel (with --speed: road bank and the roll angle to "
+        "the horizontal).")] = None,
+    ax: Annotated[str | None, typer.Option(
+        "--ax", help="Longitudinal acceleration channel, chassis-fixed (pitch for the roll "
+        "to the horizontal).")] = None,
+    bank: Annotated[BankMode, typer.Option(
+        "--bank", help="auto: with speed and yaw rate, estimate the road bank and take its "
+        "rate out of the roll rate; off: treat the road as flat.")] = BankMode.auto,
+    reference_frame: Annotated[RefFrame, typer.Option(
+        "--reference-frame", help="The reference roll angle is relative to the road (a "
+        "simulator's body roll) or to the horizontal (an INS: body roll plus bank).")]
+    = RefFrame.road,
     unit: Annotated[list[str] | None, typer.Option(
         "--unit", help="ROLE=UNIT, overriding the file (repeatable), e.g. roll_rate=deg/s, "
         "ay=g, roll_angle=deg314 (degrees x 3.14/180).")] = None,
@@ -257,7 +280,8 @@ def identify_cmd(
     for path in files:
         try:
             recs = read_records(path, time=time, ay=ay, roll_rate=roll_rate,
-                                roll_angle=roll_angle, speed=speed, steer=steer, units=units,
+                                roll_angle=roll_angle, speed=speed, steer=steer,
+                                yaw_rate=yaw_rate, ax=ax, units=units,
                                 ay_frame=ay_frame.value, fs=fs, on_gap=on_gap.value,
                                 max_gap=max_gap)
         except InputError as exc:
@@ -278,7 +302,8 @@ def identify_cmd(
                 ident = identify_record(rec, methods=methods, config=config.value,
                                         rls=rls or None, smo=smo or None, k=k, check=check,
                                         windows=windows,
-                                        offsets=offsets.value, skew=skew_s, progress=cb)
+                                        offsets=offsets.value, skew=skew_s, bank=bank.value,
+                                        reference_frame=reference_frame.value, progress=cb)
             data = results_dict(ident, settle=settle, J_xs=j_xs, m_s=m_s)
             print_results(data)
             out.print()

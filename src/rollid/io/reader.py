@@ -47,17 +47,24 @@ DEFAULT_MAX_GAP = 0.1
 #: (a good MEMS accelerometer's noise is about 0.01–0.02 m/s² RMS); the core's threshold.
 AY_MIN_STD = MIN_AY_RMS
 
-ROLES = ("ay", "roll_rate", "roll_angle", "speed", "steer")
+ROLES = ("ay", "roll_rate", "roll_angle", "speed", "steer", "yaw_rate", "ax")
 REQUIRED = ("ay", "roll_rate")
 _ROLE_WORDS = {
     "t": "time", "ay": "lateral acceleration", "roll_rate": "roll rate",
     "roll_angle": "roll angle", "speed": "speed", "steer": "steering angle",
+    "yaw_rate": "yaw rate", "ax": "longitudinal acceleration",
 }
 _OPTION = {"t": "--time", "ay": "--ay", "roll_rate": "--roll-rate",
-           "roll_angle": "--roll-angle", "speed": "--speed", "steer": "--steer"}
+           "roll_angle": "--roll-angle", "speed": "--speed", "steer": "--steer",
+           "yaw_rate": "--yaw-rate", "ax": "--ax"}
 _ROLE_KEYS = {"t": "t", "time": "t", "ay": "ay", "roll_rate": "roll_rate", "roll-rate": "roll_rate",
               "rollrate": "roll_rate", "roll_angle": "roll_angle", "roll-angle": "roll_angle",
-              "roll": "roll_angle", "speed": "speed", "steer": "steer", "steering": "steer"}
+              "roll": "roll_angle", "speed": "speed", "steer": "steer", "steering": "steer",
+              "yaw_rate": "yaw_rate", "yaw-rate": "yaw_rate", "yawrate": "yaw_rate",
+              "ax": "ax"}
+
+_SI_DEFAULT = {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s", "roll_angle": "rad",
+               "speed": "m/s", "steer": "rad", "yaw_rate": "rad/s", "ax": "m/s^2"}
 
 # Magnitudes beyond which a unit is probably wrong, in SI, with the likely fix.
 _IMPLAUSIBLE = {
@@ -66,6 +73,8 @@ _IMPLAUSIBLE = {
     "ay": (30.0, "a car's lateral acceleration stays under 30 m/s^2 (3 g)", "mg"),
     "speed": (110.0, "a car drives under 110 m/s (400 km/h)", "km/h"),
     "steer": (15.0, "a steering wheel turns less than 15 rad (860 deg)", "deg"),
+    "yaw_rate": (3.0, "a car yaws at well under 3 rad/s (170 deg/s)", "deg/s"),
+    "ax": (30.0, "a car's longitudinal acceleration stays under 30 m/s^2 (3 g)", "mg"),
 }
 
 
@@ -95,6 +104,8 @@ def read_records(
     roll_angle: str | None = None,
     speed: str | None = None,
     steer: str | None = None,
+    yaw_rate: str | None = None,
+    ax: str | None = None,
     units: dict[str, str] | None = None,
     ay_frame: str = "body",
     fs: float | None = None,
@@ -108,7 +119,7 @@ def read_records(
     ----------
     path : CSV (.csv, .csv.gz, .tsv, .txt), Parquet, MDF3/MDF4 (.mdf, .mf4, .dat),
         CarMaker ERG (.erg with its .erg.info) or MATLAB .mat (v5 or v7.3).
-    time, ay, roll_rate, roll_angle, speed, steer : channel names; ``None`` picks a
+    time, ay, roll_rate, roll_angle, speed, steer, yaw_rate, ax : channel names; ``None`` picks a
         built-in alias (see :mod:`rollid.io.aliases`).  A leading ``-`` negates the
         channel (e.g. ``ay="-acc_y_right"`` for a right-pointing y axis).
     units : role (or channel name) -> unit, overriding the file, e.g.
@@ -140,7 +151,7 @@ def read_records(
         warnings: list[str] = list(raw.warnings)
         user_units = _user_units(units, raw, src)
         given = {"ay": ay, "roll_rate": roll_rate, "roll_angle": roll_angle, "speed": speed,
-                 "steer": steer}
+                 "steer": steer, "yaw_rate": yaw_rate, "ax": ax}
         chans = _pick_channels(raw, given, user_units, notes, warnings)
         if ay_frame == "road":   # the hint to pass --ay-frame road has been followed
             warnings[:] = [w for w in warnings if "--ay-frame road" not in w]
@@ -178,7 +189,7 @@ def _user_units(units: dict[str, str] | None, raw: RawData, src: str) -> dict[st
         role = _ROLE_KEYS.get(key.lower().replace(" ", ""))
         if role is None:
             raise InputError(f"unit given for '{key}', which is not a role "
-                             f"(t, ay, roll_rate, roll_angle, speed, steer)", source=src,
+                             f"(t, {', '.join(ROLES)})", source=src,
                              channel=key)
         out[role] = val
     return out
@@ -190,7 +201,8 @@ def _candidates(raw: RawData, wanted: str | None, role: str) -> str:
     # Names that look related to the role (its aliases' words) come next.
     words = {"ay": ("ay", "acc", "lat"), "roll_rate": ("roll", "rate", "gyro", "vel", "omega"),
              "roll_angle": ("roll", "phi"), "speed": ("speed", "vel", "v"),
-             "steer": ("steer", "delta"), "t": ("time", "t")}[role]
+             "steer": ("steer", "delta"), "yaw_rate": ("yaw", "wz", "rate"),
+             "ax": ("ax", "acc", "lon"), "t": ("time", "t")}[role]
     related = [n for n in names if any(w in n.lower() for w in words) and n not in close]
     listed = close + related[: max(0, 10 - len(close))]
     if not listed:
@@ -241,8 +253,7 @@ def _resolve_unit(raw: RawData, role: str, name: str, alias: Alias | None,
     elif alias is not None and alias.unit:
         text, origin = alias.unit, f"assumed ({alias.source} convention)"
     else:
-        text = {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s", "roll_angle": "rad",
-                "speed": "m/s", "steer": "rad"}[role]
+        text = _SI_DEFAULT[role]
         origin = "assumed (SI; the file gives no unit)"
     # The suffix may guess wrong (a "_g" that is not gravity); never let it raise.
     try:
@@ -250,8 +261,7 @@ def _resolve_unit(raw: RawData, role: str, name: str, alias: Alias | None,
     except InputError:
         if origin != "from the channel name":
             raise
-        text = {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s", "roll_angle": "rad",
-                "speed": "m/s", "steer": "rad"}[role]
+        text = _SI_DEFAULT[role]
         origin = "assumed (SI; the file gives no unit)"
         unit = unit_for_role(text, role, source=src, channel=name)
     return unit, text, origin
@@ -736,7 +746,8 @@ def _record(raw: RawData, chans: dict[str, _Channel], tinfo: _TimeInfo, t: np.nd
     channels = {"t": tinfo.name, **{r: c.spec for r, c in chans.items()}}
     return Record(t=t, ay=vals["ay"], roll_rate=vals["roll_rate"],
                   roll_angle=vals.get("roll_angle"), speed=vals.get("speed"),
-                  steer=vals.get("steer"), ay_frame=ay_frame, source=raw.source,
+                  steer=vals.get("steer"), yaw_rate=vals.get("yaw_rate"),
+                  ax=vals.get("ax"), ay_frame=ay_frame, source=raw.source,
                   channels=channels, units=units, meta=meta)
 
 

@@ -30,6 +30,8 @@ ROLE_DIMENSION: dict[str, str] = {
     "roll_angle": "angle",
     "speed": "speed",
     "steer": "angle",
+    "yaw_rate": "angular rate",
+    "ax": "acceleration",
 }
 
 #: The SI unit of each dimension, as written in files rollid produces.

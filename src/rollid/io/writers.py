@@ -250,16 +250,43 @@ def results_dict(
         "units": {"k1": "1/s^2", "k2": "1/s", "k": "rad/m", "f_n_Hz": "Hz",
                   "errors": "deg, %, deg/s", "physical": "N*m/rad, N*m*s/rad, kg*m, m"},
         "identifiability": identification.identifiability,
+        "road": _road_dict(identification),
         "preprocessing_notes": list(identification.notes),
         "methods": methods,
     })
+
+
+def _road_dict(identification: Identification) -> dict[str, Any] | None:
+    """Roll to the horizontal and bank: what was estimated and, with a reference roll
+    angle, how roll_angle_abs compares with the reference as given (an INS's roll is to
+    the horizontal; the simulator's is relative to the road)."""
+    road = identification.road
+    if road is None:
+        return None
+    out: dict[str, Any] = dict(road.as_dict())
+    original = identification.original or identification.record
+    ref = original.roll_angle
+    if ref is not None:
+        rec = identification.record
+        e = np.degrees(road.roll_horizontal - ref)
+        late = rec.t - rec.t[0] >= min(5.0, 0.25 * rec.duration)   # after the filter's start
+        out["roll_angle_abs_vs_reference"] = {
+            "rms_deg": float(np.sqrt(np.mean(e[late] ** 2))),
+            "max_abs_deg": float(np.max(np.abs(e[late]))),
+            "from_s": float(rec.t[late][0] - rec.t[0]),
+            "reference_taken_as": "to the horizontal (compare this figure)"
+            if any("to the horizontal" in n for n in identification.notes)
+            else "relative to the road (this figure then includes the bank)",
+        }
+    return out
 
 
 def series_table(identification: Identification) -> tuple[pd.DataFrame, dict[str, str]]:
     """Time series of an identification as a table with SI units.
 
     Columns: ``t`` [s]; the measured ``ay`` [m/s^2], ``roll_rate`` [rad/s] and, if
-    present, ``roll_angle_ref`` [rad]; per method m: ``roll_angle_m`` (online,
+    present, ``roll_angle_ref`` [rad]; with speed and yaw rate ``roll_angle_abs`` (roll
+    to the horizontal) and ``bank_angle`` (road bank) [rad]; per method m: ``roll_angle_m`` (online,
     causal), ``roll_angle_final_m`` (re-simulated with the final model) and
     ``roll_angle_fused_m`` (online, fused with the measured roll rate) [rad],
     ``roll_rate_m``, ``roll_rate_final_m`` [rad/s] and the parameter histories
@@ -273,6 +300,11 @@ def series_table(identification: Identification) -> tuple[pd.DataFrame, dict[str
     if rec.roll_angle is not None:
         cols["roll_angle_ref"] = rec.roll_angle
         units["roll_angle_ref"] = "rad"
+    if identification.road is not None:
+        # roll to the horizontal (what an INS reports) and the road's bank
+        cols["roll_angle_abs"] = identification.road.roll_horizontal
+        cols["bank_angle"] = identification.road.bank
+        units["roll_angle_abs"] = units["bank_angle"] = "rad"
     for name, res in identification.methods.items():
         same = res.t.size == t.size and np.allclose(res.t, t, rtol=0, atol=1e-9)
         for key, unit in (("roll_angle", "rad"), ("roll_angle_final", "rad"),

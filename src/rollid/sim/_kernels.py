@@ -124,9 +124,11 @@ def tyre_fy(alpha, fz, p, base):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True)
-def deriv(x, sw, vref, p, dx, aux):  # pragma: no cover - compiled
-    """State derivative dx of the vehicle at state x, steering-wheel angle sw [rad] and target
-    speed vref [m/s]; fills aux (see A_* indices) with the algebraic outputs."""
+def deriv(x, sw, vref, bank, bankdd, p, dx, aux):  # pragma: no cover - compiled
+    """State derivative dx of the vehicle at state x, steering-wheel angle sw [rad], target
+    speed vref [m/s], road bank β [rad] and its second time derivative β̈ [rad/s²] (a bank
+    that changes along the road turns the road frame, in which φ is measured); fills aux
+    (see A_* indices) with the algebraic outputs."""
     vx = x[S_VX]
     vy = x[S_VY]
     r = x[S_R]
@@ -140,7 +142,6 @@ def deriv(x, sw, vref, p, dx, aux):  # pragma: no cover - compiled
     hr = p[P_HR]
     tf = p[P_TF]
     tr = p[P_TR]
-    bank = p[P_BANK]
     gs = G0 * math.sin(bank)
     gc = G0 * math.cos(bank)
     sphi = math.sin(phi)
@@ -178,7 +179,8 @@ def deriv(x, sw, vref, p, dx, aux):  # pragma: no cover - compiled
     m12 = -ms * hr * cphi
     ia = p[P_IA]
     det = m * ia - m12 * m12
-    rhs2 = ms * G0 * hr * math.sin(phi + bank) - msusp
+    # φ is relative to the road; the body's inertial roll acceleration is φ̈ + β̈
+    rhs2 = ms * G0 * hr * math.sin(phi + bank) - msusp - p[P_IA] * bankdd
 
     # Wheel loads depend on the lateral forces (roll-centre load transfer) and the forces on
     # the loads: a short fixed-point iteration resolves the algebraic loop (contraction ~0.05).
@@ -261,11 +263,12 @@ def deriv(x, sw, vref, p, dx, aux):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True)
-def integrate(x0, sw_half, vref_half, p, h):  # pragma: no cover - compiled
+def integrate(x0, sw_half, vref_half, bank_half, bankdd_half, p, h):  # pragma: no cover
     """Fixed-step classical RK4.
 
-    sw_half, vref_half: steering-wheel angle and target speed on a grid of h/2 (length 2n+1,
-    so RK4's midpoints need no interpolation).  Returns (states (n+1, N_STATES),
+    sw_half, vref_half, bank_half, bankdd_half: steering-wheel angle, target speed, road bank
+    and its second derivative on a grid of h/2 (length 2n+1, so RK4's midpoints need no
+    interpolation).  Returns (states (n+1, N_STATES),
     aux (n+1, N_AUX)) at the steps 0..n.
     """
     n = (sw_half.shape[0] - 1) // 2
@@ -281,21 +284,25 @@ def integrate(x0, sw_half, vref_half, p, h):  # pragma: no cover - compiled
     scratch = np.empty(N_AUX)
     for i in range(n):
         j = 2 * i
-        deriv(x, sw_half[j], vref_half[j], p, k1, aux)
+        deriv(x, sw_half[j], vref_half[j], bank_half[j], bankdd_half[j], p, k1, aux)
         xs[i] = x
         auxs[i] = aux
         for q in range(N_STATES):
             xt[q] = x[q] + 0.5 * h * k1[q]
-        deriv(xt, sw_half[j + 1], vref_half[j + 1], p, k2, scratch)
+        deriv(xt, sw_half[j + 1], vref_half[j + 1], bank_half[j + 1], bankdd_half[j + 1], p,
+              k2, scratch)
         for q in range(N_STATES):
             xt[q] = x[q] + 0.5 * h * k2[q]
-        deriv(xt, sw_half[j + 1], vref_half[j + 1], p, k3, scratch)
+        deriv(xt, sw_half[j + 1], vref_half[j + 1], bank_half[j + 1], bankdd_half[j + 1], p,
+              k3, scratch)
         for q in range(N_STATES):
             xt[q] = x[q] + h * k3[q]
-        deriv(xt, sw_half[j + 2], vref_half[j + 2], p, k4, scratch)
+        deriv(xt, sw_half[j + 2], vref_half[j + 2], bank_half[j + 2], bankdd_half[j + 2], p,
+              k4, scratch)
         for q in range(N_STATES):
             x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-    deriv(x, sw_half[2 * n], vref_half[2 * n], p, k1, aux)
+    deriv(x, sw_half[2 * n], vref_half[2 * n], bank_half[2 * n], bankdd_half[2 * n], p, k1,
+          aux)
     xs[n] = x
     auxs[n] = aux
     return xs, auxs

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import scipy.optimize
+import scipy.signal
 
 from .. import __version__
 from ..model import G, RollModel
@@ -45,7 +46,7 @@ UNITS: dict[str, str] = {
     "roll_angle_true": "rad", "yaw_rate_true": "rad/s", "speed_true": "m/s", "steer_true": "rad",
     "roll_acc_true": "rad/s^2", "ay_cog_true": "m/s^2", "sideslip_true": "rad",
     "road_wheel_angle_true": "rad", "fz_fl_true": "N", "fz_fr_true": "N", "fz_rl_true": "N",
-    "fz_rr_true": "N",
+    "fz_rr_true": "N", "bank_angle_true": "rad", "roll_angle_abs_true": "rad",
 }
 _MEASURED = ("ay", "ay_road", "roll_rate", "roll_angle", "yaw_rate", "speed", "steer")
 
@@ -150,10 +151,55 @@ def _check_number(name: str, val: Any, lo: float, hi: float, unit: str) -> float
     return x
 
 
-def _run_kernel(p: np.ndarray, x0: np.ndarray, sw_half: np.ndarray, v: float, h: float
+def _run_kernel(p: np.ndarray, x0: np.ndarray, sw_half: np.ndarray, v: float, h: float,
+                bank_half: np.ndarray | None = None, bankdd_half: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
     vref = np.full(sw_half.size, v)
-    return K.integrate(x0, np.ascontiguousarray(sw_half), vref, p, h)
+    if bank_half is None:
+        bank_half = np.full(sw_half.size, p[K.P_BANK])
+        bankdd_half = np.zeros(sw_half.size)
+    return K.integrate(x0, np.ascontiguousarray(sw_half), vref,
+                       np.ascontiguousarray(bank_half, dtype=float),
+                       np.ascontiguousarray(bankdd_half, dtype=float), p, h)
+
+
+#: A road's bank cannot change within a wheelbase: the profile is smoothed over this length
+#: [m] before it is differentiated (the bank rate reaches the roll gyro, β̈ the roll balance).
+BANK_SMOOTHING_M = 5.0
+
+
+def bank_on_grid(profile: Any, speed: float, t: np.ndarray, bank0: float = 0.0
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Road bank β(t), β̇ and β̈ on the time grid ``t`` [s] of a drive at ``speed`` [m/s].
+
+    profile : (distance [m], bank [rad]) pair of arrays, or an (n, 2) array, linearly
+        interpolated (held beyond its ends) and smoothed over :data:`BANK_SMOOTHING_M`;
+        ``None`` gives the constant ``bank0``.
+    """
+    if profile is None:
+        z = np.zeros(t.size)
+        return np.full(t.size, bank0), z, z
+    arr = np.asarray(profile, dtype=float)
+    if arr.ndim == 2 and arr.shape[1] == 2 and arr.shape[0] != 2:
+        arr = arr.T
+    if arr.ndim != 2 or arr.shape[0] != 2 or arr.shape[1] < 2:
+        raise InputError("bank profile: give (distance [m], bank [rad]) arrays of the same "
+                         "length, at least two points")
+    dist, beta = arr
+    if not (np.all(np.isfinite(dist)) and np.all(np.isfinite(beta))):
+        raise InputError("bank profile: distances and banks must be finite")
+    if np.any(np.diff(dist) <= 0):
+        raise InputError("bank profile: distances must increase")
+    if np.any(np.abs(beta) > 0.35):
+        raise InputError("bank profile: a bank beyond ±0.35 rad (20 deg) is not a road")
+    b = np.interp(speed * t, dist, beta) + bank0
+    dt = float(t[1] - t[0])
+    fc = speed / (2.0 * BANK_SMOOTHING_M)          # Hz: a wavelength of twice the smoothing
+    if b.size > 64 and fc < 0.4 / dt:
+        sos = scipy.signal.butter(2, fc, fs=1.0 / dt, output="sos")
+        b = scipy.signal.sosfiltfilt(sos, b)
+    bd = np.gradient(b, dt)
+    return b, bd, np.gradient(bd, dt)
 
 
 _AMP_CACHE: dict[tuple[bytes, float, float], float] = {}
@@ -234,6 +280,7 @@ def simulate(
     ay_target: float = 4.0,
     duration: float | None = None,
     bank_angle: float = 0.0,
+    bank_profile: Any = None,
     dt: float = DT_INTERNAL,
     amplitude: float | None = None,
     imu_position: tuple[float, float, float] | None = None,
@@ -260,6 +307,10 @@ def simulate(
     duration : length [s]; default the manoeuvre's own.
     bank_angle : road bank angle β [rad], positive = right side of the road lower (the
         sense of a positive roll).  The roll angle logged is relative to the road.
+    bank_profile : a bank (and crown) that varies along the road: (distance [m], bank
+        [rad]) arrays (see :func:`bank_on_grid`), added to ``bank_angle``; the roll gyro
+        then reads the body's roll rate to the horizontal, φ̇ + β̇, and the table carries
+        ``bank_angle_true`` and ``roll_angle_abs_true`` (roll to the horizontal).
     amplitude : steering-wheel amplitude [rad] to use instead of ``ay_target``.
     imu_position : (x ahead of the sprung CoG, y left, height above ground) [m] of the
         IMU, overriding the vehicle file's ``[logger]``.
@@ -311,11 +362,12 @@ def simulate(
         raise InputError(f"manoeuvre '{man.name}' produced an invalid steering signal")
 
     p = kernel_parameters(veh, bank=bank, imu=imu)
+    bank_half, bankd_half, bankdd_half = bank_on_grid(bank_profile, speed, t_half, bank)
     x0 = np.zeros(K.N_STATES)
     x0[K.S_VX] = speed
-    x0[K.S_PHI] = _bank_equilibrium_roll(p, veh, bank)
+    x0[K.S_PHI] = _bank_equilibrium_roll(p, veh, float(bank_half[0]))
     say("integrating the vehicle")
-    xs, aux = _run_kernel(p, x0, sw_half, speed, h)
+    xs, aux = _run_kernel(p, x0, sw_half, speed, h, bank_half, bankdd_half)
     if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(aux))):
         raise InputError("the simulation diverged; lower dt or the amplitude")
 
@@ -323,7 +375,9 @@ def simulate(
     truth = {
         "ay": aux[:, K.A_AYM],
         "ay_road": aux[:, K.A_AYROAD],
-        "roll_rate": xs[:, K.S_PHID],
+        # the gyro reads the body's roll rate to the horizontal: relative to the road plus
+        # the rate at which the road's bank turns under the car
+        "roll_rate": xs[:, K.S_PHID] + bankd_half[::2],
         "roll_angle": phi,
         # A yaw gyro rolling with the body reads the yaw rate projected on its axis.
         "yaw_rate": xs[:, K.S_R] * np.cos(phi),
@@ -340,6 +394,8 @@ def simulate(
         cols[ch] = apply_channel(truth[ch], h, decim, spec, rng, extra_delay=extra, name=ch)
     for ch in _MEASURED:
         cols[ch + "_true"] = truth[ch][::decim]
+    cols["bank_angle_true"] = bank_half[::2][::decim]
+    cols["roll_angle_abs_true"] = cols["roll_angle_true"] + cols["bank_angle_true"]
     cols["roll_acc_true"] = aux[::decim, K.A_PHIDD]
     cols["ay_cog_true"] = aux[::decim, K.A_AY]
     cols["sideslip_true"] = np.arctan2(xs[::decim, K.S_VY], xs[::decim, K.S_VX])
@@ -367,6 +423,8 @@ def simulate(
         "fs": fs,
         "dt_internal_s": h,
         "bank_angle_rad": bank,
+        "bank_profile": bank_profile is not None,
+        "bank_range_rad": [float(bank_half.min()), float(bank_half.max())],
         "imu_position_m": list(imu),
         "sensor": sens.as_dict(),
         "seed": int(seed),
@@ -375,12 +433,17 @@ def simulate(
                        "roll_gradient_deg_per_g": eq.roll_gradient_deg_per_g},
         **{key: float(val) for key, val in info.items()},
     }
-    rec_units = {r: units[r] for r in ("t", "ay", "roll_rate", "roll_angle", "speed", "steer")}
+    rec_units = {r: units[r] for r in ("t", "ay", "roll_rate", "roll_angle", "speed", "steer",
+                                       "yaw_rate")}
     record = Record(t=t, ay=cols["ay"], roll_rate=cols["roll_rate"],
                     roll_angle=cols["roll_angle"], speed=cols["speed"], steer=cols["steer"],
+                    yaw_rate=cols["yaw_rate"],
                     ay_frame="body", source=source, units=rec_units, meta=meta)
     internal = {"t": np.arange(n_int + 1) * h,
                 **{ch + "_true": truth[ch] for ch in _MEASURED},
+                # the linear fit is of body roll relative to the road, which a_y,m drives
+                # on any bank (the bank's g·sin β in a_y,m is a real roll moment, m_s·h·g·sin β)
+                "roll_rate_true": xs[:, K.S_PHID],
                 "roll_acc_true": aux[:, K.A_PHIDD], "ay_cog_true": aux[:, K.A_AY]}
     meta["ground_truth_fit"] = ground_truth_fit(internal)
     return SimulationRun(record=record, table=table, units=units, equivalent=eq, meta=meta,
