@@ -527,7 +527,8 @@ def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
 #: Magnitudes [SI] no car reaches even with a wrong unit (mg read as m/s², deg/s read as
 #: rad/s stay below them): beyond them the data are corrupt, and refused before any
 #: statistic overflows (a constant a_y of 1e308 has an infinite standard deviation).
-HARD_LIMITS = {"ay": 1e4, "roll_rate": 1e4, "roll_angle": 1e4, "speed": 1e5, "steer": 1e5}
+HARD_LIMITS = {"ay": 1e4, "roll_rate": 1e4, "roll_angle": 1e4, "speed": 1e5, "steer": 1e5,
+               "yaw_rate": 1e4, "ax": 1e4}
 
 
 def _check_magnitude(ch: _Channel, x: np.ndarray, src: str) -> None:
