@@ -160,21 +160,34 @@ class MethodResult:
         vals = list(self.settle.values())
         return math.nan if any(math.isnan(v) for v in vals) else max(vals)
 
+    def error_start(self, t_from: float | None = None, final: bool = False) -> float:
+        """The one definition of where error figures begin [s, record time].
+
+        ``t_from`` when given (the same for every method and series); else, for the
+        online (and online, fused) estimates, the settle time plus ``SETTLE_MARGIN``
+        (the whole record when a method never settles); for the final model's roll
+        angle, which uses no pre-settle parameter, the whole record.
+        """
+        if t_from is not None:
+            return float(t_from)
+        start = float(self.t[0])
+        if final:
+            return start
+        ts = self.settle_time + SETTLE_MARGIN
+        return start if math.isnan(ts) else max(start, float(ts))
+
     def errors(
         self, roll_angle_ref: np.ndarray, roll_rate_ref: np.ndarray | None = None,
         t_from: float | None = None, final: bool = False, fused: bool = False,
     ) -> ErrorFigures:
         """Error figures against a reference roll angle [rad] (and roll rate [rad/s]).
 
-        ``t_from`` defaults to this method's settle time plus ``SETTLE_MARGIN``
-        (the record's start when it never settles); ``final`` selects the
+        ``t_from`` defaults to :meth:`error_start`; ``final`` selects the
         series re-simulated with the final model instead of the online one,
         ``fused`` the online one fused with the roll rate.
         """
         if t_from is None:
-            t_from = self.settle_time + SETTLE_MARGIN
-            if math.isnan(t_from):
-                t_from = float(self.t[0])
+            t_from = self.error_start(final=final)
         if fused and self.roll_angle_fused is not None:
             # the fusion gives no roll-rate estimate of its own: φ̂̇ is the measured one
             return error_figures(self.t, roll_angle_ref, self.roll_angle_fused, None, None,

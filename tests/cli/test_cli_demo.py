@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import json
+from cli_helpers import read_one
 
 
 def test_demo(cli, tmp_path):
@@ -13,7 +13,10 @@ def test_demo(cli, tmp_path):
     # the paper's figures are printed beside ours
     for fig in ("0.08", "0.04", "0.99", "0.42"):
         assert fig in out
+    # ... with how they and ours were formed, so the comparison is like for like
+    assert "after a settling time of the parameter identification algorithms" in out
+    assert "error window: errors of the online estimates from each method's settle time" in out
     assert (rep / "index.html").exists()
-    data = json.loads(j.read_text())
+    data = read_one(j)
     assert set(data["methods"]) == {"rls", "smo"}
     assert all("errors" in m for m in data["methods"].values())

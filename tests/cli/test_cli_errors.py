@@ -82,3 +82,10 @@ def test_usage_errors_end_cleanly(cli):
     assert code == 2 and "Traceback" not in out + err and "no-such-option" in out + err
     code, out, err = cli("identify", "x.csv", "--method", "kalman")
     assert code == 2 and "Traceback" not in out + err
+
+
+def test_version(cli):
+    from rollid import __version__
+
+    code, out, err = cli("--version")
+    assert code == 0 and out.strip() == f"rollid {__version__}"

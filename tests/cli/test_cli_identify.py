@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import json
-
 import pandas as pd
 import pytest
+from cli_helpers import read_one, read_results
 
 from rollid.model import RollModel
 
@@ -23,7 +22,7 @@ def test_identify_json_series_and_errors(cli, drive_file, tmp_path):
     for label in ("k1 [1/s²]", "damping ratio", "roll gradient [deg/g]", "roll gain at 1 Hz",
                   "settle time", "max |e_φ| [deg]", "RMS e_φ", "max |e_φ̇|", "c_e"):
         assert label in out
-    data = json.loads(j.read_text())
+    data = read_one(j)
     for name in ("rls", "smo"):
         m = data["methods"][name]
         assert m["valid"] is True
@@ -46,7 +45,7 @@ def test_identify_one_method_and_options(cli, drive_file, tmp_path):
     code, out, err = cli("identify", drive_file, "--method", "rls", "--forgetting", "constant",
                          "--lambda", "0.999", "--json", j)
     assert code == 0, err
-    data = json.loads(j.read_text())
+    data = read_one(j)
     assert list(data["methods"]) == ["rls"]
     assert data["methods"]["rls"]["k1"] == pytest.approx(TRUE.k1, rel=0.05)
 
@@ -56,7 +55,7 @@ def test_identify_observer_with_given_k(cli, drive_file, tmp_path):
     code, _, err = cli("identify", drive_file, "--method", "smo", "--observer-k", "1.4",
                        "--json", j)
     assert code == 0, err
-    m = json.loads(j.read_text())["methods"]["smo"]
+    m = read_one(j)["methods"]["smo"]
     assert m["k"] == 1.4 and m["k1"] == pytest.approx(TRUE.k1, rel=0.02)
 
 
@@ -65,8 +64,8 @@ def test_several_files_give_a_results_list(cli, drive_file, tmp_path):
     code, out, err = cli("identify", drive_file, drive_file, "--method", "rls", "--json", j,
                          "--series", s)
     assert code == 0, err
-    data = json.loads(j.read_text())
-    assert len(data["results"]) == 2
+    results = read_results(j)
+    assert len(results) == 2
     assert (tmp_path / "s.1.csv").exists() and (tmp_path / "s.2.csv").exists()
 
 
@@ -80,7 +79,7 @@ def test_identify_reports_identifiability_and_model_used(cli, drive_file, tmp_pa
     j = tmp_path / "v.json"
     code, out, err = cli("identify", drive_file, "--json", j)
     assert code == 0, err
-    data = json.loads(j.read_text())
+    data = read_one(j)
     assert data["identifiability"]["identifiable"] == "dynamic"
     assert data["identifiability"]["reasons"]
     for m in data["methods"].values():
@@ -102,7 +101,7 @@ def test_imu_frame_flips_the_lateral_axis(cli, drive, tmp_path):
                          "--imu-frame", "FRD", "--method", "rls", "--json", j)
     assert code == 0, err
     assert "--imu-frame FRD: ISO 8855 a_y = -'acc_y'" in out
-    m = json.loads(j.read_text())["methods"]["rls"]
+    m = read_one(j)["methods"]["rls"]
     assert m["k1"] == pytest.approx(TRUE.k1, rel=0.01) and m["k"] == pytest.approx(TRUE.k,
                                                                                    rel=0.01)
 
@@ -123,7 +122,7 @@ def test_observer_nominal_values(cli, drive_file, tmp_path):
     code, _, err = cli("identify", drive_file, "--method", "smo", "--observer-k", "1.4",
                        "--k1-nominal", "150", "--k2-nominal", "8", "--json", j)
     assert code == 0, err
-    m = json.loads(j.read_text())["methods"]["smo"]
+    m = read_one(j)["methods"]["smo"]
     assert m["k1"] == pytest.approx(TRUE.k1, rel=0.02)
     assert m["diagnostics"]["k1_nominal"] == 150.0 and m["diagnostics"]["k2_nominal"] == 8.0
     code, _, err = cli("identify", drive_file, "--k1-nominal", "-3")

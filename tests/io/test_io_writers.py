@@ -94,7 +94,9 @@ def identification(drive):
 def test_results_json_keys_and_values(tmp_path, identification, drive):
     path = tmp_path / "r.json"
     write_results(identification, path, settle=10.0, J_xs=500.0, m_s=1200.0)
-    data = json.loads(path.read_text())
+    doc = json.loads(path.read_text())
+    assert doc["schema"] == "rollid-results/1" and len(doc["results"]) == 1
+    data = doc["results"][0]
     assert set(data["methods"]) == {"rls", "smo"}
     for name, m in data["methods"].items():
         model = identification[name].model
@@ -112,7 +114,7 @@ def test_results_json_keys_and_values(tmp_path, identification, drive):
 def test_results_without_reference_have_no_errors(drive):
     rec = Record(t=drive.t, ay=drive.ay, roll_rate=drive.roll_rate)
     data = results_dict(identify_record(rec, methods=("rls",)))
-    assert "errors" not in data["methods"]["rls"] and "k1" in data["methods"]["rls"]
+    assert data["methods"]["rls"]["errors"] is None and "k1" in data["methods"]["rls"]
 
 
 @pytest.mark.parametrize("name", ["s.csv", "s.parquet"])

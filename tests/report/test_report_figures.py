@@ -105,7 +105,7 @@ def test_error_figures_are_reference_minus_estimate(ident_ref, figs_ref) -> None
         assert np.nanmax(np.abs(drawn_d)) == pytest.approx(np.max(np.abs(ed)))
     # The y range is the settled part's, so the paper-sized errors are readable.
     r = ident_ref["rls"]
-    settled = np.degrees(rec.roll_angle - r.roll_angle)[r.t >= r.settle_time]
+    settled = np.degrees(rec.roll_angle - r.roll_angle)[r.t >= r.error_start()]
     lo, hi = ax.get_ylim()
     assert hi >= np.max(np.abs(settled)) and hi < 3 * np.max(np.abs(settled))
 
@@ -113,7 +113,7 @@ def test_error_figures_are_reference_minus_estimate(ident_ref, figs_ref) -> None
 def test_settle_argument_moves_the_shaded_start(ident_ref) -> None:
     fig = figures(ident_ref, settle=50.0)["roll_angle_error"]
     ax = fig.axes[0]
-    spans = [p for p in ax.patches if "settling" in p.get_label()]
+    spans = [p for p in ax.patches if "before the error window" in p.get_label()]
     assert len(spans) == 1
     span = spans[0]
     assert span.get_x() == pytest.approx(0.0)
@@ -168,6 +168,55 @@ def test_invalid_method_has_no_model_curve() -> None:
     figs = figures(ident)
     labels = [ln.get_label() for ln in figs["bode"].axes[0].get_lines()]
     assert "RLS (method 1)" not in labels and "observer (method 2)" in labels
+    # Its online estimate is not a result: left out of the error figures, with a note ...
+    for key in ("roll_angle_error", "roll_rate_error"):
+        ax = figs[key].axes[0]
+        drawn = [ln.get_label() for ln in ax.get_lines()]
+        assert "RLS (method 1)" not in drawn and "observer (method 2)" in drawn
+        assert "Left out: RLS (method 1)" in " ".join(t.get_text() for t in ax.texts)
+    # ... and its parameter histories are drawn as what they are.
+    drawn = [ln.get_label() for ln in figs["parameters"].axes[0].get_lines()]
+    assert "RLS (method 1): not valid, not used" in drawn
+
+
+def test_roll_angle_figure_shows_the_used_angle_over_the_reference(ident_ref, figs_ref) -> None:
+    rec = ident_ref.record
+    top, bottom = figs_ref["roll_angle"].axes[:2]
+    ref = _line(top, "reference roll angle φ").get_ydata()
+    assert np.max(ref) == pytest.approx(np.degrees(np.max(rec.roll_angle)))
+    used = [ln for ln in top.get_lines() if ln.get_label().startswith(r"$\hat\varphi$, RLS")]
+    assert len(used) == 1
+    want = np.degrees(ident_ref["rls"].roll_angle_final)
+    assert np.max(used[0].get_ydata()) == pytest.approx(np.max(want))
+    err = np.degrees(rec.roll_angle - ident_ref["rls"].roll_angle_final)
+    assert np.max(bottom.get_lines()[0].get_ydata()) == pytest.approx(np.max(err))
+
+
+def test_time_axis_is_the_whole_record_in_plain_seconds() -> None:
+    # A logger's clock: the record starts at t = 46408.58 s and the RLS history is defined
+    # only on a few seconds of it.
+    from rollid import Identification, Record
+    base = make_identification(reference=True, duration=20.0)
+    rec = base.record
+    t = rec.t + 46408.58
+    shifted = Record(t=t, ay=rec.ay, roll_rate=rec.roll_rate, roll_angle=rec.roll_angle,
+                     source="late.csv")
+    methods = {}
+    for key, r in base.methods.items():
+        k1 = r.k1.copy()
+        k1[(rec.t < 6.3) | (rec.t > 7.85)] = np.nan
+        methods[key] = type(r)(**{**{f: getattr(r, f) for f in r.__dataclass_fields__},
+                                  "t": t, "k1": k1,
+                                  "settle": {n: v + 46408.58 for n, v in r.settle.items()}})
+    figs = figures(Identification(shifted, methods))
+    for key in ("signals", "parameters", "roll_angle", "roll_angle_error"):
+        fig = figs[key]
+        fig.canvas.draw()
+        ax = fig.axes[-1] if key != "roll_angle_error" else fig.axes[0]
+        lo, hi = ax.get_xlim()
+        assert lo == pytest.approx(0.0) and hi == pytest.approx(rec.t[-1] - rec.t[0]), key
+        assert ax.xaxis.get_offset_text().get_text() == "", key
+        assert "from the record start" in ax.get_xlabel() and "46408.580" in ax.get_xlabel()
 
 
 def test_figures_from_threads_agree() -> None:

@@ -82,7 +82,7 @@ def test_model_table_values(ident_ref, report_ref) -> None:
     # Deviation from truth: RLS k1 = 201 against 200 is +0.5 %.
     assert "(+0.5 %)" in rows["k1 [1/s²]"][0]
     assert rows["valid"][:2] == ["yes", "yes"]
-    assert rows["settle time, all [s]"][0] == f"{ident_ref['rls'].settle_time:.4g}"
+    assert rows["settle time, all [s]"][0] == f"{ident_ref['rls'].settle_time:.3g}"
     # Independent check against the data: the true model sits on the data's estimate.
     gain_err = [first_number(c) for c in
                 next(v for k, v in rows.items() if k.startswith("vs data: median gain"))]
@@ -96,15 +96,19 @@ def test_error_table_matches_result_errors(ident_ref, report_ref) -> None:
     assert len(body) == 4
     col = {h: i for i, h in enumerate(header)}
     rec = ident_ref.record
+    # The roll angle used comes first for each method.
+    assert [row[1].split(":")[0] for row in body] == ["used", "online", "used", "online"]
     for row in body:
         key = "rls" if row[0].startswith("RLS") else "smo"
         r = ident_ref[key]
-        final = row[1] == "final model"
+        final = row[1].startswith("used")
         ef = r.errors(rec.roll_angle, rec.roll_rate, final=final)
-        # Independently of ErrorFigures: max |φ − φ̂| after the settle time, in deg.
+        # Independently of ErrorFigures: max |φ − φ̂| in deg, the online estimate from the
+        # settle time + 2 s, the final model's over the whole record.
         phi = r.roll_angle_final if final else r.roll_angle
-        sel = r.t >= r.settle_time
-        assert first_number(row[col["from [s]"]]) == pytest.approx(r.settle_time, rel=1e-3)
+        start = rec.t[0] if final else r.settle_time + 2.0
+        sel = r.t >= start
+        assert first_number(row[col["from [s]"]]) == pytest.approx(start, abs=1e-3)
         assert first_number(row[col["max |eφ| [deg]"]]) == pytest.approx(
             np.degrees(np.max(np.abs(rec.roll_angle[sel] - phi[sel]))), rel=2e-3)
         assert first_number(row[col["max |eφ̇| [deg/s]"]]) == pytest.approx(
@@ -125,7 +129,9 @@ def test_settle_argument_sets_the_error_start(ident_ref, tmp_path) -> None:
     rec, r = ident_ref.record, ident_ref["rls"]
     sel = r.t >= 60.0
     want = np.degrees(np.max(np.abs(rec.roll_angle[sel] - r.roll_angle[sel])))
-    row = t[1]
+    row = t[2]      # RLS online; t[1] is the roll angle used
+    assert row[1] == "online"
+    assert first_number(t[1][col["from [s]"]]) == 60.0
     assert first_number(row[col["from [s]"]]) == 60.0
     assert first_number(row[col["max |eφ| [deg]"]]) == pytest.approx(want, rel=2e-3)
     assert "reference" not in " ".join(t[0])  # no reference figures given
@@ -154,7 +160,7 @@ def test_no_reference_report(ident_noref, report_noref) -> None:
     rec = ident_noref.record
     for row in t[1:]:
         r = ident_noref["rls" if row[0].startswith("RLS") else "smo"]
-        sel = r.t >= r.settle_time
+        sel = r.t >= r.settle_time + 2.0
         want = np.degrees(np.max(np.abs(rec.roll_rate[sel] - r.roll_rate[sel])))
         assert first_number(row[2]) == pytest.approx(want, rel=2e-3)
     assert "roll rate over d(a<sub>y,m</sub>)/dt" in text

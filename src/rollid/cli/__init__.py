@@ -22,6 +22,22 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 EXIT_INPUT = 2
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from .. import __version__
+
+        print(f"rollid {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main_options(
+    version: bool = typer.Option(False, "--version", callback=_print_version,
+                                 is_eager=True, help="Print rollid's version and exit."),
+) -> None:
+    """Identify vehicle roll dynamics from lateral acceleration and roll rate."""
+
+
 def _register() -> None:
     # Sub-commands live in their own modules; importing them registers them on ``app``.
     from . import demo, identify, simulate  # noqa: F401

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import math
+import os
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -10,14 +10,26 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
+from rich.measure import Measurement
 from rich.table import Table
 from rich.text import Text
 
+from ..numfmt import fmt
 from ..record import InputError, Record
 
 #: Printed output (tables, notes) goes to stdout; errors and progress to stderr.
-# Tables need more than the 80 columns rich assumes when output is not a terminal.
-out = Console(highlight=False, soft_wrap=False, width=None if sys.stdout.isatty() else 110)
+
+
+def _out_width() -> int | None:
+    """COLUMNS when set; the terminal's width; else (a pipe, a file) 110 columns, where the
+    tables fit side by side.  Narrower consoles get the tables stacked per method."""
+    cols = os.environ.get("COLUMNS", "")
+    if cols.isdigit() and int(cols) > 0:
+        return int(cols)
+    return None if sys.stdout.isatty() else 110
+
+
+out = Console(highlight=False, soft_wrap=False, width=_out_width())
 err = Console(stderr=True, highlight=False, soft_wrap=True)
 
 METHOD_NAMES = {"rls": "RLS (method 1)", "smo": "observer (method 2)"}
@@ -61,108 +73,154 @@ def print_record(rec: Record, console: Console = out) -> None:
         console.print(Text(f"  warning  {line}", style="yellow"), soft_wrap=True)
 
 
-def _f(x: Any, digits: int = 4) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "-"
-    if isinstance(x, bool):
-        return "yes" if x else "NO"
-    if isinstance(x, float):
-        return f"{x:.{digits}g}"
-    return str(x)
+def _f(x: Any, key: str | None = None) -> str:
+    return fmt(x, key)
 
 
-# (label, key in the method entry or callable, digits)
-_ROWS: list[tuple[str, str, int]] = [
-    ("k1 [1/s²]", "k1", 5),
-    ("k2 [1/s]", "k2", 4),
-    ("k [rad/m]", "k", 4),
-    ("eigenfrequency f_n [Hz]", "f_n_Hz", 4),
-    ("damping ratio ζ [-]", "damping_ratio", 3),
-    ("roll gradient [deg/g]", "roll_gradient_deg_per_g", 4),
-    ("roll gradient [deg/(m/s²)]", "roll_gradient_deg_per_ms2", 4),
-    ("roll gain at 1 Hz [deg/g]", "gain_1Hz_deg_per_g", 4),
-    ("roll phase at 1 Hz [deg]", "phase_1Hz_deg", 4),
-    ("valid (dynamic model)", "valid", 0),
-    ("identifiable", "identifiable", 0),
-    ("model used for φ", "model_used", 0),
-    ("roll gradient used [deg/g]", "roll_gradient_used_deg_per_g", 4),
-    ("settle time [s]", "settle_time_s", 3),
+# (label, key in the method entry)
+_ROWS: list[tuple[str, str]] = [
+    ("k1 [1/s²]", "k1"),
+    ("k2 [1/s]", "k2"),
+    ("k [rad/m]", "k"),
+    ("eigenfrequency f_n [Hz]", "f_n_Hz"),
+    ("damping ratio ζ [-]", "damping_ratio"),
+    ("roll gradient [deg/g]", "roll_gradient_deg_per_g"),
+    ("roll gradient [deg/(m/s²)]", "roll_gradient_deg_per_ms2"),
+    ("roll gain at 1 Hz [deg/g]", "gain_1Hz_deg_per_g"),
+    ("roll phase at 1 Hz [deg]", "phase_1Hz_deg"),
+    ("valid (dynamic model)", "valid"),
+    ("identifiable", "identifiable"),
+    ("model used for φ", "model_used"),
+    ("roll gradient used [deg/g]", "roll_gradient_used_deg_per_g"),
+    ("settle time [s]", "settle_time_s"),
 ]
-_ERROR_ROWS: list[tuple[str, str, int]] = [
-    ("from t [s]", "t_from_s", 4),
-    ("max |e_φ| [deg]", "max_abs_e_phi_deg", 3),
-    ("max |e_φ| [% of max |φ|]", "max_abs_e_phi_pct", 3),
-    ("RMS e_φ [deg]", "rms_e_phi_deg", 3),
-    ("max |e_φ̇| [deg/s]", "max_abs_e_phidot_deg_s", 3),
+_ERROR_ROWS: list[tuple[str, str]] = [
+    ("from t [s]", "t_from_s"),
+    ("max |e_φ| [deg]", "max_abs_e_phi_deg"),
+    ("max |e_φ| [% of max |φ|]", "max_abs_e_phi_pct"),
+    ("RMS e_φ [deg]", "rms_e_phi_deg"),
+    ("max |e_φ̇| [deg/s]", "max_abs_e_phidot_deg_s"),
 ]
+#: The error groups of a method entry, headline first: (entry key, heading).
+ERROR_GROUPS: list[tuple[str, str]] = [
+    ("errors_final", "roll angle used (final model)"),
+    ("errors", "online estimate (causal, as the paper)"),
+    ("errors_fused", "online, fused with the roll rate"),
+]
+_K_SOURCE_SHORT = {"rls": "RLS final (non-causal)", "rls-online": "RLS online",
+                   "user": "given"}
 
 
-def _method_columns(table: Table, methods: dict[str, Any], paper: dict | None) -> None:
-    for name in methods:
-        table.add_column(METHOD_NAMES.get(name, name), justify="right")
-        if paper is not None and name in paper:
-            table.add_column(f"paper, {name}", justify="right", style="cyan")
+def _k_from(m: dict[str, Any]) -> str:
+    if m.get("k") is None and not m.get("valid"):
+        diag = (m.get("diagnostics") or {})
+        if "k" not in diag:
+            return "-"     # the method did not run (e.g. no k to take from Method 1)
+    src = (m.get("diagnostics") or {}).get("k_source")
+    return _K_SOURCE_SHORT.get(src, "estimated" if m.get("method") == "rls" else "-")
+
+
+def _new_table(title: str | None, first: str) -> Table:
+    table = Table(title=title, title_justify="left")
+    table.add_column(first, no_wrap=True)
+    return table
 
 
 def results_table(data: dict[str, Any], *, truth: dict[str, Any] | None = None,
-                  title: str | None = None) -> Table:
+                  title: str | None = None, only: str | None = None) -> Table:
     """The identified models of :func:`rollid.io.results_dict` output, one column per
-    method (and a column of true values ``truth``, same keys, when known)."""
-    methods = data["methods"]
-    table = Table(title=title, title_justify="left")
-    table.add_column("quantity", no_wrap=True)
+    method (and a column of true values ``truth``, same keys, when known); ``only``
+    one method's column."""
+    methods = {k: v for k, v in data["methods"].items() if only is None or k == only}
+    table = _new_table(title, "quantity")
     if truth is not None:
-        table.add_column("true", justify="right", style="green")
-    _method_columns(table, methods, None)
-    for label, key, digits in _ROWS:
+        table.add_column("true", justify="right", style="green", no_wrap=True)
+    for name in methods:
+        table.add_column(METHOD_NAMES.get(name, name), justify="right", no_wrap=True)
+    for label, key in _ROWS:
         cells = [label]
         if truth is not None:
-            cells.append(_f(truth.get(key), digits) if key in truth else "")
-        cells += [_f(m.get(key), digits) for m in methods.values()]
+            cells.append(_f(truth.get(key), key) if key in truth else "")
+        cells += [_f(m.get(key), key) for m in methods.values()]
         table.add_row(*map(Text, cells))
-    if any("physical" in m for m in methods.values()):
+    cells = ["k from"] + ([""] if truth is not None else [])
+    table.add_row(*map(Text, cells + [_k_from(m) for m in methods.values()]))
+    if any(m.get("physical") for m in methods.values()):
         for label, key in (("c_e [N·m/rad]", "c_e"), ("d_e [N·m·s/rad]", "d_e"),
                            ("m_s·h_r [kg·m]", "ms_hr"), ("h_r [m]", "h_r")):
             cells = [label] + ([""] if truth is not None else [])
-            cells += [_f((m.get("physical") or {}).get(key), 5) for m in methods.values()]
+            cells += [_f((m.get("physical") or {}).get(key), key) for m in methods.values()]
             table.add_row(*map(Text, cells))
     return table
 
 
 def errors_table(data: dict[str, Any], *, paper: dict[str, dict[str, float]] | None = None,
-                 title: str | None = None) -> Table | None:
-    """The error figures against the reference roll angle (``None`` without one), with
-    the paper's reported figures beside each method's when ``paper`` is given."""
-    methods = data["methods"]
-    if not any("errors" in m for m in methods.values()):
+                 title: str | None = None, only: str | None = None) -> Table | None:
+    """The error figures against the reference roll angle (``None`` without one), the
+    roll angle used first, with the paper's figures beside each method's online ones when
+    ``paper`` is given.  An online estimate that is not a valid dynamic model shows
+    "invalid" instead of numbers (they are in the JSON, and the notes say why)."""
+    methods = {k: v for k, v in data["methods"].items() if only is None or k == only}
+    if not any(m.get(g) for m in methods.values() for g, _ in ERROR_GROUPS):
         return None
-    table = Table(title=title, title_justify="left")
-    table.add_column("vs the reference roll angle", no_wrap=True)
-    _method_columns(table, methods, paper)
-    for which, prefix in (("errors", "online: "), ("errors_fused", "online, fused: "),
-                          ("errors_final", "final model: ")):
-        if not any(which in m for m in methods.values()):
+    table = _new_table(title, "vs the reference roll angle")
+    for name in methods:
+        table.add_column(METHOD_NAMES.get(name, name), justify="right", no_wrap=True)
+        if paper is not None and name in paper:
+            table.add_column(f"paper, {name}", justify="right", style="cyan", no_wrap=True)
+    ncols = sum(1 + (paper is not None and n in paper) for n in methods)
+    for which, heading in ERROR_GROUPS:
+        if not any(m.get(which) for m in methods.values()):
             continue
-        for label, key, digits in _ERROR_ROWS:
-            cells = [prefix + label]
+        if which == "errors" and not any(m.get("errors_online_valid")
+                                         for m in methods.values()):
+            continue    # no valid online estimate: the notes say so, no rows of "invalid"
+        table.add_row(Text(heading, style="bold"), *[Text("")] * ncols)
+        for label, key in _ERROR_ROWS:
+            cells = ["  " + label]
             for name, m in methods.items():
-                cells.append(_f((m.get(which) or {}).get(key), digits))
+                figs = m.get(which)
+                if which == "errors" and figs and not m.get("errors_online_valid"):
+                    cells.append("invalid")
+                else:
+                    cells.append(_f((figs or {}).get(key), key))
                 if paper is not None and name in paper:
                     # the paper's figures are for its online, settled estimates
-                    cells.append(_f(paper[name].get(key), digits) if which == "errors"
-                                 else "")
+                    cells.append(_f(paper[name].get(key), key) if which == "errors" else "")
             table.add_row(*map(Text, cells))
     return table
+
+
+def _width(console: Console, table: Table) -> int:
+    # measured without the console's limit: the clamped measure hides an overflow
+    return Measurement.get(console, console.options.update_width(10_000), table).maximum
+
+
+def print_fitting(console: Console, wide: Table | None, narrow: list[Table | None]) -> None:
+    """``wide`` when the console is wide enough for it, else the ``narrow`` tables stacked
+    (one per method): numbers are never cut."""
+    if wide is None:
+        return
+    if _width(console, wide) <= console.width:
+        console.print(wide)
+        return
+    for t in narrow:
+        if t is not None:
+            console.print(t)
 
 
 def print_results(data: dict[str, Any], *, truth: dict[str, Any] | None = None,
                   paper: dict[str, dict[str, float]] | None = None,
                   console: Console = out) -> None:
-    """Both tables and the methods' reasons."""
-    console.print(results_table(data, truth=truth))
+    """Both tables (stacked per method on a narrow terminal) and the methods' reasons."""
+    names = list(data["methods"])
+    print_fitting(console, results_table(data, truth=truth),
+                  [results_table(data, truth=truth, only=n) for n in names])
     errs = errors_table(data, paper=paper)
     if errs is not None:
-        console.print(errs)
+        print_fitting(console, errs, [errors_table(data, paper=paper, only=n) for n in names])
+        console.print(Text(f"  error window: {data.get('error_window', '')}", style="dim"),
+                      soft_wrap=True)
     print_reasons(data, console)
 
 
@@ -179,9 +237,15 @@ def print_reasons(data: dict[str, Any], console: Console = out) -> None:
         console.print(Text(f"  window {w['t_start_s']:.1f}-{w['t_end_s']:.1f} s: "
                            f"{w['identifiable']}"), soft_wrap=True)
     for name, m in data["methods"].items():
+        used = m.get("roll_angle_used") or {}
+        if used.get("description"):
+            console.print(Text(f"  {name}: roll angle from {used['description']}",
+                               style="bold"), soft_wrap=True)
         for reason in m.get("reasons") or []:
             style = "dim" if m.get("valid") else "yellow"
             console.print(Text(f"  {name}: {reason}", style=style), soft_wrap=True)
+        for note in m.get("notes") or []:
+            console.print(Text(f"  {name}: {note}", style="yellow"), soft_wrap=True)
 
 
 @contextmanager

@@ -40,7 +40,9 @@ def demo_cmd(
         "(automotive IMU: noise, bias, 30 Hz band, 10 ms latency) or ins.")] = "ideal",
     seed: Annotated[int, typer.Option("--seed", help="Random seed of the sensor noise.")] = 0,
     settle: Annotated[float | None, typer.Option(
-        "--settle", help="Error figures from this many seconds after the start.")] = None,
+        "--settle", help="Every error window from this many seconds after the record "
+        "start (default: online estimates from each method's settle time + 2 s, the final "
+        "model's roll angle over the whole record).")] = None,
     json_path: Annotated[Path | None, typer.Option("--json", help="Also write JSON.")] = None,
 ) -> None:
     """Simulate the paper's identification drive and identify it with both methods.
@@ -49,7 +51,7 @@ def demo_cmd(
     errors, and writes the report (figures and index.html) to --report.
     """
     from ..io import model_values, results_dict, write_results
-    from ..report import PAPER_FIGURES  # the paper's reported errors (§6)
+    from ..report import PAPER_ERROR_WINDOW, PAPER_FIGURES  # the paper's errors (§6)
 
     rec, truth, what = demo_drive(vehicle, speed_kmh, fs, sensor, seed)
     out.print(f"[bold]rollid demo[/]: {what}", highlight=False)
@@ -60,6 +62,8 @@ def demo_cmd(
     out.print("identified models beside the true equivalent linear model; errors beside the "
               "paper's (Tafner et al. 2012, §6)", highlight=False)
     print_results(data, truth=model_values(truth), paper=PAPER_FIGURES)
+    out.print(f"  {PAPER_ERROR_WINDOW}; compare them with the online rows, whose window is "
+              "given above", highlight=False, soft_wrap=True)
     if sensor == "ideal":
         out.print("  ideal sensors, as the paper's simulated signals; try --sensor mems for an "
                   "automotive IMU (its 10 ms latency and 30 Hz filter alone put ~0.2° between "

@@ -232,8 +232,9 @@ def identify_cmd(
     m_s: Annotated[float | None, typer.Option(
         "--m-s", "--ms", help="Sprung mass m_s [kg], for the roll lever h_r.")] = None,
     settle: Annotated[float | None, typer.Option(
-        "--settle", help="Error figures from this many seconds after the start (default: "
-        "each method's settle time).")] = None,
+        "--settle", help="Every error window from this many seconds after the record "
+        "start (default: online estimates from each method's settle time + 2 s, the final "
+        "model's roll angle over the whole record).")] = None,
     json_path: Annotated[Path | None, typer.Option(
         "--json", help="Write the results as JSON.")] = None,
     series_path: Annotated[Path | None, typer.Option(
@@ -273,7 +274,7 @@ def identify_cmd(
             smo[name] = val
     methods = ("rls", "smo") if method is Method.all else (method.value,)
     identify_record = _common.identifier()
-    from ..io import read_records, results_dict, write_results
+    from ..io import read_records, results_dict, results_document, write_results
 
     results = []   # (identification, data)
     failed = 0
@@ -316,8 +317,7 @@ def identify_cmd(
                                      m_s=m_s)
         else:
             json_path.parent.mkdir(parents=True, exist_ok=True)
-            json_path.write_text(json.dumps({"rollid_version": results[0][1]["rollid_version"],
-                                             "results": [d for _, d in results]},
+            json_path.write_text(json.dumps(results_document([d for _, d in results]),
                                             indent=2, allow_nan=False) + "\n", encoding="utf-8")
             written.append(json_path)
     if series_path is not None:

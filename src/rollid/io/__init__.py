@@ -10,7 +10,14 @@ results into files.  See ``docs/io.md``.
 from .formats import FORMATS, RawData, open_raw
 from .reader import AY_MIN_STD, DEFAULT_MAX_GAP, check_excitation, read_record, read_records
 from .units import known_units, parse_unit
-from .writers import model_values, results_dict, series_table, write_results, write_table
+from .writers import (
+    model_values,
+    results_dict,
+    results_document,
+    series_table,
+    write_results,
+    write_table,
+)
 
 __all__ = [
     "AY_MIN_STD",
@@ -25,6 +32,7 @@ __all__ = [
     "read_record",
     "read_records",
     "results_dict",
+    "results_document",
     "series_table",
     "write_results",
     "write_table",

@@ -22,7 +22,8 @@ import pandas as pd
 from ..model import RollModel
 from ..result import Identification
 
-__all__ = ["jsonable", "results_dict", "series_table", "write_results", "write_table"]
+__all__ = ["RESULTS_SCHEMA", "jsonable", "results_dict", "results_document", "series_table",
+           "write_results", "write_table"]
 
 _TIME_COLUMNS = ("t", "time", "Time")
 
@@ -194,6 +195,10 @@ def model_values(m: RollModel | None) -> dict[str, Any]:
     }
 
 
+#: Name and version of the JSON layout (``src/rollid/schemas/results.schema.json``).
+RESULTS_SCHEMA = "rollid-results/1"
+
+
 def results_dict(
     identification: Identification,
     *,
@@ -201,38 +206,47 @@ def results_dict(
     J_xs: float | None = None,
     m_s: float | None = None,
 ) -> dict[str, Any]:
-    """The identification as plain data: the record's description and, per method,
-    the parameters, characteristic values, validity and (with a reference roll
-    angle) the error figures.
+    """One record's identification as plain data: the record's description and, per
+    method, the parameters, characteristic values, validity, where the numbers come from
+    and (with a reference roll angle) the error figures of :func:`rollid.scores.scores`.
 
-    ``settle`` [s after the record's start] is where the error figures begin;
-    default each method's own settle time.  ``J_xs`` [kg·m²] (and ``m_s`` [kg]) add
-    the physical values.
+    ``settle`` [s after the record's start] is where every error window begins; default
+    :meth:`rollid.result.MethodResult.error_start`.  ``J_xs`` [kg·m²] (and ``m_s`` [kg])
+    add the physical values.  Keys are the same for every record (``None`` where a
+    figure is not formed); :func:`results_document` wraps one or many for a file.
     """
+    from ..scores import ERROR_WINDOW, scores, settle_offset
+
     rec = identification.record
-    t_from = None if settle is None else float(rec.t[0] + settle)
+    t_from = settle_offset(identification, settle)
+    figures = scores(identification, t_from)
     methods: dict[str, Any] = {}
     for name, res in identification.methods.items():
         vals = model_values(res.model)
+        sc = figures[name]
         entry: dict[str, Any] = {
             "method": res.method, "config": res.config, "valid": bool(res.valid),
             "reasons": list(res.reasons), "identifiable": res.identifiable,
             "model_used": res.model_used,
             "roll_gradient_used_deg_per_g": res.gradient_deg_per_g, **vals,
             "settle_s": dict(res.settle), "settle_time_s": res.settle_time,
+            "k_source": _k_source(res),
+            "roll_angle_used": {"model_used": sc.used.model_used,
+                                "description": sc.used.description,
+                                "series": None if sc.used.series is None
+                                else f"{sc.used.series}_{name}",
+                                "errors": None if sc.final is None else sc.final.as_dict()},
+            "physical": None,
+            "errors": None if sc.online is None else sc.online.as_dict(),
+            "errors_online_valid": sc.online_valid,
+            "errors_fused": None if sc.fused is None else sc.fused.as_dict(),
+            "errors_final": None if sc.final is None else sc.final.as_dict(),
+            "roll_rate_residual": {"t_from_s": sc.residual_from,
+                                   "max_abs_deg_s": sc.roll_rate_residual_dps},
+            "notes": list(sc.notes),
         }
         if res.model is not None and J_xs is not None:
             entry["physical"] = dataclasses.asdict(res.model.physical(J_xs, m_s))
-        if rec.roll_angle is not None:
-            entry["errors"] = res.errors(rec.roll_angle, rec.roll_rate, t_from).as_dict()
-            if res.roll_angle_fused is not None and np.isfinite(res.roll_angle_fused).all():
-                entry["errors_fused"] = res.errors(rec.roll_angle, rec.roll_rate, t_from,
-                                                   fused=True).as_dict()
-            if np.isfinite(res.roll_angle_final).all():
-                # the roll angle of the model finally used, over the whole record
-                entry["errors_final"] = res.errors(
-                    rec.roll_angle, rec.roll_rate, float(rec.t[0]) if t_from is None
-                    else t_from, final=True).as_dict()
         entry["diagnostics"] = res.diagnostics
         methods[name] = entry
     meta = rec.meta
@@ -248,7 +262,10 @@ def results_dict(
             "notes": meta.get("notes", []), "warnings": meta.get("warnings", []),
         },
         "units": {"k1": "1/s^2", "k2": "1/s", "k": "rad/m", "f_n_Hz": "Hz",
-                  "errors": "deg, %, deg/s", "physical": "N*m/rad, N*m*s/rad, kg*m, m"},
+                  "errors": "deg, %, deg/s", "physical": "N*m/rad, N*m*s/rad, kg*m, m",
+                  "time": "s, as in the record (t_start_s is its first sample)"},
+        "error_window": ERROR_WINDOW if settle is None
+        else f"every error window from {settle:g} s after the record start (--settle)",
         "identifiability": identification.identifiability,
         "road": _road_dict(identification),
         "preprocessing_notes": list(identification.notes),
@@ -279,6 +296,19 @@ def _road_dict(identification: Identification) -> dict[str, Any] | None:
             else "relative to the road (this figure then includes the bank)",
         }
     return out
+
+
+def _k_source(res: Any) -> str | None:
+    """Where the observer's k came from, in words (``None`` for methods that estimate it)."""
+    src = res.diagnostics.get("k_source")
+    return {"rls": "Method 1's final estimate over the whole record (not causal)",
+            "rls-online": "Method 1's estimate as it evolved (causal)",
+            "user": "given by the user"}.get(src, src)
+
+
+def results_document(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """The JSON file's content for one record or many: always a list of records."""
+    return {"schema": RESULTS_SCHEMA, "rollid_version": _version(), "results": list(results)}
 
 
 def series_table(identification: Identification) -> tuple[pd.DataFrame, dict[str, str]]:
@@ -339,7 +369,8 @@ def write_results(
     if json_path is not None:
         p = Path(json_path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        p.write_text(json.dumps(results_document([data]), indent=2, allow_nan=False) + "\n",
+                     encoding="utf-8")
         written.append(p)
     if series_path is not None:
         p = Path(series_path)

@@ -5,10 +5,11 @@ Depends on the core (``model``, ``record``, ``result``); the core never imports 
 
 from .figures import FIGURE_KEYS, figures
 from .frf import FrequencyResponseEstimate, estimate_frf
-from .html import PAPER_FIGURES, render_html, write_report
+from .html import PAPER_ERROR_WINDOW, PAPER_FIGURES, render_html, write_report
 
 __all__ = [
     "FIGURE_KEYS",
+    "PAPER_ERROR_WINDOW",
     "PAPER_FIGURES",
     "FrequencyResponseEstimate",
     "estimate_frf",

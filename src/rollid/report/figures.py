@@ -21,7 +21,9 @@ from .frf import COHERENCE_OK, FrequencyResponseEstimate, estimate_frf
 __all__ = ["FIGURE_KEYS", "figures", "method_label", "error_start"]
 
 #: The figures :func:`figures` returns, in the paper's order (Figs. 4-8).
-FIGURE_KEYS = ("signals", "parameters", "roll_rate_error", "roll_angle_error", "bode")
+#: "roll_angle" (the roll angle each method finally gives, over the reference) is rollid's own.
+FIGURE_KEYS = ("signals", "roll_angle", "parameters", "roll_rate_error", "roll_angle_error",
+               "bode")
 
 #: Most points drawn per line.  Long 1 kHz records are thinned by a min/max envelope so
 #: peaks (what an error plot is read for) survive while PNG size and draw time stay bounded.
@@ -119,14 +121,29 @@ def _robust_limits(values: Iterable[np.ndarray], anchors: Iterable[float] = (),
 
 
 def error_start(result: MethodResult, settle: float | None) -> float:
-    """Time [s] from which errors are judged: ``settle`` if given, else the method's settle time.
+    """Where the online estimate's errors are judged from [s, record time]:
+    :meth:`MethodResult.error_start`, the definition the tables use too."""
+    return result.error_start(settle)
 
-    A method that never settles is judged over the whole record.
-    """
-    if settle is not None:
-        return float(settle)
-    ts = result.settle_time
-    return float(result.t[0]) if math.isnan(ts) else float(ts)
+
+def _time(ident: Identification, t: np.ndarray) -> np.ndarray:
+    """Plain seconds from the record's start: a drive logged at t = 46408 s reads 0-60 s,
+    not as ticks with a "+4.641e4" offset."""
+    return np.asarray(t, float) - float(ident.record.t[0])
+
+
+def _time_axis(ax, ident: Identification, extra: str = "") -> None:
+    """The whole record on the x axis, in plain seconds from its start, said so."""
+    t = ident.record.t
+    ax.set_xlim(0.0, float(t[-1] - t[0]))
+    ax.ticklabel_format(axis="x", useOffset=False, style="plain")
+    start = "" if abs(t[0]) < 1e-9 else f"; the record starts at t = {t[0]:.3f} s"
+    ax.set_xlabel(f"time from the record start [s]{start}{extra}")
+
+
+def _usable_online(r: MethodResult) -> bool:
+    """Whether a method's online estimate belongs to a valid dynamic model."""
+    return bool(r.valid) and np.isfinite(r.roll_angle).any()
 
 
 # -- Fig. 4: measured signals ---------------------------------------------------------------
@@ -146,12 +163,13 @@ def signals_figure(ident: Identification) -> Figure:
     if rec.speed is not None:
         rows.append((rec.speed * 3.6, r"$v_x$ [km/h]", "speed"))
     fig, axes = _new_figure(len(rows), 1.8)
+    tr = _time(ident, rec.t)
     for ax, (y, ylabel, name) in zip(axes, rows, strict=True):
-        _plot(ax, rec.t, y, color="black", linewidth=0.8, label=name)
+        _plot(ax, tr, y, color="black", linewidth=0.8, label=name)
         ax.set_ylabel(ylabel)
         # A title, not a legend: any legend corner hides part of a ramp or a sweep.
         ax.set_title(name, loc="left", fontsize=9, pad=3)
-    axes[-1].set_xlabel("time [s]")
+    _time_axis(axes[-1], ident)
     fig.suptitle(f"Measured signals — {rec.source}")
     return fig
 
@@ -159,21 +177,33 @@ def signals_figure(ident: Identification) -> Figure:
 # -- Fig. 5: parameter convergence ----------------------------------------------------------
 
 def parameters_figure(ident: Identification, truth: RollModel | None = None) -> Figure:
-    """k1, k2 and k of every method against time, with settle times and the true values."""
+    """k1, k2 and k of every method against time, with settle times and the true values.
+
+    The whole record is on the time axis; a method without a valid model is drawn thin,
+    dashed and labelled so, and does not set the axis range.
+    """
     colors = _colors(ident)
     specs = (("k1", r"$k_1$ [1/s²]"), ("k2", r"$k_2$ [1/s]"), ("k", r"$k$ [rad/m]"))
     fig, axes = _new_figure(3)
+    any_valid = any(r.valid for r in ident.methods.values())
     for ax, (name, ylabel) in zip(axes, specs, strict=True):
         hists, anchors = [], []
         for key, r in ident.methods.items():
             h = np.asarray(getattr(r, name), float)
-            _plot(ax, r.t, h, color=colors[key], label=method_label(key, r))
-            hists.append(h[h.size // 10:])  # judge the range on what follows start-up
+            tr = _time(ident, r.t)
+            if r.valid:
+                _plot(ax, tr, h, color=colors[key], label=method_label(key, r))
+            else:
+                _plot(ax, tr, h, color=colors[key], linestyle="--", linewidth=0.7, alpha=0.5,
+                      label=f"{method_label(key, r)}: not valid, not used")
+            if r.valid or not any_valid:
+                hists.append(h[h.size // 10:])  # judge the range on what follows start-up
             if r.model is not None:
                 anchors.append(getattr(r.model, name))
             ts = r.settle.get(name, math.nan)
-            if math.isfinite(ts):
-                ax.axvline(ts, color=colors[key], linestyle=":", linewidth=1.0)
+            if math.isfinite(ts) and r.valid:
+                ax.axvline(ts - ident.record.t[0], color=colors[key], linestyle=":",
+                           linewidth=1.0)
         if truth is not None:
             ax.axhline(getattr(truth, name), label="true value", **_TRUTH_STYLE)
             anchors.append(getattr(truth, name))
@@ -182,13 +212,80 @@ def parameters_figure(ident: Identification, truth: RollModel | None = None) -> 
             # At least ±5 % around the values: a perfect identification should read as a flat
             # line on the value, not as noise blown up to fill the axis.
             mid = 0.5 * (lim[0] + lim[1])
-            half = max(0.5 * (lim[1] - lim[0]), 0.05 * max(abs(a) for a in anchors or [mid]))
+            half = max(0.5 * (lim[1] - lim[0]), 0.05 * max(abs(a) for a in anchors or [mid]),
+                       1e-12)
             ax.set_ylim(mid - half, mid + half)
         ax.ticklabel_format(axis="y", useOffset=False)
         ax.set_ylabel(ylabel)
+    if not any_valid:
+        _note(axes[0], "No method gives a valid dynamic model: these histories are not "
+              "results (see the roll-angle figure for the roll angle used).")
     _legend_below(axes[0])
-    axes[-1].set_xlabel("time [s]   (dotted: settle time, within ±2 % of the final value)")
+    _time_axis(axes[-1], ident, "\n(dotted: settle time, within ±2 % of the final value)")
     fig.suptitle("Parameter convergence")
+    return fig
+
+
+# -- the roll angle used ---------------------------------------------------------------------
+
+def _used_series(ident: Identification) -> list[tuple[str, str, np.ndarray]]:
+    """(label, colour, φ̂ [rad]) of each distinct roll angle the methods finally give.
+
+    Methods that give the same series (both on the gradient fusion) share one line.
+    """
+    from ..scores import used_roll_angle
+
+    colors = _colors(ident)
+    out: list[tuple[str, str, np.ndarray]] = []
+    for key, r in ident.methods.items():
+        used = used_roll_angle(r)
+        if used.series is None:
+            continue
+        phi = np.asarray(r.roll_angle_final, float)
+        label = f"{method_label(key, r)}: {used.description}"
+        for i, (lab, col, other) in enumerate(out):
+            if other.shape == phi.shape and np.array_equal(other, phi, equal_nan=True):
+                out[i] = (f"{lab}; {method_label(key, r)}: the same", col, other)
+                break
+        else:
+            out.append((label, colors[key], phi))
+    return out
+
+
+def roll_angle_figure(ident: Identification) -> Figure:
+    """The roll angle each method finally gives (dynamic model, or gradient fused with the
+    roll rate) over the reference roll angle, and its error."""
+    rec = ident.record
+    series = _used_series(ident)
+    has_ref = rec.roll_angle is not None
+    fig, axes = _new_figure(2 if has_ref and series else 1, 2.8)
+    ax = axes[0]
+    tr = _time(ident, rec.t)
+    if has_ref:
+        _plot(ax, tr, np.degrees(rec.roll_angle), color="black", linewidth=1.4,
+              label="reference roll angle φ")
+    for label, col, phi in series:
+        _plot(ax, tr, np.degrees(phi), color=col, linewidth=1.0, label=rf"$\hat\varphi$, {label}")
+    ax.set_ylabel(r"roll angle [deg]")
+    if not series:
+        _message(ax, "No roll angle: the record identifies neither a dynamic model nor the "
+                 "roll gradient (see the verdict).")
+    if has_ref and series:
+        ex = axes[1]
+        for _label, col, phi in series:
+            _plot(ex, tr, np.degrees(rec.roll_angle - phi), color=col, linewidth=0.9)
+        ex.axhline(0.0, color="0.3", linewidth=0.6)
+        ex.set_ylabel(r"$e_\varphi=\varphi-\hat\varphi$ [deg]")
+        lim = _robust_limits([np.degrees(rec.roll_angle - p) for _, _, p in series], [0.0],
+                             lo_q=0.0, hi_q=100.0, pad=0.15)
+        if lim is not None:
+            m = max(abs(lim[0]), abs(lim[1]))
+            ex.set_ylim(-m, m)
+    elif not has_ref and series:
+        _note(ax, "No reference roll angle in this record: only the estimate is shown.")
+    _legend_below(axes[0], ncols=1)
+    _time_axis(axes[-1], ident)
+    fig.suptitle("Roll angle used" + (" over the reference, and its error" if has_ref else ""))
     return fig
 
 
@@ -199,32 +296,32 @@ def _error_axes(ax, ident: Identification, series: dict[str, np.ndarray], settle
     """Draw one error series per method; scale to the settled part and shade start-up."""
     colors = _colors(ident)
     settled, t_max = [], None
+    t0 = float(ident.record.t[0])
     for key, e in series.items():
         r = ident.methods[key]
-        _plot(ax, r.t, e, color=colors[key], label=method_label(key, r))
-        t0 = error_start(r, settle)
-        settled.append(e[r.t >= t0])
-        t_max = t0 if t_max is None else max(t_max, t0)
-    t = ident.record.t
-    if t_max is not None and t_max > t[0]:
-        ax.axvspan(t[0], t_max, color="0.85", alpha=0.6, linewidth=0,
-                   label="settling (axis scaled to the part after it)")
+        _plot(ax, _time(ident, r.t), e, color=colors[key], label=method_label(key, r))
+        start = error_start(r, settle)
+        settled.append(e[r.t >= start])
+        t_max = start if t_max is None else max(t_max, start)
+    if t_max is not None and t_max > t0:
+        ax.axvspan(0.0, t_max - t0, color="0.85", alpha=0.6, linewidth=0,
+                   label="before the error window (axis scaled to the part after it)")
     lim = _robust_limits(settled, [0.0], lo_q=0.0, hi_q=100.0, pad=0.15)
     if lim is not None:
         m = max(abs(lim[0]), abs(lim[1]))
         ax.set_ylim(-m, m)
     ax.axhline(0.0, color="0.3", linewidth=0.6)
     ax.set_ylabel(ylabel)
-    ax.set_xlabel("time [s]")
+    _time_axis(ax, ident)
     _legend_below(ax)
 
 
-def _legend_below(ax) -> None:
-    """One legend row under the axes: inside, any corner hides part of a sweep."""
+def _legend_below(ax, ncols: int | None = None) -> None:
+    """The legend under the axes: inside, any corner hides part of a sweep."""
     handles, labels = ax.get_legend_handles_labels()
     if handles:
-        ax.figure.legend(handles, labels, loc="outside lower center", ncols=len(handles),
-                         fontsize=8, frameon=False)
+        ax.figure.legend(handles, labels, loc="outside lower center",
+                         ncols=ncols or len(handles), fontsize=8, frameon=False)
 
 
 def _message(ax, text: str) -> None:
@@ -232,51 +329,76 @@ def _message(ax, text: str) -> None:
             wrap=True, bbox=dict(boxstyle="round", facecolor="lightyellow", edgecolor="0.6"))
 
 
+def _note(ax, text: str) -> None:
+    ax.text(0.01, 0.97, text, transform=ax.transAxes, ha="left", va="top", fontsize=9,
+            wrap=True, bbox=dict(boxstyle="round", facecolor="lightyellow", edgecolor="0.6"))
+
+
+def _left_out(ident: Identification) -> str:
+    """One line naming the methods whose online estimate is not drawn, and why."""
+    out = [method_label(k, r) for k, r in ident.methods.items() if not _usable_online(r)]
+    if not out:
+        return ""
+    return (f"Left out: {', '.join(out)} — no valid dynamic model,\nso the online estimate "
+            "is not a result (the roll angle used is in the roll-angle figure).")
+
+
 def roll_rate_error_figure(ident: Identification, settle: float | None = None) -> Figure:
-    """e_φ̇ = φ̇ − φ̂̇: measured roll rate minus each method's online estimate."""
+    """e_φ̇ = φ̇ − φ̂̇: measured roll rate minus each valid method's online estimate."""
     rec = ident.record
     series = {key: np.degrees(rec.roll_rate - r.roll_rate) for key, r in ident.methods.items()
-              if np.isfinite(r.roll_rate).any()}
+              if _usable_online(r) and np.isfinite(r.roll_rate).any()}
     fig, (ax,) = _new_figure(1, 3.6)
     if series:
         _error_axes(ax, ident, series, settle, r"$e_{\dot\varphi}=\dot\varphi-\hat{\dot\varphi}$"
                     " [deg/s]")
+        if _left_out(ident):
+            _note(ax, _left_out(ident))
     else:
-        _message(ax, "No method produced a roll-rate estimate.")
-        ax.set_xlabel("time [s]")
+        _message(ax, "No valid online roll-rate estimate to compare.\n" + _left_out(ident))
+        _time_axis(ax, ident)
         ax.set_ylabel("[deg/s]")
     ref = "reference" if rec.roll_angle is not None else "measured"
-    fig.suptitle(f"Roll-rate error ({ref} roll rate minus estimate)")
+    fig.suptitle(f"Roll-rate error ({ref} roll rate minus online estimate)")
     return fig
 
 
 def roll_angle_error_figure(ident: Identification, settle: float | None = None) -> Figure:
-    """e_φ = φ − φ̂ when a reference roll angle exists; otherwise the estimates φ̂ and a note."""
+    """e_φ = φ − φ̂ of the valid online estimates when a reference roll angle exists;
+    otherwise those estimates φ̂ and a note."""
     rec = ident.record
     colors = _colors(ident)
     fig, (ax,) = _new_figure(1, 3.6)
     if rec.roll_angle is not None:
         series = {key: np.degrees(rec.roll_angle - r.roll_angle)
-                  for key, r in ident.methods.items() if np.isfinite(r.roll_angle).any()}
+                  for key, r in ident.methods.items() if _usable_online(r)}
         if series:
             _error_axes(ax, ident, series, settle, r"$e_\varphi=\varphi-\hat\varphi$ [deg]")
+            if _left_out(ident):
+                _note(ax, _left_out(ident))
         else:
-            _message(ax, "No method produced a roll-angle estimate.")
-        fig.suptitle("Roll-angle error (reference minus estimate)")
+            _message(ax, "No valid online roll-angle estimate to compare.\n"
+                     + _left_out(ident))
+            _time_axis(ax, ident)
+        fig.suptitle("Roll-angle error of the online estimates (reference minus estimate)")
         return fig
     # Without a reference the error cannot be formed; the estimate itself is still worth
     # seeing, and the note keeps anyone from mistaking it for an error plot.
+    drawn = False
     for key, r in ident.methods.items():
-        if np.isfinite(r.roll_angle).any():
-            _plot(ax, r.t, np.degrees(r.roll_angle), color=colors[key],
+        if _usable_online(r):
+            _plot(ax, _time(ident, r.t), np.degrees(r.roll_angle), color=colors[key],
                   label=rf"$\hat\varphi$, {method_label(key, r)}")
+            drawn = True
     ax.set_ylabel(r"$\hat\varphi$ [deg]")
-    ax.set_xlabel("time [s]")
+    _time_axis(ax, ident)
     _legend_below(ax)
-    ax.text(0.01, 0.97, "No reference roll angle in this record: the error φ − φ̂ cannot be "
-            "computed.\nShown instead: each method's online roll-angle estimate φ̂.",
-            transform=ax.transAxes, ha="left", va="top", fontsize=9,
-            bbox=dict(boxstyle="round", facecolor="lightyellow", edgecolor="0.6"))
+    text = ("No reference roll angle in this record: the error φ − φ̂ cannot be computed.\n"
+            + ("Shown instead: each valid method's online roll-angle estimate φ̂."
+               if drawn else "No valid online estimate either."))
+    if _left_out(ident):
+        text += "\n" + _left_out(ident)
+    _note(ax, text)
     fig.suptitle("Roll-angle error: no reference roll angle")
     return fig
 
@@ -362,6 +484,7 @@ def figures(
     """
     return {
         "signals": signals_figure(identification),
+        "roll_angle": roll_angle_figure(identification),
         "parameters": parameters_figure(identification, truth),
         "roll_rate_error": roll_rate_error_figure(identification, settle),
         "roll_angle_error": roll_angle_error_figure(identification, settle),

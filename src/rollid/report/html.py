@@ -19,12 +19,14 @@ from typing import Any
 
 import numpy as np
 
+from ..io.writers import model_values, results_dict
 from ..model import RollModel
+from ..numfmt import fmt
 from ..result import ErrorFigures, Identification, MethodResult
-from .figures import FIGURE_KEYS, error_start, figures, method_label
+from .figures import FIGURE_KEYS, figures, method_label
 from .frf import COHERENCE_OK, FrequencyResponseEstimate, estimate_frf
 
-__all__ = ["PAPER_FIGURES", "render_html", "write_report"]
+__all__ = ["PAPER_ERROR_WINDOW", "PAPER_FIGURES", "render_html", "write_report"]
 
 #: The paper's reported errors after settling (Tafner et al. 2012, §6), for ``reference_figures``.
 PAPER_FIGURES: dict[str, dict[str, float]] = {
@@ -32,13 +34,21 @@ PAPER_FIGURES: dict[str, dict[str, float]] = {
     "smo": {"max_abs_e_phi_deg": 0.04, "max_abs_e_phi_pct": 2.0, "max_abs_e_phidot_deg_s": 0.42},
 }
 
+#: How the paper's figures were formed, in its words (§6), printed beside them.
+PAPER_ERROR_WINDOW = ("the paper's figures: max |e| of the online estimates \"after a settling "
+                      "time of the parameter identification algorithms\" (no number given), "
+                      "e_φ in % of the manoeuvre's max |φ|")
+
 _CAPTIONS = {
     "signals": "Measured signals (cf. the paper's Fig. 4).",
+    "roll_angle": "The roll angle each method finally gives — its dynamic model, or the roll "
+                  "gradient fused with the roll rate — over the reference roll angle, and its "
+                  "error (methods giving the same series share a line).",
     "parameters": "Convergence of the identified parameters (cf. Fig. 5).",
     "roll_rate_error": "Roll-rate error e<sub>φ̇</sub> = φ̇ − φ̂̇ of the online estimates "
-                       "(cf. Fig. 6).",
+                       "of valid dynamic models (cf. Fig. 6).",
     "roll_angle_error": "Roll-angle error e<sub>φ</sub> = φ − φ̂ of the online estimates "
-                        "(cf. Fig. 7).",
+                        "of valid dynamic models (cf. Fig. 7).",
     "bode": "Bode plot of the identified models against the frequency response estimated from "
             "the data (cf. Fig. 8). Black points: coherence ≥ {coh}; grey: below.",
 }
@@ -46,21 +56,11 @@ _CAPTIONS = {
 _REFERENCE_LABEL = "reference"
 
 
-def _fmt(x: Any, digits: int = 4) -> str:
-    """A number to ``digits`` significant figures; nan/None as an em dash."""
-    if x is None:
-        return "—"
-    if isinstance(x, bool | np.bool_):
-        return "yes" if x else "no"
-    if isinstance(x, int | np.integer):
-        return str(int(x))
-    try:
-        xf = float(x)
-    except (TypeError, ValueError):
-        return html.escape(str(x))
-    if not math.isfinite(xf):
-        return "—"
-    return f"{xf:.{digits}g}"
+def _fmt(x: Any, key: str | None = None, digits: int | None = None) -> str:
+    """A number rounded as in the CLI table (:func:`rollid.numfmt.fmt`); nan/None as —."""
+    if isinstance(x, str):
+        return html.escape(x)
+    return fmt(x, key, digits=digits, missing="—")
 
 
 def _e(s: Any) -> str:
@@ -80,70 +80,79 @@ def _deviation(value: float, true: float, absolute: bool) -> str:
 # -- tables ---------------------------------------------------------------------------------
 
 _MODEL_ROWS: tuple[tuple[str, str, bool], ...] = (
-    # (summary key, label, deviation from truth shown as an absolute difference)
-    ("k1_1/s2", "k<sub>1</sub> [1/s²]", False),
-    ("k2_1/s", "k<sub>2</sub> [1/s]", False),
-    ("k_rad/m", "k [rad/m]", False),
+    # (JSON key, label, deviation from truth shown as an absolute difference)
+    ("k1", "k<sub>1</sub> [1/s²]", False),
+    ("k2", "k<sub>2</sub> [1/s]", False),
+    ("k", "k [rad/m]", False),
     ("f_n_Hz", "f<sub>n</sub> [Hz]", False),
-    ("zeta", "ζ [-]", False),
-    ("roll_gradient_deg/g", "roll gradient [deg/g]", False),
-    ("gain_1Hz_deg/g", "gain at 1 Hz [deg/g]", False),
+    ("damping_ratio", "ζ [-]", False),
+    ("roll_gradient_deg_per_g", "roll gradient [deg/g]", False),
+    ("gain_1Hz_deg_per_g", "gain at 1 Hz [deg/g]", False),
     ("phase_1Hz_deg", "phase at 1 Hz [deg]", True),
     ("response_time_90_s", "response time (90 %) [s]", False),
 )
 
 
-def _model_table(ident: Identification, truth: RollModel | None,
+def _table(html_id: str, rows: list[str]) -> str:
+    """A table in a box that scrolls sideways on a narrow page instead of being clipped."""
+    return (f'<div class="scroll"><table id="{html_id}">' + "\n".join(rows)
+            + "</table></div>")
+
+
+def _model_table(ident: Identification, data: Mapping[str, Any], truth: RollModel | None,
                  frf: FrequencyResponseEstimate) -> str:
-    cols: list[tuple[str, MethodResult | None, RollModel | None]] = [
-        (method_label(key, r), r, r.model) for key, r in ident.methods.items()]
+    entries = data["methods"]
+    cols: list[tuple[str, MethodResult | None, RollModel | None, Mapping[str, Any]]] = [
+        (method_label(key, r), r, r.model, entries[key]) for key, r in ident.methods.items()]
     if truth is not None:
-        cols.append(("true model", None, truth))
+        cols.append(("true model", None, truth, model_values(truth)))
     head = "".join(f"<th>{_e(c[0])}</th>" for c in cols)
-    out = [f'<table id="models"><tr><th class="l">quantity</th>{head}</tr>']
-    summaries = [m.summary() if m is not None else None for _, _, m in cols]
-    true_summary = summaries[-1] if truth is not None else None
+    out = [f'<tr><th class="l">quantity</th>{head}</tr>']
+    true_vals = model_values(truth) if truth is not None else None
     for key, label, absolute in _MODEL_ROWS:
         cells = []
-        for s in summaries:
-            if s is None:
+        for _, r, m, vals in cols:
+            if m is None:
                 cells.append("<td>—</td>")
                 continue
-            dev = ("" if true_summary is None or s is true_summary
-                   else _deviation(s[key], true_summary[key], absolute))
-            cells.append(f"<td>{_fmt(s[key])}{dev}</td>")
+            dev = ("" if true_vals is None or r is None
+                   else _deviation(vals[key], true_vals[key], absolute))
+            cells.append(f"<td>{_fmt(vals[key], key)}{dev}</td>")
         out.append(f'<tr><th class="l">{label}</th>{"".join(cells)}</tr>')
 
     def verdict_row(label: str, fn) -> None:
-        cells = "".join(f"<td>{fn(r)}</td>" if r is not None else '<td class="muted">—</td>'
-                        for _, r, _ in cols)
+        cells = "".join(f"<td>{fn(r, v)}</td>" if r is not None else '<td class="muted">—</td>'
+                        for _, r, _, v in cols)
         out.append(f'<tr><th class="l">{label}</th>{cells}</tr>')
 
-    verdict_row("valid", lambda r: '<span class="ok">yes</span>' if r.valid
+    verdict_row("valid", lambda r, v: '<span class="ok">yes</span>' if r.valid
                 else '<span class="bad">no</span>')
-    verdict_row("reasons", lambda r: ('<ul class="reasons">' + "".join(
+    verdict_row("reasons", lambda r, v: ('<ul class="reasons">' + "".join(
         f"<li>{_e(x)}</li>" for x in r.reasons) + "</ul>") if r.reasons else "—")
-    verdict_row("identifiable", lambda r: _e(r.identifiable))
-    verdict_row("model used for φ", lambda r: _e(r.model_used))
-    verdict_row("roll gradient used [deg/g]", lambda r: _fmt(r.gradient_deg_per_g))
-    verdict_row("configuration", lambda r: _e(r.config))
+    verdict_row("identifiable", lambda r, v: _e(r.identifiable))
+    verdict_row("model used for φ", lambda r, v: _e(r.model_used))
+    verdict_row("roll gradient used [deg/g]",
+                lambda r, v: _fmt(v["roll_gradient_used_deg_per_g"],
+                                  "roll_gradient_used_deg_per_g"))
+    verdict_row("k from", lambda r, v: _e(v.get("k_source") or "estimated by the method"))
+    verdict_row("configuration", lambda r, v: _e(r.config))
     for p, lab in (("k1", "k<sub>1</sub>"), ("k2", "k<sub>2</sub>"), ("k", "k")):
-        verdict_row(f"settle time {lab} [s]", lambda r, p=p: _fmt(r.settle.get(p)))
-    verdict_row("settle time, all [s]", lambda r: _fmt(r.settle_time))
+        verdict_row(f"settle time {lab} [s]",
+                    lambda r, v, p=p: _fmt(v["settle_s"].get(p), "settle_time_s"))
+    verdict_row("settle time, all [s]", lambda r, v: _fmt(v["settle_time_s"], "settle_time_s"))
 
     # An independent check of every model: its distance from the data's own estimate.
     hi = frf.compare_band[1]
-    band = f"coherence ≥ {COHERENCE_OK}, f ≤ {_fmt(hi, 3)} Hz"
+    band = f"coherence ≥ {COHERENCE_OK}, f ≤ {_fmt(hi, digits=3)} Hz"
     comps = [frf.compare(m.frequency_response(frf.f)) if m is not None else None
-             for _, _, m in cols]
+             for _, _, m, _ in cols]
     for key, label in (("median_gain_err_pct", f"vs data: median gain error [%] ({band})"),
                        ("median_phase_err_deg", f"vs data: median phase error [deg] ({band})"),
                        ("n_points", "vs data: points compared")):
-        cells = "".join(f"<td>{_fmt(c[key], 3)}</td>" if c is not None else "<td>—</td>"
+        cells = "".join(f"<td>{_fmt(c[key], digits=3)}</td>" if c is not None else "<td>—</td>"
                         for c in comps)
         out.append(f'<tr><th class="l">{label}</th>{cells}</tr>')
-    out.append("</table>")
-    return "\n".join(out)
+    return _table("models", out)
 
 
 def _reference_values(reference_figures: Mapping[str, Any] | None, key: str,
@@ -164,62 +173,96 @@ _ERROR_COLS = (
     ("rms_e_phi_deg", "RMS e<sub>φ</sub> [deg]"),
     ("max_abs_e_phidot_deg_s", "max |e<sub>φ̇</sub>| [deg/s]"),
 )
+#: (JSON key, row label) in the order shown: the roll angle used first.
+_ERROR_GROUPS = (("errors_final", "roll angle used"), ("errors", "online"),
+                 ("errors_fused", "online, fused"))
 
 
-def _error_table(ident: Identification, settle: float | None,
+def _error_table(ident: Identification, data: Mapping[str, Any],
                  reference_figures: Mapping[str, Any] | None) -> str:
     rec = ident.record
+    entries = data["methods"]
+    window = f'<p class="window">Error window: {_e(data.get("error_window", ""))}.</p>'
     if rec.roll_angle is None:
         rows = []
         for key, r in ident.methods.items():
-            t0 = error_start(r, settle)
-            sel = r.t >= t0
-            e = rec.roll_rate[sel] - r.roll_rate[sel]
-            val = math.degrees(float(np.nanmax(np.abs(e)))) if np.isfinite(e).any() else math.nan
-            rows.append(f'<tr><td class="l">{_e(method_label(key, r))}</td><td>{_fmt(t0)}</td>'
-                        f"<td>{_fmt(val, 3)}</td></tr>")
+            res = entries[key]["roll_rate_residual"]
+            rows.append(f'<tr><td class="l">{_e(method_label(key, r))}</td>'
+                        f'<td>{_fmt(res["t_from_s"], "t_from_s")}</td>'
+                        f'<td>{_fmt(res["max_abs_deg_s"], "max_abs_e_phidot_deg_s")}</td></tr>')
         return ('<p class="note" id="no-reference">This record has no reference roll angle, so '
                 "the roll-angle error e<sub>φ</sub> cannot be computed. The roll-rate residual "
-                "below compares the measured roll rate with each method's estimate.</p>"
-                '<table id="errors"><tr><th class="l">method</th><th>from [s]</th>'
-                "<th>max |φ̇<sub>meas</sub> − φ̂̇| [deg/s]</th></tr>" + "".join(rows) + "</table>")
+                "below compares the measured roll rate with each method's online estimate.</p>"
+                + _table("errors", ['<tr><th class="l">method</th><th>from [s]</th>'
+                                    "<th>max |φ̇<sub>meas</sub> − φ̂̇| [deg/s]</th></tr>", *rows])
+                + window)
     refs = {key: _reference_values(reference_figures, key, r) for key, r in ident.methods.items()}
     with_ref = any(v is not None for v in refs.values())
-    head = ['<th class="l">method</th><th class="l">roll angle from</th><th>from [s]</th>']
+    head = ['<th class="l">method</th><th class="l">roll angle</th><th>from [s]</th>']
     for _, label in _ERROR_COLS:
         head.append(f"<th>{label}</th>")
         if with_ref:
             head.append(f"<th>{label} <br>{_REFERENCE_LABEL}</th>")
-    out = ['<table id="errors"><tr>' + "".join(head) + "</tr>"]
+    out = ["<tr>" + "".join(head) + "</tr>"]
+    notes = []
     for key, r in ident.methods.items():
-        t0 = error_start(r, settle)
-        for which in ("online", "online, fused", "final model"):
-            final, fused = which == "final model", which == "online, fused"
-            if fused and (r.roll_angle_fused is None
-                          or not np.isfinite(r.roll_angle_fused).all()):
+        m = entries[key]
+        for which, label in _ERROR_GROUPS:
+            ef = m.get(which)
+            if not ef:
                 continue
-            ef = r.errors(rec.roll_angle, rec.roll_rate, t_from=t0, final=final,
-                          fused=fused).as_dict()
-            ref = refs[key] if which == "online" else None
+            invalid = which == "errors" and not m["errors_online_valid"]
+            if invalid:
+                notes.append(f"{method_label(key, r)}: the online estimate is not a valid "
+                             "dynamic model; its figures (greyed) are not results.")
+            ref = refs[key] if which == "errors" else None
+            what = label + (" (invalid, not used)" if invalid else "")
+            if which == "errors_final":
+                what = f"used: {m['roll_angle_used']['description']}"
             cells = [f'<td class="l">{_e(method_label(key, r))}</td>',
-                     f'<td class="l">{which}</td>',
-                     f"<td>{_fmt(t0)}</td>"]
+                     f'<td class="l">{_e(what)}</td>',
+                     f'<td>{_fmt(ef["t_from_s"], "t_from_s")}</td>']
             for col, _ in _ERROR_COLS:
-                cells.append(f"<td>{_fmt(ef[col], 3)}</td>")
+                cells.append(f"<td>{_fmt(ef[col], col)}</td>")
                 if with_ref:
-                    cells.append(f'<td class="muted">{_fmt(ref.get(col), 3)}</td>' if ref
+                    cells.append(f'<td class="muted">{_fmt(ref.get(col), col)}</td>' if ref
                                  else "<td>—</td>")
-            out.append("<tr>" + "".join(cells) + "</tr>")
-    out.append("</table>")
-    note = ("<p>Errors after each method's settle time (or the given start) against the "
-            "record's reference; <i>online</i> is φ̂ computed causally with the parameters as "
-            "they evolved (the paper's figures), <i>online, fused</i> is that estimate fused "
-            "causally with the measured roll rate (complementary filter), <i>final model</i> "
-            "is the roll angle of the model finally used over the whole record (a dynamic "
-            "model re-simulated, or the roll gradient fused with the roll rate).")
+            cls = ' class="invalid"' if invalid else (' class="used"'
+                                                      if which == "errors_final" else "")
+            out.append(f"<tr{cls}>" + "".join(cells) + "</tr>")
+    note = ("<p>Errors against the record's reference. <i>used</i> is the roll angle the "
+            "method finally gives over the whole record (a dynamic model re-simulated, or the "
+            "roll gradient fused with the roll rate); <i>online</i> is φ̂ computed causally "
+            "with the parameters as they evolved (the paper's figures); <i>online, fused</i> "
+            "is that estimate fused causally with the measured roll rate (complementary "
+            "filter).")
     if with_ref:
-        note += " The <i>reference</i> columns are the figures supplied for comparison."
-    return note + "</p>\n" + "\n".join(out)
+        note += " The <i>reference</i> columns are the figures supplied for comparison"
+        if reference_figures is PAPER_FIGURES:
+            note += f" ({_e(PAPER_ERROR_WINDOW)})"
+        note += "."
+    note += "</p>"
+    extra = "".join(f'<p class="muted">{_e(n)}</p>' for n in notes)
+    return note + window + "\n" + _table("errors", out) + extra
+
+
+def _headline(ident: Identification, data: Mapping[str, Any]) -> str:
+    """What the reader came for: the roll angle each method gives, and how good it is."""
+    items = []
+    for key, r in ident.methods.items():
+        m = data["methods"][key]
+        used = m["roll_angle_used"]
+        text = f"<b>{_e(method_label(key, r))}</b>: {_e(used['description'])}"
+        e = used.get("errors")
+        if e:
+            text += (f" — vs the reference: max |e<sub>φ</sub>| "
+                     f"{_fmt(e['max_abs_e_phi_deg'], 'max_abs_e_phi_deg')} deg, RMS "
+                     f"{_fmt(e['rms_e_phi_deg'], 'rms_e_phi_deg')} deg")
+        for n in m.get("notes") or []:
+            if "not causal" in n:
+                text += f' <span class="muted">({_e(n)})</span>'
+        items.append(f"<li>{text}</li>")
+    return '<ul id="headline">' + "".join(items) + "</ul>"
 
 
 def _record_section(ident: Identification) -> str:
@@ -297,11 +340,17 @@ def _frf_note(frf: FrequencyResponseEstimate) -> str:
                "difference, corrected for its sinc bias); multiplying input and output by s "
                "leaves G<sub>φ</sub> unchanged, so no reference angle is needed")
     good = frf.good()
-    rng = (f"{_fmt(frf.f[good].min(), 3)}–{_fmt(frf.f[good].max(), 3)} Hz" if good.any()
-           else "nowhere")
+    rng = (f"{_fmt(frf.f[good].min(), digits=3)}–{_fmt(frf.f[good].max(), digits=3)} Hz"
+           if good.any() else "nowhere")
     return (f'<p id="frf-note">Data frequency response: {how}; {frf.nperseg} samples per '
-            f"segment, Hann window, 50 % overlap, resolution {_fmt(frf.resolution, 3)} Hz. "
+            f"segment, Hann window, 50 % overlap, resolution {_fmt(frf.resolution, digits=3)} Hz. "
             f"Coherence ≥ {COHERENCE_OK}: {rng}.</p>")
+
+
+def report_data(ident: Identification, settle: float | None) -> dict[str, Any]:
+    """:func:`rollid.io.results_dict` for ``settle`` given as a record time [s]."""
+    rel = None if settle is None else float(settle) - float(ident.record.t[0])
+    return results_dict(ident, settle=rel)
 
 
 # -- page -----------------------------------------------------------------------------------
@@ -321,21 +370,28 @@ def render_html(
     settle: float | None = None, truth: RollModel | None = None,
     reference_figures: Mapping[str, Any] | None = None,
     frf: FrequencyResponseEstimate | None = None,
+    data: Mapping[str, Any] | None = None,
 ) -> str:
-    """The report page as a string, with the PNG figures ``pngs`` embedded as data URIs."""
+    """The report page as a string, with the PNG figures ``pngs`` embedded as data URIs.
+
+    ``data``: the :func:`rollid.io.results_dict` of this identification (computed with
+    ``settle`` when not given), the one source of every number on the page.
+    """
     from .. import __version__
 
     ident = identification
     rec = ident.record
     if frf is None:
         frf = estimate_frf(rec)
+    if data is None:
+        data = report_data(ident, settle)
     title = title or f"rollid report — {rec.source}"
     figs_html = []
     for i, key in enumerate(k for k in FIGURE_KEYS if k in pngs):
-        data = base64.b64encode(pngs[key]).decode("ascii")
+        b64 = base64.b64encode(pngs[key]).decode("ascii")
         cap = _CAPTIONS.get(key, key).format(coh=COHERENCE_OK)
         figs_html.append(f'<figure id="fig-{key}"><img alt="{_e(key)}" '
-                         f'src="data:image/png;base64,{data}"><figcaption>Figure {i + 1}. {cap}'
+                         f'src="data:image/png;base64,{b64}"><figcaption>Figure {i + 1}. {cap}'
                          "</figcaption></figure>")
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     methods = ", ".join(method_label(k, r) for k, r in ident.methods.items()) or "none"
@@ -348,12 +404,14 @@ def render_html(
         f"<h1>{_e(title)}</h1>",
         f'<p class="sub">Roll model φ̈ = −k<sub>1</sub>·φ − k<sub>2</sub>·φ̇ + k·a<sub>y,m</sub>, '
         f"G<sub>φ</sub>(s) = k/(s² + k<sub>2</sub>s + k<sub>1</sub>). Methods: {_e(methods)}.</p>",
+        "<h2>Roll angle</h2>",
+        _headline(ident, data),
         "<h2>Identified models</h2>",
         _verdict_section(ident),
-        _model_table(ident, truth, frf),
+        _model_table(ident, data, truth, frf),
         _frf_note(frf),
         "<h2>Roll-angle and roll-rate errors</h2>",
-        _error_table(ident, settle, reference_figures),
+        _error_table(ident, data, reference_figures),
         "<h2>Record</h2>",
         _record_section(ident),
         _diagnostics_section(ident),
@@ -369,6 +427,7 @@ def write_report(
     identification: Identification, out_dir: str | pathlib.Path, *, title: str | None = None,
     settle: float | None = None, truth: RollModel | None = None,
     reference_figures: Mapping[str, Any] | None = None,
+    data: Mapping[str, Any] | None = None,
 ) -> dict[str, pathlib.Path]:
     """Write the figures as PNGs and a self-contained ``index.html`` into ``out_dir``.
 
@@ -377,11 +436,14 @@ def write_report(
     method's settle time); ``truth``: the true model of a simulated drive;
     ``reference_figures``: error figures to show beside ours, keyed by method
     (e.g. :data:`PAPER_FIGURES`), each an ``ErrorFigures`` or a dict with its
-    ``as_dict()`` keys.
+    ``as_dict()`` keys; ``data``: the :func:`rollid.io.results_dict` already computed
+    for the JSON and the CLI table (same ``settle``), so the page shows the same numbers.
     """
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     frf = estimate_frf(identification.record)
+    if data is None:
+        data = report_data(identification, settle)
     figs = figures(identification, settle=settle, truth=truth, frf=frf)
     paths: dict[str, pathlib.Path] = {}
     pngs: dict[str, bytes] = {}
@@ -391,7 +453,7 @@ def write_report(
         path.write_bytes(pngs[key])
         paths[key] = path
     page = render_html(identification, pngs, title=title, settle=settle, truth=truth,
-                       reference_figures=reference_figures, frf=frf)
+                       reference_figures=reference_figures, frf=frf, data=data)
     index = out / "index.html"
     index.write_text(page, encoding="utf-8")
     paths["index.html"] = index

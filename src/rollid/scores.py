@@ -1,0 +1,130 @@
+"""Every error figure of an identification, computed once.
+
+The CLI table, the JSON (:func:`rollid.io.results_dict`) and the HTML report all show
+what :func:`method_scores` returns, so the three cannot disagree; where each figure's
+window begins is :meth:`rollid.result.MethodResult.error_start`, the one definition.
+Pure: arrays in, figures out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .result import SETTLE_BAND, SETTLE_MARGIN, ErrorFigures, Identification, MethodResult
+
+__all__ = ["ERROR_WINDOW", "MethodScores", "method_scores", "scores", "used_roll_angle"]
+
+#: The error window in words, printed beside every table of error figures.
+ERROR_WINDOW = (
+    f"errors of the online estimates from each method's settle time (k1, k2 and k all within "
+    f"±{100 * SETTLE_BAND:g} % of their final values) + {SETTLE_MARGIN:g} s, or the whole "
+    "record when it never settles; errors of the final model's roll angle over the whole "
+    "record; --settle S puts every window's start S s after the record start; % of max |φ| "
+    "of the reference over the whole record")
+
+
+@dataclass(frozen=True)
+class UsedRollAngle:
+    """The roll angle a method finally gives, and what it comes from.
+
+    model_used : "dynamic", "gradient" or "none".
+    description : one line for tables and figure legends.
+    series : the series-file column stem ("roll_angle_final"), ``None`` for "none".
+    """
+
+    model_used: str
+    description: str
+    series: str | None
+
+
+def used_roll_angle(r: MethodResult) -> UsedRollAngle:
+    """What gives this method's roll angle (``roll_angle_final``)."""
+    if r.model_used == "dynamic" and r.valid:
+        return UsedRollAngle("dynamic", "dynamic model (final k1, k2, k) driven by a_y",
+                             "roll_angle_final")
+    if r.model_used == "gradient" and np.isfinite(r.roll_angle_final).any():
+        return UsedRollAngle("gradient", f"roll gradient {r.gradient_deg_per_g:.3g} deg/g "
+                             "fused with the roll rate", "roll_angle_final")
+    return UsedRollAngle("none", "no roll angle: nothing identifiable", None)
+
+
+@dataclass(frozen=True)
+class MethodScores:
+    """A method's error figures against the reference (``None`` where not formed).
+
+    online : the online estimate φ̂ (causal, parameters as they evolved);
+    online_valid : whether that estimate belongs to a valid dynamic model (if not, its
+        figures are not results: left out of the table, greyed in the report);
+    fused : the online estimate fused with the measured roll rate (dynamic model only;
+        for the gradient model it is the same series as ``final``);
+    final : the roll angle of the model used over the whole record (the headline);
+    notes : one line each on what was left out and why, and where numbers came from.
+    """
+
+    used: UsedRollAngle
+    online: ErrorFigures | None = None
+    online_valid: bool = False
+    fused: ErrorFigures | None = None
+    final: ErrorFigures | None = None
+    notes: tuple[str, ...] = field(default_factory=tuple)
+    #: max |φ̇_measured − φ̂̇| [deg/s] of the online estimate from ``residual_from`` [s]:
+    #: the one check that needs no reference roll angle.
+    roll_rate_residual_dps: float = math.nan
+    residual_from: float = math.nan
+
+
+def _finite(x: np.ndarray | None) -> bool:
+    return x is not None and bool(np.isfinite(x).all())
+
+
+def method_scores(r: MethodResult, ident: Identification, t_from: float | None = None
+                  ) -> MethodScores:
+    """Error figures of one method; ``t_from`` [s, record time] overrides every window."""
+    rec = ident.record
+    used = used_roll_angle(r)
+    notes: list[str] = []
+    ran = bool(np.isfinite(r.k).any())
+    if not r.valid and ran:
+        notes.append("online estimate: no valid dynamic model (reasons above), so its error "
+                     "figures are not results")
+    if r.diagnostics.get("k_source") == "rls" and ran:
+        notes.append("observer's k taken from Method 1's final, whole-record estimate: this "
+                     "observer run is not causal (--observer-k rls-online or a value for one "
+                     "that is)")
+    elif r.diagnostics.get("k_source") == "rls-online" and ran:
+        notes.append("observer's k taken from Method 1's estimate as it evolved (causal)")
+    t0 = r.error_start(t_from)
+    sel = r.t >= t0
+    e = rec.roll_rate[sel] - r.roll_rate[sel]
+    resid = math.degrees(float(np.nanmax(np.abs(e)))) if np.isfinite(e).any() else math.nan
+    extra = {"roll_rate_residual_dps": resid, "residual_from": t0}
+    if rec.roll_angle is None:
+        return MethodScores(used, online_valid=bool(r.valid), notes=tuple(notes), **extra)
+    online = (r.errors(rec.roll_angle, rec.roll_rate, r.error_start(t_from))
+              if np.isfinite(r.roll_angle).any() else None)
+    fused = None
+    if used.model_used == "dynamic" and _finite(r.roll_angle_fused):
+        fused = r.errors(rec.roll_angle, rec.roll_rate, r.error_start(t_from), fused=True)
+    final = None
+    if used.model_used != "none" and _finite(r.roll_angle_final):
+        final = r.errors(rec.roll_angle, rec.roll_rate, r.error_start(t_from, final=True),
+                         final=True)
+    return MethodScores(used, online, bool(r.valid) and online is not None, fused, final,
+                        tuple(notes), **extra)
+
+
+def scores(ident: Identification, t_from: float | None = None) -> dict[str, MethodScores]:
+    """:func:`method_scores` of every method."""
+    return {name: method_scores(r, ident, t_from) for name, r in ident.methods.items()}
+
+
+def settle_offset(ident: Identification, settle: float | None) -> float | None:
+    """``--settle`` [s after the record start] as a record time [s]."""
+    if settle is None:
+        return None
+    if not math.isfinite(settle):
+        raise ValueError(f"settle must be a finite time in s, got {settle!r}")
+    return float(ident.record.t[0]) + float(settle)
