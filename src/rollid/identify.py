@@ -25,6 +25,7 @@ import scipy.signal
 from . import identifiability as idf
 from . import preprocess as pre
 from . import road as rd
+from .conventions import convention_notes
 from .estimators.rls import DEFAULT_PRIOR, RecursiveLeastSquares
 from .lti import varying_simulate
 from .model import RollModel
@@ -406,8 +407,9 @@ def identify_record(
     config : "default" (most accurate) or "paper" (as printed in the paper).
     rls, smo : extra keyword settings for :class:`RecursiveLeastSquares` and
         :class:`~rollid.estimators.observer.SlidingModeObserver`.
-    k : the observer's a-priori k = m_s·h_r/J_xs [rad/m], or "rls" to take Method 1's
-        final estimate (Method 1 is then run even if not requested).
+    k : the observer's a-priori k = m_s·h_r/J_xs [rad/m], "rls" to take Method 1's
+        final estimate (Method 1 is then run even if not requested; that observer run is
+        not causal), or "rls-online" for Method 1's estimate as it evolves (causal).
     check : decide what the record identifies (dynamic | gradient | none) and accept
         a dynamic model only if it predicts held-out roll rate better than the static
         gradient model; off = trust the estimators (the paper's behaviour).
@@ -428,11 +430,12 @@ def identify_record(
     if config not in CONFIGS:
         raise ValueError(f"unknown config {config!r}; choose from {', '.join(CONFIGS)}")
     k_user = None
-    if k != "rls":
+    if k not in ("rls", "rls-online"):
         try:
             k_user = float(k)
         except (TypeError, ValueError):
-            raise ValueError(f"k must be a number in rad/m or 'rls', got {k!r}") from None
+            raise ValueError(f"k must be a number in rad/m, 'rls' or 'rls-online', got {k!r}"
+                             ) from None
         if not (k_user > 0 and math.isfinite(k_user)):
             raise ValueError(f"k must be positive and finite (rad/m), got {k!r}")
     original = record
@@ -442,6 +445,7 @@ def identify_record(
     record, notes, figs = preprocess_record(record, offsets=offsets, skew=skew)
     record, road, road_notes = road_step(record, bank=bank, reference_frame=reference_frame)
     notes.extend(road_notes)
+    notes.extend(convention_notes(record))   # sign conventions, a_y in g: named, not fixed
     if record.ay_frame == "road":
         notes.append("road-frame a_y: identified as k1' = k1 − g·k, reported in the body "
                      "frame (small angles)")
@@ -467,7 +471,11 @@ def identify_record(
     if "smo" in methods:
         if progress:
             progress("smo")
-        if k_user is None:
+        if k == "rls-online":
+            assert rls_result is not None
+            results["smo"] = _run_smo_k_online(record, config, rls_result, dict(smo or {}),
+                                               chk)
+        elif k_user is None:
             assert rls_result is not None
             cand = rls_result.diagnostics.get("candidate_in_record_frame")
             if cand is None or not (cand.k > 0):
@@ -486,6 +494,27 @@ def identify_record(
     return Identification(record=record, methods=results, original=original,
                           notes=tuple(notes), identifiability={**verdict, "preprocessing": figs},
                           road=road)
+
+
+def _run_smo_k_online(record: Record, config: str, rls_result: MethodResult,
+                      options: dict[str, Any], check: _Check | None) -> MethodResult:
+    """Method 2 with k from Method 1 as it evolved (``k="rls-online"``): causal."""
+    from .observer_k import BLOCK_S, run_observer_k_online
+
+    out, kh, obs = run_observer_k_online(record.dt, record.ay, record.roll_rate, rls_result.k,
+                                         config=config, options=options)
+    k1 = np.asarray(out["k1"], dtype=float)
+    k2 = np.asarray(out["k2"], dtype=float)
+    phi, phid = roll_angle_online(record, k1, k2, kh)
+    model, reasons = None, []
+    if math.isfinite(k1[-1]) and math.isfinite(k2[-1]):
+        model = RollModel(float(k1[-1]), float(k2[-1]), float(kh[-1]))
+    else:
+        reasons.append("the observer produced no estimate (injection never solvable)")
+    diag = {"k_source": "rls-online", "k": float(kh[-1]), "k_block_s": BLOCK_S,
+            "k1_nominal": float(obs.k1_nominal), "k2_nominal": float(obs.k2_nominal),
+            "psi": float(obs.psi)}
+    return _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag, check)
 
 
 def _no_prior(record: Record, config: str, rls_result: MethodResult,

@@ -48,7 +48,8 @@ def used_roll_angle(r: MethodResult) -> UsedRollAngle:
     if r.model_used == "gradient" and np.isfinite(r.roll_angle_final).any():
         return UsedRollAngle("gradient", f"roll gradient {r.gradient_deg_per_g:.3g} deg/g "
                              "fused with the roll rate", "roll_angle_final")
-    return UsedRollAngle("none", "no roll angle: nothing identifiable", None)
+    return UsedRollAngle("none", "none: the record identifies nothing to compute it from",
+                         None)
 
 
 @dataclass(frozen=True)
@@ -88,8 +89,8 @@ def method_scores(r: MethodResult, ident: Identification, t_from: float | None =
     notes: list[str] = []
     ran = bool(np.isfinite(r.k).any())
     if not r.valid and ran:
-        notes.append("online estimate: no valid dynamic model (reasons above), so its error "
-                     "figures are not results")
+        notes.append("online estimate: no valid dynamic model (reasons above), so it and "
+                     "its figures are not results")
     if r.diagnostics.get("k_source") == "rls" and ran:
         notes.append("observer's k taken from Method 1's final, whole-record estimate: this "
                      "observer run is not causal (--observer-k rls-online or a value for one "

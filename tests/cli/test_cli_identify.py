@@ -127,3 +127,40 @@ def test_observer_nominal_values(cli, drive_file, tmp_path):
     assert m["diagnostics"]["k1_nominal"] == 150.0 and m["diagnostics"]["k2_nominal"] == 8.0
     code, _, err = cli("identify", drive_file, "--k1-nominal", "-3")
     assert code == 2 and "--k1-nominal must be positive" in err
+
+
+def test_flip_and_a_named_sign_mistake(cli, drive, tmp_path):
+    from rollid.io import write_table
+
+    path = tmp_path / "flipped.csv"
+    write_table(path, pd.DataFrame({"t": drive.t, "ay": -drive.ay, "roll_rate": drive.roll_rate}),
+                {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s"}, {})
+    j = tmp_path / "f.json"
+    code, out, err = cli("identify", path, "--method", "rls", "--json", j)
+    assert code == 0, err
+    data = read_one(j)
+    assert any(n.startswith("sign convention:") for n in data["preprocessing_notes"])
+    assert "sign convention:" in out and "--flip ay" in out
+    code, out, err = cli("identify", path, "--method", "rls", "--flip", "ay", "--json", j)
+    assert code == 0, err
+    data = read_one(j)
+    assert "--flip: ay = -'ay'" in data["record"]["notes"]
+    assert not any(n.startswith("sign convention:") for n in data["preprocessing_notes"])
+    assert data["methods"]["rls"]["k1"] == pytest.approx(TRUE.k1, rel=0.01)
+    code, _, err = cli("identify", path, "--flip", "speed")
+    assert code == 2 and "--flip wants one of ay, roll_rate, roll_angle" in err
+
+
+def test_observer_k_source_is_stated(cli, drive_file, tmp_path):
+    j = tmp_path / "k.json"
+    code, out, err = cli("identify", drive_file, "--json", j)
+    assert code == 0, err
+    m = read_one(j)["methods"]["smo"]
+    assert m["k_source"] == "Method 1's final estimate over the whole record (not causal)"
+    assert "RLS final (non-causal)" in out and "this observer run is not causal" in out
+    code, out, err = cli("identify", drive_file, "--observer-k", "rls-online", "--json", j)
+    assert code == 0, err
+    m = read_one(j)["methods"]["smo"]
+    assert m["k_source"] == "Method 1's estimate as it evolved (causal)"
+    assert m["valid"] and m["k1"] == pytest.approx(TRUE.k1, rel=0.02)
+    assert "RLS online" in out and "not causal" not in out

@@ -239,7 +239,7 @@ def print_reasons(data: dict[str, Any], console: Console = out) -> None:
     for name, m in data["methods"].items():
         used = m.get("roll_angle_used") or {}
         if used.get("description"):
-            console.print(Text(f"  {name}: roll angle from {used['description']}",
+            console.print(Text(f"  {name}: roll angle: {used['description']}",
                                style="bold"), soft_wrap=True)
         for reason in m.get("reasons") or []:
             style = "dim" if m.get("valid") else "yellow"

@@ -114,6 +114,32 @@ def apply_imu_frame(rec: Any, frame: str | None) -> Any:
     return rec.replace(ay=s_ay * rec.ay, roll_rate=s_p * rec.roll_rate, meta=meta)
 
 
+FLIPPABLE = ("ay", "roll_rate", "roll_angle")
+
+
+def apply_flips(rec: Any, roles: list[str] | None) -> Any:
+    """``--flip ROLE``: negate a channel whose sign convention is not ISO 8855's, and say so."""
+    if not roles:
+        return rec
+    changes: dict[str, Any] = {}
+    said = []
+    for role in roles:
+        r = role.strip().lower().replace("-", "_")
+        if r not in FLIPPABLE:
+            raise InputError(f"--flip wants one of {', '.join(FLIPPABLE)}, got '{role}'")
+        if r in changes:
+            raise InputError(f"--flip {r} given twice")
+        val = getattr(rec, r)
+        if val is None:
+            raise InputError(f"--flip {r}: the record has no {r} channel",
+                             source=rec.source)
+        changes[r] = -val
+        said.append(f"{r} = -'{rec.name_of(r)}'")
+    meta = dict(rec.meta)
+    meta["notes"] = [*meta.get("notes", []), "--flip: " + ", ".join(said)]
+    return rec.replace(**changes, meta=meta)
+
+
 def method_settings(forgetting: str | None, lam: float | None, rate: float | None,
                     observer_k: str | None) -> tuple[dict[str, Any], float | str]:
     """The CLI's method options as identify_record's ``rls=`` settings and ``k=``."""
@@ -131,12 +157,14 @@ def method_settings(forgetting: str | None, lam: float | None, rate: float | Non
     k: float | str = "rls"
     if observer_k is not None:
         text = observer_k.strip().lower()
-        if text not in ("rls", "from-rls", "from_rls"):
+        if text in ("rls-online", "rls_online"):
+            k = "rls-online"
+        elif text not in ("rls", "from-rls", "from_rls"):
             try:
                 k = float(text)
             except ValueError:
-                raise InputError(f"--observer-k must be a number [rad/m] or 'rls', got "
-                                 f"'{observer_k}'") from None
+                raise InputError(f"--observer-k must be a number [rad/m], 'rls' or "
+                                 f"'rls-online', got '{observer_k}'") from None
             if not (k > 0 and math.isfinite(k)):
                 raise InputError(f"--observer-k must be positive [rad/m], got {observer_k}")
     return rls, k
@@ -180,6 +208,9 @@ def identify_cmd(
         "--imu-frame", help="Axes of the sensor the a_y and roll-rate channels come from, as "
         "the directions of its x, y, z (F/B, L/R, U/D), e.g. FRD for a phone or aerospace "
         "IMU; converted to ISO 8855 (FLU) and said so.")] = None,
+    flip: Annotated[list[str] | None, typer.Option(
+        "--flip", help="Negate a channel whose sign convention differs from ISO 8855 "
+        "(repeatable): ay, roll_rate or roll_angle.")] = None,
     skew: Annotated[str | None, typer.Option(
         "--skew", help="Channel timing: 'auto' estimates the delay of a_y behind the roll "
         "rate and compensates it when the data can tell it; a number compensates that "
@@ -219,8 +250,9 @@ def identify_cmd(
         "--rate", help="Sample rate [Hz] RLS identifies at (filtered and decimated to it; "
         "default 100).")] = None,
     observer_k: Annotated[str | None, typer.Option(
-        "--observer-k", help="k [rad/m] for the observer: a value, or 'rls' (default) to take "
-        "Method 1's.")] = None,
+        "--observer-k", help="k [rad/m] for the observer: a value; 'rls' (default): Method "
+        "1's final estimate (that observer run is then not causal); 'rls-online': Method 1's "
+        "estimate as it evolves (causal).")] = None,
     k1_nominal: Annotated[float | None, typer.Option(
         "--k1-nominal", help="Observer's nominal k1 [1/s^2] (default: a car with f_n 1.5 Hz).")]
     = None,
@@ -297,7 +329,7 @@ def identify_cmd(
                                       f"{len(recs)} kept")
             recs = [best]
         for rec in recs:
-            rec = apply_imu_frame(rec, imu_frame)
+            rec = apply_flips(apply_imu_frame(rec, imu_frame), flip)
             print_record(rec)
             with progress(f"identifying {path.name}", stages=len(methods) + 2) as cb:
                 ident = identify_record(rec, methods=methods, config=config.value,
