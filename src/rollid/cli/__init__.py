@@ -40,7 +40,7 @@ def _main_options(
 
 def _register() -> None:
     # Sub-commands live in their own modules; importing them registers them on ``app``.
-    from . import demo, identify, simulate  # noqa: F401
+    from . import demo, identify, live, simulate  # noqa: F401
 
 
 def error_message(exc: BaseException) -> str:

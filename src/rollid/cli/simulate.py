@@ -8,6 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
+from ..io.can import CAN_LOG_SUFFIXES, write_can_log
 from ..record import InputError
 from . import app
 from ._common import out, progress
@@ -42,7 +43,8 @@ def read_steering_series(path: Path) -> dict[str, Any]:
 @app.command("simulate")
 def simulate_cmd(
     out_path: Annotated[Path | None, typer.Option("--out", "-o", help="Output file: .csv, "
-                        ".csv.gz, .parquet or .mf4 (metadata beside it as .meta.json).")] = None,
+                        ".csv.gz, .parquet or .mf4 (metadata beside it as .meta.json), or "
+                        "CAN frames: .blf, .asc, .log, .trc (drive.dbc beside it).")] = None,
     vehicle: Annotated[str, typer.Option(help="Built-in vehicle or a .toml parameter file.")
                        ] = "midsize_sedan",
     manoeuvre: Annotated[str, typer.Option("--manoeuvre", "--maneuver", help="Built-in "
@@ -83,7 +85,8 @@ def simulate_cmd(
             out.print(f"  {name:16s} {s.description}")
         return
     if out_path is None:
-        raise InputError("--out FILE is required (.csv, .csv.gz, .parquet or .mf4)")
+        raise InputError("--out FILE is required (.csv, .csv.gz, .parquet, .mf4, .blf, "
+                         ".asc, .log or .trc)")
     man: Any = manoeuvre
     if manoeuvre not in MANOEUVRES and (manoeuvre.lower().endswith((".csv", ".csv.gz"))
                                         or Path(manoeuvre).is_file()):
@@ -98,7 +101,11 @@ def simulate_cmd(
         raw["jitter"] = jitter_ms / 1000.0
     if dropout:
         raw["dropout"] = dropout
-    files = run.write(out_path, **raw)
+    if out_path.suffix.lower() in CAN_LOG_SUFFIXES:
+        # CAN frames with the example DBC beside the log (rollid.io.can)
+        files = write_can_log(run, out_path, **raw)
+    else:
+        files = run.write(out_path, **raw)
     eq = run.equivalent
     m = run.meta
     out.print(f"{m['vehicle']} / {m['manoeuvre']} at {m['speed_kmh']:g} km/h, "

@@ -1,0 +1,37 @@
+"""Shared simulated drives written as CAN logs (session-scoped: each costs ~1 s)."""
+
+from __future__ import annotations
+
+import pytest
+
+from rollid.cli import run
+from rollid.sim import simulate
+
+
+@pytest.fixture(scope="session")
+def run_mems():
+    """The paper's drive, 40 s at 100 Hz, MEMS sensors (coarser than the DBC's LSBs)."""
+    return simulate("midsize_sedan", "paper", speed_kmh=80, fs=100, sensor="mems", seed=3,
+                    duration=40.0)
+
+
+@pytest.fixture(scope="session")
+def drive_dir(tmp_path_factory, run_mems):
+    """drive.blf, drive.asc, drive.dbc and drive.csv of ``run_mems``."""
+    from rollid.io.can import write_can_log
+
+    d = tmp_path_factory.mktemp("can")
+    write_can_log(run_mems, d / "drive.blf")
+    write_can_log(run_mems, d / "drive.asc")
+    run_mems.write(d / "drive.csv")
+    return d
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run ``rollid ARGS`` in-process; return (exit status, stdout, stderr)."""
+    def call(*args):
+        code = run([str(a) for a in args])
+        captured = capsys.readouterr()
+        return code, captured.out, captured.err
+    return call
