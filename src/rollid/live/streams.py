@@ -16,9 +16,9 @@ import numpy as np
 
 from ..estimators._kernels import observer as _ko
 from ..estimators._kernels import rls as _kr
-from ..estimators._kernels.lti import REBUILD_REL, foh_coefficients
 from ..estimators.observer import _OUT_NAMES, SlidingModeObserver
 from ..estimators.rls import RecursiveLeastSquares
+from ..lti import REBUILD_REL, foh_coefficients
 from ..model import RollModel
 
 __all__ = ["FusionStream", "RLSStream", "RollAngleStream", "SMOStream"]
