@@ -76,3 +76,59 @@ def test_screenshot_is_not_blank(rendered) -> None:
     # Table header shading (#f0f2f5) is visible: the inline style sheet was applied.
     shade = np.all(np.abs(img - np.array([0xF0, 0xF2, 0xF5]) / 255) < 0.01, axis=2).mean()
     assert shade > 0.005
+
+
+# Page width, each image's drawn width and each table box's overflow, at an 800 px window.
+FIT_PROBE = """<script>
+window.addEventListener('load', function () {
+  var out = document.createElement('pre');
+  out.id = 'fit';
+  var boxes = Array.prototype.map.call(document.querySelectorAll('div.scroll'), function (d) {
+    return [d.firstChild.id, d.clientWidth, d.scrollWidth,
+            getComputedStyle(d).overflowX];
+  });
+  var imgs = Array.prototype.map.call(document.images, function (i) {
+    return [i.alt, i.clientWidth, i.naturalWidth];
+  });
+  out.textContent = JSON.stringify({page: document.documentElement.scrollWidth,
+                                    view: window.innerWidth, boxes: boxes, imgs: imgs});
+  document.body.appendChild(out);
+});
+</script>"""
+
+
+def test_readable_from_800_px(chromium, tmp_path) -> None:
+    """At 800 px the page does not run off the side: figures scale to the column, a wide
+    table scrolls inside its own box (nothing clipped), and an invalid method's online
+    estimate is greyed, never the headline."""
+    from report_helpers import make_identification
+
+    ident = make_identification(reference=True, rls_valid=False, duration=30.0)
+    paths = write_report(ident, tmp_path / "report", reference_figures=PAPER_FIGURES)
+    page = paths["index.html"]
+    text = page.read_text("utf-8")
+    probe = page.with_name("fit.html")
+    probe.write_text(text.replace("</body>", FIT_PROBE + "</body>"), "utf-8")
+    dom = run_chromium(chromium, tmp_path, probe.as_uri(), "--dump-dom",
+                       "--window-size=800,2000", "--virtual-time-budget=10000")
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    m = re.search(r'<pre id="fit">(.*?)</pre>', dom.stdout, re.S)
+    assert m, "probe did not run"
+    fit = json.loads(m.group(1).replace("&quot;", '"'))
+    assert fit["page"] <= fit["view"] <= 800
+    for alt, drawn, natural in fit["imgs"]:
+        assert 0 < drawn < natural and drawn <= 800, alt      # scaled down, not cropped
+    boxes = {b[0]: b for b in fit["boxes"]}
+    assert {"models", "errors"} <= set(boxes)
+    for _, client, scroll, overflow in boxes.values():
+        assert client <= 800 and (scroll <= client or overflow == "auto")
+    assert boxes["errors"][2] > boxes["errors"][1]             # it is wide: it scrolls
+    # the invalid RLS online row is marked, the headline names the roll angle used
+    assert re.search(r'<tr class="invalid"><td class="l">RLS \(method 1\)</td>', text)
+    assert '<ul id="headline">' in text
+    shot = tmp_path / "shot800.png"
+    run_chromium(chromium, tmp_path, page.as_uri(), f"--screenshot={shot}",
+                 "--window-size=800,2000", "--hide-scrollbars")
+    img = imread(str(shot))[..., :3]
+    assert img.shape[:2] == (2000, 800)
+    assert 0.005 < (img.mean(axis=2) < 0.5).mean() < 0.5

@@ -219,7 +219,7 @@ def parameters_figure(ident: Identification, truth: RollModel | None = None) -> 
         ax.set_ylabel(ylabel)
     if not any_valid:
         _note(axes[0], "No method gives a valid dynamic model: these histories are not "
-              "results (see the roll-angle figure for the roll angle used).")
+              "results.")
     _legend_below(axes[0])
     _time_axis(axes[-1], ident, "\n(dotted: settle time, within ±2 % of the final value)")
     fig.suptitle("Parameter convergence")

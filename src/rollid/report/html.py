@@ -218,7 +218,7 @@ def _error_table(ident: Identification, data: Mapping[str, Any],
             ref = refs[key] if which == "errors" else None
             what = label + (" (invalid, not used)" if invalid else "")
             if which == "errors_final":
-                what = f"used: {m['roll_angle_used']['description']}"
+                what = "used"   # what it is, is said in the headline above
             cells = [f'<td class="l">{_e(method_label(key, r))}</td>',
                      f'<td class="l">{_e(what)}</td>',
                      f'<td>{_fmt(ef["t_from_s"], "t_from_s")}</td>']
@@ -232,7 +232,8 @@ def _error_table(ident: Identification, data: Mapping[str, Any],
             out.append(f"<tr{cls}>" + "".join(cells) + "</tr>")
     note = ("<p>Errors against the record's reference. <i>used</i> is the roll angle the "
             "method finally gives over the whole record (a dynamic model re-simulated, or the "
-            "roll gradient fused with the roll rate); <i>online</i> is φ̂ computed causally "
+            "roll gradient fused with the roll rate: see <i>Roll angle</i> above); "
+            "<i>online</i> is φ̂ computed causally "
             "with the parameters as they evolved (the paper's figures); <i>online, fused</i> "
             "is that estimate fused causally with the measured roll rate (complementary "
             "filter).")
