@@ -138,3 +138,33 @@ def test_kitti_roll_to_the_horizontal(shared_data, drive):
     # measured today: 0005 0.12° (baseline 0.21°), 0019 0.08° (0.12°), 0030_0034 0.16° (0.59°)
     assert ours <= rms(base)
     assert ours < 0.25
+
+
+@pytest.fixture(scope="module")
+def high_imu():
+    # an IMU 0.9 m above the ground sits ~0.8 m above the sedan's roll axis
+    return simulate(sensor="ideal", fs=100, seed=1, duration=60.0, imu_position=(0, 0, 0.9))
+
+
+def test_imu_height_gives_the_roll_axis_model(high_imu):
+    from rollid.sim import load_vehicle
+    from rollid.sim.vehicle import equivalent_linear
+
+    veh = load_vehicle("midsize_sedan")
+    axis, _ = equivalent_linear(veh, imu_height=veh.roll_axis_height)
+    zs = high_imu.meta["z_s"]
+    corrected = identify_record(high_imu.record, methods=("rls",), imu_height=zs)["rls"].model
+    apparent = identify_record(high_imu.record, methods=("rls",))["rls"].model
+    # measured today: corrected within 0.6 % of the roll-axis model; uncorrected +155 %
+    for name in ("k1", "k2", "k"):
+        assert getattr(corrected, name) == pytest.approx(getattr(axis, name), rel=0.02)
+    assert apparent.k1 > 2 * axis.k1
+    # the apparent model is the sensor's own equivalent (J_xs − m_s·h_r·z_s)
+    assert apparent.k1 == pytest.approx(high_imu.equivalent.k1, rel=0.03)
+
+
+def test_flipped_yaw_rate_is_named_a_convention_problem(high_imu):
+    rec = high_imu.record.replace(yaw_rate=-high_imu.record.yaw_rate)
+    res = identify_record(rec, methods=("rls",))
+    assert res.road is None
+    assert any("disagree in sign" in n and "convention" in n for n in res.notes)

@@ -356,6 +356,14 @@ def road_step(record: Record, *, bank: str = "auto", reference_frame: str = "roa
                 text += "; the reference roll angle, to the horizontal, includes the bank"
             notes.append(text)
         return record, None, notes
+    conflict = rd.sign_conflict(record.ay, record.speed, record.yaw_rate)
+    if conflict is not None:
+        notes.append(f"a_y and v·r disagree in sign (correlation {conflict:+.2f}): a sign "
+                     "convention problem, not a physical result — one of a_y, the yaw rate "
+                     "or the speed is in another frame (SAE/FRD: y right, z down); flip it "
+                     "with a leading '-' on its channel (e.g. --yaw-rate -NAME) or "
+                     "--imu-frame. Road bank not estimated.")
+        return record, None, notes
     first = _run_rls(record, "default", {}, None)
     est = rd.estimate_road(record.t, record.ay, record.roll_rate, record.speed,
                            record.yaw_rate, record.ax, first.model)
@@ -395,6 +403,7 @@ def identify_record(
     skew: None | str | float = None,
     bank: str = "auto",
     reference_frame: str = "road",
+    imu_height: float | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> Identification:
     """Identify the roll model of one record with the chosen methods.
@@ -421,6 +430,9 @@ def identify_record(
         horizontal, and take a changing bank's rate out of the roll rate; "off".
     reference_frame : the reference roll angle is "road" (body roll relative to the road,
         as the simulator logs it) or "horizontal" (an INS: body roll plus bank).
+    imu_height : height [m] of the accelerometer above the roll axis: a_y,m is corrected
+        to the roll axis (:func:`rollid.road.lever_arm_correction`), so that k1, k2, k are
+        the roll axis's; default: the apparent model of the sensor as mounted.
     progress : called with the name of each stage as it starts.
     """
     methods = tuple(methods)
@@ -446,6 +458,13 @@ def identify_record(
     record, road, road_notes = road_step(record, bank=bank, reference_frame=reference_frame)
     notes.extend(road_notes)
     notes.extend(convention_notes(record))   # sign conventions, a_y in g: named, not fixed
+    if imu_height is not None:
+        if not (math.isfinite(imu_height) and abs(imu_height) < 3.0):
+            raise ValueError(f"imu_height must be a height in m within ±3, got {imu_height!r}")
+        record = record.replace(ay=rd.lever_arm_correction(record.ay, record.roll_rate,
+                                                           record.dt, imu_height))
+        notes.append(f"a_y,m moved to the roll axis from a sensor {imu_height:+.3f} m above "
+                     "it (a_y + h·φ̈, φ̈ from the roll rate): k1, k2, k are the roll axis's")
     if record.ay_frame == "road":
         notes.append("road-frame a_y: identified as k1' = k1 − g·k, reported in the body "
                      "frame (small angles)")

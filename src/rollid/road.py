@@ -46,9 +46,9 @@ import scipy.signal
 
 G = 9.80665
 
-# Defaults chosen on the calibration half of the KITTI drives (odd positions in name order)
-# and reported on both halves in docs/real-roads.md.
-RATE_NOISE = 3e-6        # q: variance growth of the integrated roll rate [rad²/s]
+# Defaults chosen on the calibration half of the KITTI drives (odd positions in name order,
+# `benchmarks/real_roads.py --tune`) and reported on both halves in docs/real-roads.md.
+RATE_NOISE = 1e-6        # q: variance growth of the integrated roll rate [rad²/s]
 KIN_NOISE = 1e-4         # r: variance of the kinematic roll φ_kin [rad²] (0.57°)²
 BIAS_WALK = 1e-10        # q_b: random walk of the roll-rate bias [rad²/s³]
 BANK_CUTOFF_HZ = 0.1     # a road's bank changes slowly: zero-phase low-pass of φ_h − φ
@@ -373,13 +373,20 @@ def fit_bank(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, kin: np.ndarr
 #: A bank whose rate stays below this RMS [rad/s] (0.05 deg/s) is indistinguishable from
 #: a flat road: the roll rate is then left as measured.
 BANK_RATE_MIN = math.radians(0.05)
+#: The roll to the horizontal is taken from the roll model plus bank only where the joint
+#: fit explains this share of the roll rate's variance.
+MODEL_R2_MIN = 0.9
 
 
 @dataclass(frozen=True)
 class RoadEstimate:
     """Roll to the horizontal and road bank of one record (ISO 8855 signs, rad).
 
-    roll_horizontal : φ_h, offline (RTS smoother), with its 1-σ ``roll_horizontal_sigma``;
+    roll_horizontal : φ_h offline: the fitted roll model's body roll plus the bank where
+        the joint fit explains the roll rate (R² ≥ :data:`MODEL_R2_MIN`), else the RTS
+        smoother of roll rate and kinematic roll; ``roll_horizontal_source`` says which;
+    roll_horizontal_sigma : the smoother's own 1-σ (white-noise model: it understates a
+        coloured side-slip disturbance; docs/real-roads.md gives the measured errors);
     roll_horizontal_online : φ_h from the causal filter alone (what a car would have);
     bank, bank_rate : β and β̇ from :func:`fit_bank`;
     body_model : "dynamic" (fitted with a roll model) or "static" (φ = G·a_y,m);
@@ -396,10 +403,12 @@ class RoadEstimate:
     pitch_from_ax: bool
     fit: BankFit
     body_roll_rate: np.ndarray
+    roll_horizontal_source: str = "smoother"
 
     def as_dict(self) -> dict[str, object]:
         b = np.degrees(self.bank)
         return {
+            "roll_horizontal_source": self.roll_horizontal_source,
             "roll_horizontal_method": "Kalman filter of the roll rate (Euler kinematics"
                                       + (", pitch from a_x" if self.pitch_from_ax else "")
                                       + ") and asin((a_y,m − v·r)/g), RTS-smoothed",
@@ -436,10 +445,51 @@ def estimate_road(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, speed: n
     fit = fit_bank(t, ay, rate, kin, start)
     rms_rate = float(np.sqrt(np.mean(fit.bank_rate ** 2)))
     applied = fit.model is not None and rms_rate > bank_rate_min
-    return RoadEstimate(roll_horizontal=smooth.roll_angle,
+    roll_h, source = smooth.roll_angle, "smoother"
+    if fit.model is not None:
+        r2 = 1.0 - fit.rms_rate ** 2 / max(float(np.var(rate)), 1e-30)
+        if r2 >= MODEL_R2_MIN:
+            # the kinematic roll is disturbed by side-slip in every manoeuvre; a roll model
+            # that explains the roll rate plus the slow bank is far closer (docs/real-roads.md)
+            body, _ = fit.model.simulate(np.asarray(ay, float), dt)
+            roll_h, source = body + fit.bank, "roll model + bank"
+    return RoadEstimate(roll_horizontal=roll_h, roll_horizontal_source=source,
                         roll_horizontal_sigma=smooth.sigma,
                         roll_horizontal_online=online.roll_angle,
                         bank=fit.bank, bank_rate=fit.bank_rate,
                         body_model="dynamic" if fit.model is not None else "static",
                         applied=applied, pitch_from_ax=pitch is not None, fit=fit,
                         body_roll_rate=rate - fit.bank_rate)
+
+
+# -- sensor lever arm and sign conventions ---------------------------------------------------
+
+def lever_arm_correction(ay: np.ndarray, roll_rate: np.ndarray, dt: float,
+                         height: float) -> np.ndarray:
+    """a_y at the roll axis from a sensor ``height`` [m] above it: a_y,m + h·φ̈.
+
+    A chassis-fixed accelerometer above the roll axis reads a_y,m = a_y,axis − h·φ̈ (it is
+    swung sideways by the roll acceleration).  φ̈ is the Savitzky–Golay derivative of the
+    roll rate over about 50 ms (non-causal: an offline correction).  Without it the roll
+    model is the sensor's apparent one, J_xs' = J_xs − m_s·h_r·h: it predicts the roll
+    angle from a_y,m as well, but its k1, k2, k are not the roll axis's.  h is not
+    separable from (k1, k2, k) in a_y,m and the roll rate alone: the apparent model has
+    the same structure, ``(1 − k·h)·φ̈ + k2·φ̇ + k1·φ = k·a_y,m``.
+    """
+    rr = np.asarray(roll_rate, float)
+    win = max(5, int(round(0.05 / dt)) | 1)
+    if rr.size < win:
+        return np.asarray(ay, float)
+    phidd = scipy.signal.savgol_filter(rr, win, 2, deriv=1, delta=dt)
+    return np.asarray(ay, float) + height * phidd
+
+
+def sign_conflict(ay: np.ndarray, speed: np.ndarray, yaw_rate: np.ndarray,
+                  min_std: float = 0.3) -> float | None:
+    """The correlation of a_y,m with v·r when it is negative and v·r varies by at least
+    ``min_std`` [m/s²] RMS (their signs disagree: a convention problem), else None."""
+    vr = np.asarray(speed, float) * np.asarray(yaw_rate, float)
+    if float(np.std(vr)) < min_std:
+        return None
+    c = float(np.corrcoef(np.asarray(ay, float), vr)[0, 1])
+    return c if c < -0.5 else None

@@ -194,6 +194,10 @@ def identify_cmd(
     bank: Annotated[BankMode, typer.Option(
         "--bank", help="auto: with speed and yaw rate, estimate the road bank and take its "
         "rate out of the roll rate; off: treat the road as flat.")] = BankMode.auto,
+    imu_height: Annotated[float | None, typer.Option(
+        "--imu-height", help="Height [m] of the accelerometer above the roll axis: a_y is "
+        "moved to the roll axis (a_y + h*roll acceleration) so k1, k2, k are the axis's.")]
+    = None,
     reference_frame: Annotated[RefFrame, typer.Option(
         "--reference-frame", help="The reference roll angle is relative to the road (a "
         "simulator's body roll) or to the horizontal (an INS: body roll plus bank).")]
@@ -336,7 +340,8 @@ def identify_cmd(
                                         rls=rls or None, smo=smo or None, k=k, check=check,
                                         windows=windows,
                                         offsets=offsets.value, skew=skew_s, bank=bank.value,
-                                        reference_frame=reference_frame.value, progress=cb)
+                                        reference_frame=reference_frame.value,
+                                        imu_height=imu_height, progress=cb)
             data = results_dict(ident, settle=settle, J_xs=j_xs, m_s=m_s)
             print_results(data)
             out.print()

@@ -40,6 +40,33 @@ def read_steering_series(path: Path) -> dict[str, Any]:
                      source=str(path))
 
 
+def read_bank_profile(path: Path) -> tuple[Any, Any]:
+    """A bank profile file: distance [m] and bank [deg] columns (names ``distance`` /
+    ``distance_m`` / ``s`` and ``bank`` / ``bank_deg``, or the first two columns)."""
+    import numpy as np
+    import pandas as pd
+
+    try:
+        table = pd.read_csv(path)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read the bank profile: {exc}", source=str(path)) from None
+    cols = {c.strip().lower().split(" [")[0]: c for c in table.columns}
+    dist = next((cols[c] for c in ("distance", "distance_m", "s") if c in cols), None)
+    bank = next((cols[c] for c in ("bank", "bank_deg") if c in cols), None)
+    if dist is None or bank is None:
+        if table.shape[1] < 2:
+            raise InputError("a bank profile needs two columns: distance [m] and bank [deg]",
+                             source=str(path))
+        dist, bank = table.columns[:2]
+    try:
+        d = table[dist].to_numpy(dtype=float)
+        b = np.radians(table[bank].to_numpy(dtype=float))
+    except ValueError:
+        raise InputError("bank profile: distance and bank must be numbers",
+                         source=str(path), channel=str(bank)) from None
+    return d, b
+
+
 @app.command("simulate")
 def simulate_cmd(
     out_path: Annotated[Path | None, typer.Option("--out", "-o", help="Output file: .csv, "
@@ -61,6 +88,10 @@ def simulate_cmd(
                         "manoeuvre's).")] = None,
     bank: Annotated[float, typer.Option("--bank", help="Road bank angle [deg], positive = "
                     "right side lower.")] = 0.0,
+    bank_profile: Annotated[Path | None, typer.Option(
+        "--bank-profile", help="Bank (and crown) along the road: a CSV with columns "
+        "distance [m] and bank [deg] (positive = right side lower), added to --bank.")]
+    = None,
     skew_ms: Annotated[float | None, typer.Option("--skew", help="Roll-rate delay relative "
                        "to a_y,m [ms].")] = None,
     jitter_ms: Annotated[float, typer.Option("--jitter", help="Time-stamp jitter RMS in the "
@@ -95,6 +126,8 @@ def simulate_cmd(
         run = simulate(vehicle, man, speed_kmh=speed, fs=fs, sensor=sensor, seed=seed,
                        ay_target=ay_target, duration=duration,
                        bank_angle=math.radians(bank),
+                       bank_profile=None if bank_profile is None
+                       else read_bank_profile(bank_profile),
                        skew=None if skew_ms is None else skew_ms / 1000.0, progress=cb)
     raw = {}
     if jitter_ms:
