@@ -38,7 +38,7 @@ def test_replay_equals_identify_on_the_csv(drive_dir, cli, tmp_path):
     code, _, err = cli("identify", drive_dir / "drive.csv", "--offsets", "none", "--method",
                        "rls", "--no-check", "--json", tmp_path / "res.json")
     assert code == 0, err
-    ref = json.loads((tmp_path / "res.json").read_text())["methods"]["rls"]
+    ref = json.loads((tmp_path / "res.json").read_text())["results"][0]["methods"]["rls"]
     for key in ("k1", "k2", "k"):
         assert last["rls"][key] == pytest.approx(ref[key], rel=1e-9), key
     assert last["smo"]["valid"] and last["smo"]["k_source"] == "rls"
