@@ -141,7 +141,8 @@ def test_estimators_and_their_states_pickle_mid_stream():
 def test_a_method_without_a_model_never_reports_a_dynamic_one():
     # well excited, but Method 1 is forced to fail (no update: the gate never opens)
     d = linear_drive(LIGHT, fs=100.0)
-    res = identify(d.t, d.ay, d.roll_rate, rls={"gate_roll_rate": 10.0})
+    # (Method 3 does not depend on Method 1: it is left out here)
+    res = identify(d.t, d.ay, d.roll_rate, methods=("rls", "smo"), rls={"gate_roll_rate": 10.0})
     assert res.identifiability["identifiable"] == "dynamic"
     for r in res:
         assert r.model is None and r.model_used != "dynamic"

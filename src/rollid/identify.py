@@ -2,8 +2,9 @@
 
 ``identify(t, ay, roll_rate)`` (or :func:`identify_record` with a
 :class:`~rollid.record.Record`) validates the input once, runs Method 1
-(RLS) and/or Method 2 (sliding-mode observer), converts and checks the final
-estimates, and returns the parameter histories and the roll angle online
+(RLS), Method 2 (sliding-mode observer) and/or Method 3 (offline output-error fit,
+:mod:`rollid.offline`), converts and checks the final estimates, and returns the
+parameter histories and the roll angle online
 (causal, with the parameters as they evolved) and offline (re-simulated over
 the whole record with the final model).
 
@@ -36,7 +37,7 @@ from .roll_angle import ModelChoice, choose_model, fuse_reference
 __all__ = ["METHODS", "identify", "identify_record", "preprocess_record", "roll_angle_offline",
            "roll_angle_online"]
 
-METHODS = ("rls", "smo")
+METHODS = ("rls", "smo", "oe")
 CONFIGS = ("default", "paper")
 
 #: The identifiability analysis (output-error fits, coherence) needs no more than this.
@@ -396,6 +397,7 @@ def identify_record(
     config: str = "default",
     rls: dict[str, Any] | None = None,
     smo: dict[str, Any] | None = None,
+    oe: dict[str, Any] | None = None,
     k: float | str = "rls",
     check: bool = True,
     windows: float | None = None,
@@ -412,10 +414,12 @@ def identify_record(
     ----------
     record : a validated :class:`Record`; a road-frame (gravity-compensated) a_y is
         identified with k1' = k1 − g·k and reported in the body frame.
-    methods : any of "rls", "smo".
+    methods : any of "rls", "smo", "oe" (all by default; "oe", the offline
+        output-error fit, is the answer to read when the record is judged dynamic).
     config : "default" (most accurate) or "paper" (as printed in the paper).
     rls, smo : extra keyword settings for :class:`RecursiveLeastSquares` and
-        :class:`~rollid.estimators.observer.SlidingModeObserver`.
+        :class:`~rollid.estimators.observer.SlidingModeObserver`; ``oe`` for
+        :class:`~rollid.estimators.oe.OutputError`.
     k : the observer's a-priori k = m_s·h_r/J_xs [rad/m], "rls" to take Method 1's
         final estimate (Method 1 is then run even if not requested; that observer run is
         not causal), or "rls-online" for Method 1's estimate as it evolves (causal).
@@ -505,6 +509,12 @@ def identify_record(
                 results["smo"] = _run_smo(record, config, cand.k, dict(smo or {}), "rls", chk)
         else:
             results["smo"] = _run_smo(record, config, k_user, dict(smo or {}), "user", chk)
+    if "oe" in methods:
+        if progress:
+            progress("oe")
+        start = None if rls_result is None else \
+            rls_result.diagnostics.get("candidate_in_record_frame")
+        results["oe"] = _run_oe(record, config, dict(oe or {}), start, chk)
     verdict = chk.verdict.as_dict() if chk else {}
     if window_verdicts:
         verdict["windows"] = window_verdicts
@@ -543,6 +553,38 @@ def _no_prior(record: Record, config: str, rls_result: MethodResult,
                    ["k was to come from Method 1, which has no estimate: "
                     + "; ".join(rls_result.reasons)],
                    nan, nan, nan, nan.copy(), nan.copy(), {"k_source": "rls"}, check)
+
+
+# -- Method 3: the offline output-error fit (rollid.offline does the work) ----------------
+
+def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollModel | None,
+            check: _Check | None) -> MethodResult:
+    from dataclasses import replace
+
+    from .offline import fit_record
+
+    try:
+        if check is not None and "fit_fs" not in options:
+            # the check's view is the one the fit would make (same zero-phase FIR, ≤ 200 Hz)
+            q = max(1, int(record.fs // ANALYSIS_FS))
+            dt = float(check.t[1] - check.t[0]) if check.t.size > 1 else record.dt
+            res = fit_record(check.ay, check.rr, dt, ay_frame=record.ay_frame, start=start,
+                             options=options, edge=10 if q > 1 else 0)
+        else:
+            res = fit_record(record.ay, record.roll_rate, record.dt,
+                             ay_frame=record.ay_frame, start=start, options=options)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        nan = np.full(record.n, np.nan)
+        return _finish("oe", config, record, None, [f"output-error fit failed: {exc}"],
+                       nan, nan, nan, nan.copy(), nan.copy(), {}, check)
+    model = res.model_in_frame
+    n = record.n
+    phi, phid = roll_angle_offline(model, record) if model.k1 != 0 else (
+        np.full(n, np.nan), np.full(n, np.nan))
+    hist = [np.full(n, v) for v in (model.k1, model.k2, model.k)]
+    out = _finish("oe", config, record, model, list(res.reasons), *hist, phi, phid,
+                  res.diagnostics, check)
+    return replace(out, uncertainty=res.uncertainty) if out.valid else out
 
 
 def identify(

@@ -103,7 +103,9 @@ class MethodResult:
 
     Attributes
     ----------
-    method : "rls" (Method 1) or "smo" (Method 2, sliding-mode observer).
+    method : "rls" (Method 1), "smo" (Method 2, sliding-mode observer) or "oe" (Method 3,
+        offline output-error fit: its histories are constant and its "online" series is
+        the final model's).
     config : the configuration name ("default", "paper", ...).
     model : the final identified :class:`RollModel`, or ``None`` when invalid.
     valid : whether ``model`` may be used; ``reasons`` says why not (or notes).
@@ -127,6 +129,8 @@ class MethodResult:
     gradient : roll gradient k/k1 [rad per m/s², body frame] of the model used (from
         the dynamic model, or the static fit); ``nan`` for "none".
     diagnostics : figures behind the verdicts (conditioning, coherence, ...).
+    uncertainty : 95 % intervals of the figures of ``model`` (``"k1_ci95": [lo, hi]``, ...,
+        see :mod:`rollid.uncertainty`), with ``"sd"`` and ``"basis"``; empty when none.
     """
 
     method: str
@@ -148,6 +152,7 @@ class MethodResult:
     model_used: str = "dynamic"
     gradient: float = math.nan
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    uncertainty: dict[str, Any] = field(default_factory=dict)
 
     @property
     def gradient_deg_per_g(self) -> float:

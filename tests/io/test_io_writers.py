@@ -97,7 +97,11 @@ def test_results_json_keys_and_values(tmp_path, identification, drive):
     doc = json.loads(path.read_text())
     assert doc["schema"] == "rollid-results/1" and len(doc["results"]) == 1
     data = doc["results"][0]
-    assert set(data["methods"]) == {"rls", "smo"}
+    assert set(data["methods"]) == {"rls", "smo", "oe"}
+    lo, hi = data["methods"]["oe"]["k1_ci95"]
+    assert lo < data["methods"]["oe"]["k1"] < hi
+    assert data["methods"]["oe"]["roll_gradient_deg_per_g_ci95"] == \
+        identification["oe"].uncertainty["roll_gradient_deg_per_g_ci95"]
     for name, m in data["methods"].items():
         model = identification[name].model
         assert m["valid"] is True
@@ -124,7 +128,7 @@ def test_series_columns(tmp_path, identification, name):
     assert path in files
     df = pd.read_csv(path) if name.endswith(".csv") else pd.read_parquet(path)
     expected = {"t", "ay", "roll_rate", "roll_angle_ref"}
-    for m in ("rls", "smo"):
+    for m in ("rls", "smo", "oe"):
         expected |= {f"roll_angle_{m}", f"roll_angle_final_{m}", f"roll_angle_fused_{m}",
                      f"roll_rate_{m}", f"roll_rate_final_{m}", f"k1_{m}", f"k2_{m}", f"k_{m}"}
     assert set(df.columns) == expected

@@ -32,7 +32,8 @@ def _out_width() -> int | None:
 out = Console(highlight=False, soft_wrap=False, width=_out_width())
 err = Console(stderr=True, highlight=False, soft_wrap=True)
 
-METHOD_NAMES = {"rls": "RLS (method 1)", "smo": "observer (method 2)"}
+METHOD_NAMES = {"rls": "RLS (method 1)", "smo": "observer (method 2)",
+                "oe": "output error (method 3)"}
 
 
 def identifier() -> Callable[..., Any]:
@@ -75,6 +76,19 @@ def print_record(rec: Record, console: Console = out) -> None:
 
 def _f(x: Any, key: str | None = None) -> str:
     return fmt(x, key)
+
+
+def _ci(x: Any, key: str) -> str:
+    """A [lo, hi] interval, both ends written as the figure ``key`` is."""
+    if not (isinstance(x, list | tuple) and len(x) == 2):
+        return "-"
+    lo, hi = fmt(x[0], key), fmt(x[1], key)
+    return "-" if "-" in (lo, hi) else f"[{lo}, {hi}]"
+
+
+#: Rows that carry a 95 % interval (shown under the value when a method has one).
+_CI_ROWS = ("k1", "k2", "k", "f_n_Hz", "damping_ratio", "roll_gradient_deg_per_g",
+            "gain_1Hz_deg_per_g", "phase_1Hz_deg")
 
 
 # (label, key in the method entry)
@@ -137,12 +151,17 @@ def results_table(data: dict[str, Any], *, truth: dict[str, Any] | None = None,
         table.add_column("true", justify="right", style="green", no_wrap=True)
     for name in methods:
         table.add_column(METHOD_NAMES.get(name, name), justify="right", no_wrap=True)
+    with_ci = any(m.get("k1_ci95") for m in methods.values())
     for label, key in _ROWS:
         cells = [label]
         if truth is not None:
             cells.append(_f(truth.get(key), key) if key in truth else "")
         cells += [_f(m.get(key), key) for m in methods.values()]
         table.add_row(*map(Text, cells))
+        if with_ci and key in _CI_ROWS:
+            cells = ["  95 % interval"] + ([""] if truth is not None else [])
+            cells += [_ci(m.get(key + "_ci95"), key) for m in methods.values()]
+            table.add_row(*map(Text, cells))
     cells = ["k from"] + ([""] if truth is not None else [])
     table.add_row(*map(Text, cells + [_k_from(m) for m in methods.values()]))
     if any(m.get("physical") for m in methods.values()):

@@ -27,6 +27,7 @@ from ._common import (
 class Method(StrEnum):
     rls = "rls"
     smo = "smo"
+    oe = "oe"
     all = "all"
 
 
@@ -308,7 +309,7 @@ def identify_cmd(
             if not (val > 0 and math.isfinite(val)):
                 raise InputError(f"{flag} must be positive, got {val}")
             smo[name] = val
-    methods = ("rls", "smo") if method is Method.all else (method.value,)
+    methods = ("rls", "smo", "oe") if method is Method.all else (method.value,)
     identify_record = _common.identifier()
     from ..io import read_records, results_dict, results_document, write_results
 

@@ -21,6 +21,7 @@ import pandas as pd
 
 from ..model import RollModel
 from ..result import Identification
+from ..uncertainty import CI_KEYS
 
 __all__ = ["RESULTS_SCHEMA", "jsonable", "results_dict", "results_document", "series_table",
            "write_results", "write_table"]
@@ -245,6 +246,11 @@ def results_dict(
                                    "max_abs_deg_s": sc.roll_rate_residual_dps},
             "notes": list(sc.notes),
         }
+        # 95 % intervals of the figures above (rollid.uncertainty), null where none
+        unc = res.uncertainty or {}
+        for key in CI_KEYS:
+            entry[f"{key}_ci95"] = unc.get(f"{key}_ci95")
+        entry["uncertainty_basis"] = unc.get("basis")
         if res.model is not None and J_xs is not None:
             entry["physical"] = dataclasses.asdict(res.model.physical(J_xs, m_s))
         entry["diagnostics"] = res.diagnostics

@@ -99,6 +99,20 @@ def _table(html_id: str, rows: list[str]) -> str:
             + "</table></div>")
 
 
+_CI_LABELS = (("k1", "k<sub>1</sub>"), ("k2", "k<sub>2</sub>"), ("k", "k"),
+              ("f_n_Hz", "f<sub>n</sub>"), ("damping_ratio", "ζ"),
+              ("roll_gradient_deg_per_g", "gradient"), ("gain_1Hz_deg_per_g", "gain 1 Hz"),
+              ("phase_1Hz_deg", "phase 1 Hz"))
+
+
+def _intervals_cell(entry: Mapping[str, Any]) -> str:
+    """The method's 95 % intervals (the JSON entry's ``*_ci95``), one line per figure."""
+    items = [f"<li>{lab} [{_fmt(entry[key + '_ci95'][0], key)}, "
+             f"{_fmt(entry[key + '_ci95'][1], key)}]</li>"
+             for key, lab in _CI_LABELS if entry.get(key + "_ci95") is not None]
+    return f'<ul class="reasons">{"".join(items)}</ul>' if items else "—"
+
+
 def _model_table(ident: Identification, data: Mapping[str, Any], truth: RollModel | None,
                  frf: FrequencyResponseEstimate) -> str:
     entries = data["methods"]
@@ -129,6 +143,7 @@ def _model_table(ident: Identification, data: Mapping[str, Any], truth: RollMode
                 else '<span class="bad">no</span>')
     verdict_row("reasons", lambda r, v: ('<ul class="reasons">' + "".join(
         f"<li>{_e(x)}</li>" for x in r.reasons) + "</ul>") if r.reasons else "—")
+    verdict_row("95 % intervals", lambda r, v: _intervals_cell(v))
     verdict_row("identifiable", lambda r, v: _e(r.identifiable))
     verdict_row("model used for φ", lambda r, v: _e(r.model_used))
     verdict_row("roll gradient used [deg/g]",

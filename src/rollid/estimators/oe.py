@@ -1,0 +1,640 @@
+r"""Method 3: output-error (prediction-error) maximum-likelihood fit of the roll model.
+
+The roll rate is *simulated* from the measured a_y,m and compared with the measured
+one; the parameters that minimise the squared difference over the whole record are
+the maximum-likelihood estimate for white Gaussian roll-rate noise (Ljung, *System
+Identification*, 2nd ed. 1999, §7.3 output-error models, §9.3 asymptotic covariance;
+Söderström & Stoica, *System Identification* 1989, ch. 7)::
+
+    ẋ = A(θ)·x + B(θ)·u,  x = [φ, φ̇],  A = [[0, 1], [−k1, −k2]],  B = [0, k],  u = a_y,m(t + τ)
+    ŷ_i(p) = φ̇(t_i) + b                                       (b: roll-rate bias)
+    p̂ = argmin Σ_i w_i·(y_i − ŷ_i(p))²,   p = [ln k1, ln k2, k, b, φ0, φ̇0 (, τ)]
+
+Unlike equation error (Method 1) it needs no derivative of the noisy roll rate and is
+not biased by roll-rate noise; unlike the observer (Method 2) it needs no a-priori k.
+It is offline: the whole record is needed.
+
+Discretisation.  The exact first-order-hold step (:mod:`rollid.lti`):
+x[i+1] = Φ·x[i] + Γ0·u[i] + Γ1·(u[i+1] − u[i]).  The linear
+interpolation behind it low-passes a band-limited input by sinc²(f·h) ≈ 1 − (ω·h)²/12;
+``input_correction`` pre-filters u by (−1, 14, −1)/12 (gain 1 + (ω·h)²/12 + O(h⁴)),
+which leaves an O((ω·h)⁴) error (measured in ``docs/oe.md``).
+
+Jacobian.  Exact, by the sensitivity equations of the discrete recursion (simulated
+in the same pass, :func:`._kernels.oe.oe_simulate`)::
+
+    s_j[i+1] = Φ·s_j[i] + ∂Φ/∂θ_j·x[i] + ∂Γ0/∂θ_j·u[i] + ∂Γ1/∂θ_j·(u[i+1] − u[i])
+
+with (Φ, Γ0, Γ1) and their derivatives from the augmented matrix exponential
+e^M, M = [[A·h, B·h, 0], [0, 0, 1], [0, 0, 0]] and its Fréchet derivative (Van
+Loan 1978); ∂ŷ/∂(φ0, φ̇0) are the free responses, ∂ŷ/∂τ the response to du/dt.
+
+Nuisance parameters per record: roll-rate bias b, initial state (φ0, φ̇0), and
+optionally the channel skew τ (a_y late by τ).  An a_y offset is *not* a parameter:
+a constant input changes φ̇ only through the initial transient, exactly as the free
+response to x0 = A⁻¹B does, so the roll rate cannot tell it (remove it at standstill).
+
+Decimated view.  The roll dynamics lie below ~5 Hz; the fit runs on both signals
+passed through one identical zero-phase FIR anti-alias filter and decimated to at most
+``fit_fs`` (200 Hz by default: the residual FOH error there is < 10⁻⁵ at 2 Hz).
+Identical LTI filters on input and output leave the input-output relation intact.
+
+Start.  Given (k1, k2), the model is linear in k, b and x0 (variable projection): a
+grid over f_n and ζ with those solved by linear least squares picks the start, which
+``scipy.optimize.least_squares`` (Levenberg–Marquardt, ``jac=`` the sensitivities)
+refines; a start model (e.g. Method 1's) joins the grid.
+
+Uncertainty.  With J the residual Jacobian at p̂ and g_i = J_iᵀ·r_i the per-sample
+scores, the robust (sandwich) covariance is (Newey & West 1987; Andrews 1991)::
+
+    cov(p̂) = (JᵀJ)⁻¹ · Σ_{|l|≤L} (1 − |l|/(L+1))·Σ_i g_i·g_{i−l}ᵀ · (JᵀJ)⁻¹
+
+which stays right when the residual is coloured (sensor filters, unmodelled roll
+dynamics); the Bartlett lag L is Andrews' AR(1) plug-in.  ``cov_white`` is the
+classical Cramér–Rao form σ²·(JᵀJ)⁻¹, valid for white residuals only.
+
+Several records (:meth:`OutputError.fit_segments`) share (k1, k2, k); each keeps its
+own bias, initial state (and skew), and is weighted by its own residual level.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.fft
+import scipy.interpolate
+import scipy.optimize
+import scipy.signal
+
+from ..lti import foh_coefficients, foh_simulate
+from ..model import RollModel
+from ..record import check_signal
+from ._kernels.oe import foh_derivatives as _foh_derivatives
+from ._kernels.oe import free_forced, oe_simulate
+
+__all__ = [
+    "OEFit",
+    "OEProblem",
+    "OutputError",
+    "SegmentFit",
+    "decimated_view",
+    "foh_derivatives",
+    "hac_covariance",
+]
+
+#: Highest rate [Hz] the fit runs at (roll dynamics < 5 Hz; FOH error < 1e-5 at 2 Hz).
+FIT_FS = 200.0
+#: Grid the start is chosen from: eigenfrequencies [Hz] and damping ratios.
+START_FN_HZ = tuple(np.geomspace(0.4, 5.0, 12))
+START_ZETA = (0.1, 0.25, 0.45, 0.7, 1.1)
+#: Rate [Hz] of the view the start grid is searched on.
+START_FS = 40.0
+
+
+def decimated_view(
+    ay: np.ndarray, roll_rate: np.ndarray, dt: float, fit_fs: float = FIT_FS,
+) -> tuple[np.ndarray, np.ndarray, float, int]:
+    """Both signals through one zero-phase FIR anti-alias filter, decimated to ≤ fit_fs.
+
+    Returns (u, y, dt_view, q) with q the decimation factor (1: unchanged).
+    """
+    q = max(1, int(math.floor((1.0 / dt) / fit_fs + 1e-9)))
+    if q == 1:
+        return np.ascontiguousarray(ay, float), np.ascontiguousarray(roll_rate, float), dt, 1
+    u = scipy.signal.decimate(ay, q, ftype="fir", zero_phase=True)
+    y = scipy.signal.decimate(roll_rate, q, ftype="fir", zero_phase=True)
+    return np.ascontiguousarray(u), np.ascontiguousarray(y), dt * q, q
+
+
+def foh_derivatives(k1: float, k2: float, k: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """(c, dc): the FOH step c = [Φ (row-major), Γ0, Γ1] (8,) and ∂c/∂(k1, k2, k) (3, 8),
+    from the block-triangular exponential of the augmented matrix (exact to rounding)."""
+    return _foh_derivatives(float(k1), float(k2), float(k), float(h))
+
+
+#: Range [ln(1/s²), ln(1/s)] the model's ln k1, ln k2 are held in (f_n 0.016-50 Hz, k2
+#: 10⁻³-10⁴ 1/s): far outside any vehicle, it only keeps a fit on data without roll
+#: dynamics from overflowing; a fit that ends there is reported as on a bound.
+LN_K1 = (math.log(0.01), math.log(1e5))
+LN_K2 = (math.log(1e-3), math.log(1e4))
+
+
+def _k12(p: np.ndarray) -> tuple[float, float]:
+    return (math.exp(min(max(p[0], LN_K1[0]), LN_K1[1])),
+            math.exp(min(max(p[1], LN_K2[0]), LN_K2[1])))
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """a·b of two vectors without BLAS: multi-threaded OpenBLAS ddot costs milliseconds
+    (thread wake-up) where the sum itself takes microseconds, on a busy machine more."""
+    return float(np.einsum("i,i", a, b))
+
+
+def _correct(u: np.ndarray) -> np.ndarray:
+    """(−1, 14, −1)/12 pre-filter: undoes the linear interpolation's sinc² to O(h⁴)."""
+    if u.size < 3:
+        return u.copy()
+    out = u.copy()
+    out[1:-1] = u[1:-1] - (u[2:] - 2.0 * u[1:-1] + u[:-2]) / 12.0
+    return out
+
+
+def _andrews_lag(g: np.ndarray) -> int:
+    """Bartlett bandwidth by Andrews' (1991) AR(1) plug-in on the score columns."""
+    n = g.shape[0]
+    num = den = 0.0
+    for a in range(g.shape[1]):
+        x = g[:, a]
+        x0, x1 = x[:-1], x[1:]
+        s00 = _dot(x0, x0)
+        if s00 <= 0:
+            continue
+        rho = float(np.clip(_dot(x0, x1) / s00, -0.97, 0.97))
+        sig2 = float(np.mean((x1 - rho * x0) ** 2))
+        num += 4.0 * rho * rho * sig2 * sig2 / ((1 - rho) ** 6 * (1 + rho) ** 2)
+        den += sig2 * sig2 / (1 - rho) ** 4
+    if not (den > 0 and math.isfinite(num) and math.isfinite(den)):
+        return 0
+    lag = 1.1447 * (num / den * n) ** (1.0 / 3.0)
+    return int(min(max(lag, 0.0), n // 4))
+
+
+def hac_covariance(g: np.ndarray, lag: int) -> np.ndarray:
+    """Σ_{|l|≤lag} (1 − |l|/(lag+1))·Σ_i g_i·g_{i−l}ᵀ for scores g (n, p), by FFT.
+
+    Zero-padded to n + lag so that the circular correlation equals the linear one for
+    every lag used.
+    """
+    n, p = g.shape
+    if lag <= 0:
+        return g.T @ g
+    nfft = scipy.fft.next_fast_len(n + lag + 1, real=True)
+    f = scipy.fft.rfft(g, nfft, axis=0)
+    w = 1.0 - np.arange(1, lag + 1) / (lag + 1.0)
+    pairs = [(a, b) for a in range(p) for b in range(a, p)]
+    # c[l] = Σ_i g_a[i]·g_b[i−l] (l ≥ 0) and c[nfft − l] the negative lags
+    c = scipy.fft.irfft(np.stack([f[:, a] * np.conj(f[:, b]) for a, b in pairs], axis=1),
+                        nfft, axis=0)
+    out = np.empty((p, p))
+    for q, (a, b) in enumerate(pairs):
+        col = c[:, q]
+        val = col[0] + _dot(w, col[1:lag + 1] + col[nfft - lag:][::-1])
+        out[a, b] = out[b, a] = val
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class _Seg:
+    """One record as the fit sees it (the decimated view)."""
+
+    u: np.ndarray
+    y: np.ndarray
+    w: np.ndarray       # residual weights (0 outside the mask)
+    dt: float
+    spline: object | None = None   # for the skew
+
+
+class OEProblem:
+    """The output-error least-squares problem on one or several segments.
+
+    Parameter vector p = [ln k1, ln k2, k] + per segment [b (, φ0, φ̇0) (, τ)].
+    :meth:`residuals` and :meth:`jacobian` are what ``least_squares`` calls; they
+    are public so that the fit can be checked or reused (e.g. by another optimiser).
+    """
+
+    def __init__(self, segments: Sequence[_Seg], *, rate_bias: bool = True,
+                 initial_state: bool = True, skew: bool = False,
+                 input_correction: bool = True) -> None:
+        self.segments = list(segments)
+        self.rate_bias, self.initial_state, self.skew = rate_bias, initial_state, skew
+        self.input_correction = input_correction
+        self.n_seg_params = int(rate_bias) + 2 * int(initial_state) + int(skew)
+        self.n_params = 3 + self.n_seg_params * len(self.segments)
+        self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        self.scale = np.ones(len(self.segments))    # 1/σ per segment (set by the fit)
+
+    # -- parameter layout -------------------------------------------------------------
+    def names(self) -> list[str]:
+        out = ["ln_k1", "ln_k2", "k"]
+        for s in range(len(self.segments)):
+            if self.rate_bias:
+                out.append(f"rate_bias[{s}]")
+            if self.initial_state:
+                out += [f"phi0[{s}]", f"phidot0[{s}]"]
+            if self.skew:
+                out.append(f"skew[{s}]")
+        return out
+
+    def seg_slice(self, s: int) -> slice:
+        a = 3 + s * self.n_seg_params
+        return slice(a, a + self.n_seg_params)
+
+    def unpack(self, p: np.ndarray, s: int) -> tuple[float, np.ndarray | None, float]:
+        """(rate bias, initial state or None, skew) of segment s."""
+        q = p[self.seg_slice(s)]
+        i = 0
+        b = 0.0
+        if self.rate_bias:
+            b = float(q[0])
+            i = 1
+        x0 = None
+        if self.initial_state:
+            x0 = np.array(q[i:i + 2], float)
+            i += 2
+        tau = float(q[i]) if self.skew else 0.0
+        return b, x0, tau
+
+    def model(self, p: np.ndarray) -> RollModel:
+        k1, k2 = _k12(p)
+        return RollModel(k1, k2, float(p[2]))
+
+    # -- simulation -----------------------------------------------------------------
+    def _input(self, seg: _Seg, tau: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """The input the model sees (advanced by τ) and, with the skew, its derivative."""
+        if not self.skew or seg.spline is None:
+            u = seg.u
+            du = None
+        else:
+            n = seg.u.size
+            tq = np.arange(n) + tau / seg.dt
+            inside = (tq >= 0) & (tq <= n - 1)
+            tq = np.clip(tq, 0, n - 1)
+            u = np.asarray(seg.spline(tq), float)
+            # beyond the record the end value is held: there it does not move with τ
+            du = np.where(inside, np.asarray(seg.spline(tq, 1), float) / seg.dt, 0.0)
+        if self.input_correction:
+            u = _correct(u)
+            du = None if du is None else _correct(du)
+        return np.ascontiguousarray(u), du
+
+    def _evaluate(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        key = np.asarray(p, float).tobytes()
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1], self._cache[2]
+        k1, k2 = _k12(p)
+        k = float(p[2])
+        res, jac = [], []
+        coef: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        for s, seg in enumerate(self.segments):
+            if seg.dt not in coef:
+                coef[seg.dt] = foh_derivatives(k1, k2, k, seg.dt)
+            c, dc = coef[seg.dt]
+            b, x0, tau = self.unpack(p, s)
+            u, du = self._input(seg, tau)
+            s0 = np.zeros((3, 2))
+            if x0 is None:
+                # steady state at the first sample: φ0 = (k/k1)·u0, a function of θ
+                x0 = np.array([k / k1 * u[0], 0.0])
+                s0[0, 0] = -k * u[0] / (k1 * k1)
+                s0[2, 0] = u[0] / k1
+            x, dy, fr = oe_simulate(c, dc, u, x0, s0, True)
+            sc = self.scale[s]
+            wr = seg.w * sc
+            res.append(wr * (x[:, 1] + b - seg.y))
+            jj = np.zeros((u.size, self.n_params))
+            # beyond a clamp the model no longer moves with that parameter
+            jj[:, 0] = dy[:, 0] * k1 if LN_K1[0] < p[0] < LN_K1[1] else 0.0
+            jj[:, 1] = dy[:, 1] * k2 if LN_K2[0] < p[1] < LN_K2[1] else 0.0
+            jj[:, 2] = dy[:, 2]
+            sl = self.seg_slice(s)
+            col = sl.start
+            if self.rate_bias:
+                jj[:, col] = 1.0
+                col += 1
+            if self.initial_state:
+                jj[:, col:col + 2] = fr
+                col += 2
+            if self.skew and du is not None:
+                jj[:, col] = foh_simulate(c, np.ascontiguousarray(du), np.zeros(2))[:, 1]
+            jac.append(jj * wr[:, None])
+        r = np.concatenate(res)
+        j = np.vstack(jac)
+        self._cache = (key, r, j)
+        return r, j
+
+    def residuals(self, p: np.ndarray) -> np.ndarray:
+        """Weighted residuals ŷ − y of all segments, concatenated."""
+        return self._evaluate(p)[0]
+
+    def jacobian(self, p: np.ndarray) -> np.ndarray:
+        """∂residuals/∂p (exact sensitivities), n × n_params."""
+        return self._evaluate(p)[1]
+
+    def simulate(self, p: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
+        """φ̂ and ŷ (= φ̂̇ + b) of segment s on its view."""
+        k1, k2 = _k12(p)
+        k = float(p[2])
+        seg = self.segments[s]
+        c = np.empty(8)
+        foh_coefficients(k1, k2, k, seg.dt, c)
+        b, x0, tau = self.unpack(p, s)
+        u, _ = self._input(seg, tau)
+        if x0 is None:
+            x0 = np.array([k / k1 * u[0], 0.0])
+        x = foh_simulate(c, u, np.asarray(x0, float))
+        return x[:, 0], x[:, 1] + b
+
+    # -- the start: variable projection on a grid -----------------------------------------
+    def profile(self, k1: float, k2: float) -> tuple[float, np.ndarray]:
+        """(cost, p) with k, biases and initial states solved by linear least squares
+        for fixed k1, k2 (skew 0): the model is linear in them (variable projection)."""
+        blocks = []
+        n_lin = 1 + self.n_seg_params * len(self.segments)
+        for s, seg in enumerate(self.segments):
+            c = np.empty(8)
+            foh_coefficients(k1, k2, 1.0, seg.dt, c)
+            u = _correct(seg.u) if self.input_correction else seg.u
+            x0 = np.zeros(2) if self.initial_state else np.array([u[0] / k1, 0.0])
+            ff = free_forced(c, np.ascontiguousarray(u), x0)
+            a = np.zeros((u.size, n_lin))
+            a[:, 0] = ff[:, 0]
+            col = 1 + s * self.n_seg_params
+            if self.rate_bias:
+                a[:, col] = 1.0
+                col += 1
+            if self.initial_state:
+                a[:, col:col + 2] = ff[:, 1:]
+            wr = seg.w * self.scale[s]
+            blocks.append((a * wr[:, None], seg.y * wr))
+        # normal equations, column-scaled: a few columns, many rows
+        ata = sum(a.T @ a for a, _ in blocks)
+        aty = sum(a.T @ y for a, y in blocks)
+        yty = sum(_dot(y, y) for _, y in blocks)
+        d = np.sqrt(np.where(np.diag(ata) > 0, np.diag(ata), 1.0))
+        try:
+            coef = np.linalg.solve(ata / np.outer(d, d), aty / d) / d
+        except np.linalg.LinAlgError:
+            coef = np.linalg.lstsq(ata, aty, rcond=None)[0]
+        cost = 0.5 * max(yty - 2.0 * float(np.sum(coef * aty))
+                         + float(np.sum(coef * (ata @ coef))), 0.0)
+        p = np.zeros(self.n_params)
+        p[0], p[1], p[2] = math.log(k1), math.log(k2), coef[0]
+        m = self.n_seg_params - int(self.skew)
+        for s in range(len(self.segments)):
+            lin = coef[1 + s * self.n_seg_params: 1 + (s + 1) * self.n_seg_params]
+            q = np.zeros(self.n_seg_params)
+            q[:m] = lin[:m]
+            p[self.seg_slice(s)] = q
+        return cost, p
+
+    def coarse(self, fs: float) -> OEProblem:
+        """The same problem on views decimated to ≤ ``fs`` (for the start search only)."""
+        segs = []
+        for seg in self.segments:
+            q = max(1, int(math.floor((1.0 / seg.dt) / fs + 1e-9)))
+            if q == 1:
+                segs.append(seg)
+                continue
+            u = scipy.signal.decimate(seg.u, q, ftype="fir", zero_phase=True)
+            y = scipy.signal.decimate(seg.y, q, ftype="fir", zero_phase=True)
+            w = seg.w[::q][:u.size].copy()
+            ne = min(u.size // 10, 5)
+            w[:ne] = 0.0
+            w[u.size - ne:] = 0.0
+            segs.append(_Seg(u=np.ascontiguousarray(u), y=np.ascontiguousarray(y), w=w,
+                             dt=seg.dt * q))
+        out = OEProblem(segs, rate_bias=self.rate_bias, initial_state=self.initial_state,
+                        skew=self.skew, input_correction=self.input_correction)
+        out.scale = self.scale.copy()
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class SegmentFit:
+    """Per-record nuisance values and residual figures of an output-error fit.
+
+    rate_bias [rad/s]; x0 = (φ0 [rad], φ̇0 [rad/s]) on the view's first sample;
+    skew [s] (a_y late by it; 0 unless fitted); sigma: residual RMS [rad/s];
+    n: samples that entered the cost; residual: ŷ − y on the view [rad/s].
+    """
+
+    rate_bias: float
+    x0: tuple[float, float] | None
+    skew: float
+    sigma: float
+    n: int
+    residual: np.ndarray = field(repr=False)
+
+
+@dataclass(frozen=True, eq=False)
+class OEFit:
+    """The output-error estimate and its uncertainty.
+
+    model : the fitted :class:`RollModel` against the a_y as given (record frame).
+    cov : robust (sandwich, Bartlett/Newey–West) covariance of (k1, k2, k), 3×3.
+    cov_white : the white-residual Cramér–Rao form σ²·(JᵀJ)⁻¹ of (k1, k2, k).
+    p, names : the whole parameter vector (see :class:`OEProblem`) and its names.
+    segments : per-record nuisance values.  hac_lag : Bartlett lag [samples of the view].
+    fs_view : the rate the fit ran at [Hz].  cost : ½·Σ(weighted residual²).
+    success / message / nfev / njev : from ``least_squares``.
+    """
+
+    model: RollModel
+    cov: np.ndarray
+    cov_white: np.ndarray
+    p: np.ndarray
+    names: tuple[str, ...]
+    segments: tuple[SegmentFit, ...]
+    hac_lag: int
+    fs_view: float
+    cost: float
+    success: bool
+    message: str
+    nfev: int
+    njev: int
+    start: RollModel | None = None
+    at_bound: tuple[str, ...] = ()
+
+    @property
+    def sd(self) -> dict[str, float]:
+        """Robust standard deviations of k1, k2, k."""
+        d = np.sqrt(np.maximum(np.diag(self.cov), 0.0))
+        return {"k1": float(d[0]), "k2": float(d[1]), "k": float(d[2])}
+
+
+class OutputError:
+    """Output-error fit of (k1, k2, k) with nuisance parameters (see the module doc).
+
+    Parameters
+    ----------
+    fit_fs : highest rate [Hz] the fit runs at (a decimated view above it).
+    rate_bias : fit a constant roll-rate bias per record.
+    initial_state : fit (φ0, φ̇0) per record; otherwise start in steady state.
+    skew : fit the channel skew τ per record (a_y late by τ), within ±``max_skew`` s.
+    input_correction : pre-filter the input so that the FOH step is O(h⁴) accurate
+        for a band-limited a_y.
+    max_nfev : most residual evaluations of ``least_squares``.
+    """
+
+    def __init__(self, *, fit_fs: float = FIT_FS, rate_bias: bool = True,
+                 initial_state: bool = True, skew: bool = False, max_skew: float = 0.1,
+                 input_correction: bool = True, max_nfev: int = 60) -> None:
+        if not (fit_fs > 0 and math.isfinite(fit_fs)):
+            raise ValueError(f"fit_fs must be a positive rate in Hz, got {fit_fs!r}")
+        self.fit_fs, self.rate_bias, self.initial_state = float(fit_fs), rate_bias, initial_state
+        self.skew, self.max_skew = skew, float(max_skew)
+        self.input_correction, self.max_nfev = input_correction, int(max_nfev)
+
+    def problem(self, data: Sequence[tuple]) -> OEProblem:
+        """The least-squares problem for records given as (ay, roll_rate, dt, mask[, edge]).
+
+        ``mask`` (or None) selects the samples that enter the cost; ``edge`` is the
+        number of view samples left out at each end (default: 10 where this view was
+        decimated, for the FIR's ends; pass it for a view decimated elsewhere).
+        """
+        segs = []
+        for item in data:
+            ay, rr, dt, mask = item[:4]
+            edge = item[4] if len(item) > 4 else None
+            ay = check_signal(ay, "ay")
+            rr = check_signal(rr, "roll_rate", n=ay.size)
+            u, y, h, q = decimated_view(ay, rr, dt, self.fit_fs)
+            w = np.ones(u.size)
+            if mask is not None:
+                m = np.asarray(mask, bool)
+                if m.size != ay.size:
+                    raise ValueError("mask must have one entry per sample")
+                w = m[::q][:u.size].astype(float) if q > 1 else m.astype(float)
+            if edge is None:
+                # the zero-phase FIR's ends see a zero-padded record: leave them out
+                edge = 10 if q > 1 else 0
+            ne = min(u.size // 10, int(edge))
+            if ne > 0:
+                w[:ne] = 0.0
+                w[u.size - ne:] = 0.0
+            spline = (scipy.interpolate.CubicSpline(np.arange(u.size), u, bc_type="natural")
+                      if self.skew else None)
+            segs.append(_Seg(u=u, y=y, w=w, dt=h, spline=spline))
+        return OEProblem(segs, rate_bias=self.rate_bias, initial_state=self.initial_state,
+                         skew=self.skew, input_correction=self.input_correction)
+
+    def fit(self, ay: np.ndarray, roll_rate: np.ndarray, dt: float, *,
+            start: RollModel | None = None, mask: np.ndarray | None = None,
+            edge: int | None = None) -> OEFit:
+        """Fit one record (a_y [m/s²], roll rate [rad/s], sample interval [s])."""
+        return self.fit_segments([(ay, roll_rate, dt, mask, edge)], start=start)
+
+    def fit_segments(
+        self, data: Sequence[tuple], *,
+        start: RollModel | None = None, reweight: bool = True, search: bool = True,
+    ) -> OEFit:
+        """Fit several records with shared (k1, k2, k); each keeps its own nuisances and
+        is weighted by 1/σ of its own residual (a second pass, when ``reweight``).
+
+        ``search=False`` starts from ``start`` alone (no grid), e.g. for refits.
+        """
+        prob = self.problem(data)
+        p0 = self._start(prob, start, search)
+        res = self._solve(prob, p0)
+        if reweight and len(prob.segments) > 1:
+            sig = self._sigmas(prob, res.x)
+            prob.scale = 1.0 / np.where(sig > 0, sig, 1.0)
+            prob._cache = None
+            res = self._solve(prob, res.x)
+        return self._finish(prob, res, start)
+
+    # -- internals ----------------------------------------------------------------------
+    def _start(self, prob: OEProblem, start: RollModel | None, search: bool = True
+               ) -> np.ndarray:
+        use_grid = search or start is None or not start.is_stable
+        cands = [(f, z) for f in START_FN_HZ for z in START_ZETA] if use_grid else []
+        pairs = [((2 * math.pi * f) ** 2, 2 * z * 2 * math.pi * f) for f, z in cands]
+        if start is not None and start.is_stable:
+            pairs.append((start.k1, start.k2))
+        # the grid on a coarse view (a start needs no accuracy), the winner on the fit's view
+        grid = prob.coarse(START_FS) if len(pairs) > 1 else prob
+        best = min(pairs, key=lambda kk: grid.profile(*kk)[0])
+        return prob.profile(*best)[1]
+
+    def _solve(self, prob: OEProblem, p0: np.ndarray) -> scipy.optimize.OptimizeResult:
+        res = scipy.optimize.least_squares(
+            prob.residuals, p0, jac=prob.jacobian, method="lm", x_scale="jac",
+            max_nfev=self.max_nfev * len(p0))
+        if self.skew:
+            # the skew stays within ±max_skew (a wild τ means the records are not aligned)
+            sk = [prob.seg_slice(s).stop - 1 for s in range(len(prob.segments))]
+            if np.any(np.abs(res.x[sk]) > self.max_skew):
+                lo = np.full(p0.size, -np.inf)
+                hi = np.full(p0.size, np.inf)
+                lo[sk], hi[sk] = -self.max_skew, self.max_skew
+                x0 = np.clip(p0, lo + 1e-9, hi - 1e-9)
+                res = scipy.optimize.least_squares(
+                    prob.residuals, x0, jac=prob.jacobian, method="trf", bounds=(lo, hi),
+                    x_scale="jac", max_nfev=self.max_nfev * len(p0))
+        return res
+
+    @staticmethod
+    def _sigmas(prob: OEProblem, p: np.ndarray) -> np.ndarray:
+        r = prob.residuals(p)
+        out = []
+        i = 0
+        for s, seg in enumerate(prob.segments):
+            n = seg.u.size
+            rs = r[i:i + n] / prob.scale[s]
+            i += n
+            m = seg.w > 0
+            out.append(math.sqrt(float(np.mean(rs[m] ** 2))) if m.any() else 0.0)
+        return np.array(out)
+
+    def _finish(self, prob: OEProblem, res: scipy.optimize.OptimizeResult,
+                start: RollModel | None) -> OEFit:
+        # a singular problem (no roll dynamics in the data) gives inf/nan intervals, quietly
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            return self._finish_fit(prob, res, start)
+
+    def _finish_fit(self, prob: OEProblem, res: scipy.optimize.OptimizeResult,
+                    start: RollModel | None) -> OEFit:
+        p = res.x
+        r = prob.residuals(p)
+        j = prob.jacobian(p)
+        n_p = p.size
+        h = j.T @ j
+        try:
+            hinv = np.linalg.inv(h)
+        except np.linalg.LinAlgError:
+            hinv = np.full((n_p, n_p), np.inf)
+        # Scores of the three shared parameters, (JᵀJ)⁻¹-projected: the sandwich of p[:3]
+        # is then the long-run variance of h_i = (JᵀJ)⁻¹[:3]·J_iᵀ·r_i, whatever the number
+        # of nuisance parameters.  Segments are independent; within one, time order counts.
+        proj = hinv[:3, :].T
+        meat = np.zeros((3, 3))
+        lags = []
+        i = 0
+        for seg in prob.segments:
+            n = seg.u.size
+            hs = (j[i:i + n] * r[i:i + n, None]) @ proj
+            i += n
+            m = seg.w > 0
+            lag = _andrews_lag(hs[m]) if m.sum() > 10 else 0
+            lags.append(lag)
+            meat += hac_covariance(hs, lag)
+        n_fit = int(sum((seg.w > 0).sum() for seg in prob.segments))
+        sigma2 = 2.0 * float(res.cost) / max(n_fit - n_p, 1)
+        k1, k2 = _k12(p)
+        d = np.diag([k1, k2, 1.0])
+        cov = d @ meat @ d
+        cov_white = d @ (sigma2 * hinv[:3, :3]) @ d
+        segs = []
+        i = 0
+        for s, seg in enumerate(prob.segments):
+            n = seg.u.size
+            rs = r[i:i + n] / prob.scale[s]
+            i += n
+            b, x0, tau = prob.unpack(p, s)
+            m = seg.w > 0
+            segs.append(SegmentFit(
+                rate_bias=b, x0=None if x0 is None else (float(x0[0]), float(x0[1])),
+                skew=tau, sigma=math.sqrt(float(np.mean(rs[m] ** 2))) if m.any() else math.nan,
+                n=int(m.sum()), residual=rs))
+        return OEFit(model=prob.model(p), cov=cov, cov_white=cov_white, p=p,
+                     names=tuple(prob.names()), segments=tuple(segs),
+                     hac_lag=int(max(lags) if lags else 0),
+                     fs_view=1.0 / prob.segments[0].dt, cost=float(res.cost),
+                     success=bool(res.success), message=str(res.message),
+                     nfev=int(res.nfev), njev=int(res.njev or 0), start=start,
+                     at_bound=tuple(nm for nm, v, (lo, hi) in
+                                    (("k1", p[0], LN_K1), ("k2", p[1], LN_K2))
+                                    if not lo < v < hi))
