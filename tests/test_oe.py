@@ -206,7 +206,7 @@ def test_cli_method_oe_json(tmp_path):
                 {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s"}, {})
     j = tmp_path / "r.json"
     assert run(["identify", str(path), "--method", "oe", "--json", str(j)]) == 0
-    m = json.loads(j.read_text())["methods"]["oe"]
+    m = json.loads(j.read_text())["results"][0]["methods"]["oe"]
     assert m["valid"] is True
     for key in CI_KEYS:
         lo, hi = m[f"{key}_ci95"]

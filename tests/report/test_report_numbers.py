@@ -105,7 +105,8 @@ def test_the_json_figures_are_the_report_figures(outputs) -> None:
     tabs = html_tables(html)
     head, body = tabs["errors"][0], tabs["errors"][1:]
     col = {h: i for i, h in enumerate(head)}
-    labels = {"rls": "RLS (method 1)", "smo": "observer (method 2)"}
+    labels = {"rls": "RLS (method 1)", "smo": "observer (method 2)",
+              "oe": "output error (method 3)"}
     which = {"used": "errors_final", "online": "errors", "online, fused": "errors_fused"}
     checked = 0
     for row in body:
@@ -115,7 +116,7 @@ def test_the_json_figures_are_the_report_figures(outputs) -> None:
             want = fmt(data["methods"][name][group][key], key, missing="—")
             assert row[col[hc]] == want, (name, group, key)
             checked += 1
-    assert checked == 2 * 3 * 5
+    assert checked == len(labels) * 3 * 5
     models = {r[0]: r[1:] for r in tabs["models"][1:]}
     for key, label in (("k1", "k1 [1/s²]"), ("k2", "k2 [1/s]"), ("k", "k [rad/m]")):
         assert models[label] == [fmt(data["methods"][n][key], key) for n in labels]

@@ -29,8 +29,9 @@ FIGURE_KEYS = ("signals", "roll_angle", "parameters", "roll_rate_error", "roll_a
 #: peaks (what an error plot is read for) survive while PNG size and draw time stay bounded.
 MAX_POINTS = 6000
 
-_METHOD_NAMES = {"rls": "RLS (method 1)", "smo": "observer (method 2)"}
-_METHOD_COLORS = {"rls": "tab:blue", "smo": "tab:orange"}
+_METHOD_NAMES = {"rls": "RLS (method 1)", "smo": "observer (method 2)",
+                 "oe": "output error (method 3)"}
+_METHOD_COLORS = {"rls": "tab:blue", "smo": "tab:orange", "oe": "tab:green"}
 _OTHER_COLORS = ("tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
 _TRUTH_STYLE = dict(color="black", linestyle="--", linewidth=1.2)
 
