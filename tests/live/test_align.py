@@ -80,3 +80,19 @@ def test_far_back_in_time_is_a_new_time_base():
     assert len(g) == 100 and al.gaps == 1 and al.dropped == 0
     np.testing.assert_allclose(g[50:, 0], 0.01 * np.arange(50), atol=1e-9)
     assert np.all(g[50:, 1] == 3.0)
+
+
+def test_push_pair_equals_two_pushes():
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.choice([0.01, 0.0099, 0.0101, 0.013, 0.25, 0.01], 600,
+                             p=[0.5, 0.15, 0.15, 0.1, 0.02, 0.08]))
+    t[300:] -= 5.0                                          # a new time base too
+    x = rng.normal(size=(600, 2))
+    a1, a2 = OnlineAligner(0.01), OnlineAligner(0.01)
+    g1, g2 = [], []
+    for ti, (u, y) in zip(t, x, strict=True):
+        g1 += list(a1.push("ay", ti, u)) + list(a1.push("roll_rate", ti, y))
+        g2 += a2.push_pair(ti, u, y)
+    assert len(g1) == len(g2) > 400
+    np.testing.assert_array_equal(np.array(g1), np.array(g2))
+    assert (a1.gaps, a1.dropped) == (a2.gaps, a2.dropped)

@@ -41,7 +41,15 @@ def test_replay_equals_identify_on_the_csv(drive_dir, cli, tmp_path):
     ref = json.loads((tmp_path / "res.json").read_text())["results"][0]["methods"]["rls"]
     for key in ("k1", "k2", "k"):
         assert last["rls"][key] == pytest.approx(ref[key], rel=1e-9), key
-    assert last["smo"]["valid"] and last["smo"]["k_source"] == "rls"
+    assert last["smo"]["valid"] and last["smo"]["k_source"] == "rls-online"
+    # Method 2 online = identify's causal Method 2 (k from Method 1 as it evolves)
+    code, _, err = cli("identify", drive_dir / "drive.csv", "--offsets", "none", "--method",
+                       "all", "--observer-k", "rls-online", "--no-check", "--json",
+                       tmp_path / "res2.json")
+    assert code == 0, err
+    ref2 = json.loads((tmp_path / "res2.json").read_text())["results"][0]["methods"]["smo"]
+    for key in ("k1", "k2", "k"):
+        assert last["smo"][key] == pytest.approx(ref2[key], rel=1e-9), key
     # the ASCII log gives the same
     code, _, err = cli("live", "--replay", drive_dir / "drive.asc", "--dbc",
                        drive_dir / "drive.dbc", "--jsonl", tmp_path / "o2.jsonl", "--fast")

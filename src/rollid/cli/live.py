@@ -21,9 +21,9 @@ def _say(text: str) -> None:
 
 
 class Method(enum.StrEnum):
-    both = "both"
     rls = "rls"
     smo = "smo"
+    all = "all"
 
 
 class PubMethod(enum.StrEnum):
@@ -67,7 +67,7 @@ def live_cmd(
         "--fs", help="Estimator rate [Hz] (default: the a_y/roll-rate message rate from "
         "the DBC, else 100).")] = None,
     method: Annotated[Method, typer.Option("--method", help="Which identifier(s).")
-                      ] = Method.both,
+                      ] = Method.all,
     observer_k: Annotated[float | None, typer.Option(
         "--observer-k", help="Method 2's k [rad/m] (default: Method 1's as it evolves).")
                           ] = None,
@@ -145,7 +145,7 @@ def live_cmd(
                           source=str(dbc), units=parse_units(unit),
                           exclude={publish} if publish else None)
     rate = grid_rate(roles, fs)
-    methods = ("rls", "smo") if method == Method.both else (method.value,)
+    methods = ("rls", "smo") if method == Method.all else (method.value,)
     settings = LiveSettings(fs=rate, methods=methods, observer_k=observer_k,
                             timeout=timeout, max_gap=max_gap, verdict_window=verdict_window)
     inputs = [dbc] + ([replay] if replay else []) + ([resume_state] if resume_state else [])
@@ -251,7 +251,8 @@ def live_cmd(
 
 def _print_summary(s: dict[str, Any]) -> None:
     _say(f"{s['reason']}: {s['frames']} frames in {s['wall_s']:.2f} s "
-              f"({s['frames_per_s']:.0f} frames/s), {s['grid_samples']} grid samples, "
+              f"({s['frames_per_s']:.0f} frames/s; {s['frames_per_cpu_s']:.0f} per CPU "
+              f"second), {s['grid_samples']} grid samples, "
               f"{s['lines']} output lines")
     _say(f"unknown ids {s['unknown_ids']}, error frames {s['error_frames']}, "
               f"bus errors {s['bus_errors']}, decode errors {s['decode_errors']}, "

@@ -115,6 +115,40 @@ class OnlineAligner:
             while len(b) > 2 and b[1] <= tn:
                 del b[0], v[0]
 
+    def push_pair(self, t: float, ay: float, rr: float) -> list[tuple[float, float, float]]:
+        """Both fast signals sampled at the same instant (one message carries both, the
+        usual ESC/IMU case): the same result as ``push("ay", …)`` then
+        ``push("roll_rate", …)``, without the general bookkeeping (tested equal)."""
+        ta, tr = self.bt["ay"], self.bt["roll_rate"]
+        if not (ta and tr and ta[-1] == tr[-1] and len(ta) == len(tr) and t > ta[-1]
+                and t - ta[-1] <= self.max_gap and self.t0 == self.t0):
+            return [*self.push("ay", t, ay), *self.push("roll_rate", t, rr)]
+        xa, xr = self.bx["ay"], self.bx["roll_rate"]
+        t1, a1, r1 = ta[-1], xa[-1], xr[-1]
+        ta.append(t)
+        xa.append(ay)
+        tr.append(t)
+        xr.append(rr)
+        out = []
+        eps = self._eps
+        dt, t0 = self.dt, self.t0
+        tk = t0 + self.k * dt
+        while tk <= t + eps:
+            if tk >= t - eps:
+                out.append((tk, ay, rr))
+            elif tk <= t1 + eps:
+                out.append((tk, a1, r1))
+            else:
+                w = (tk - t1) / (t - t1)
+                out.append((tk, a1 + w * (ay - a1), r1 + w * (rr - r1)))
+            self.k += 1
+            tk = t0 + self.k * dt
+        if out:
+            self._restarted = False
+        while len(ta) > 2 and ta[1] <= tk:
+            del ta[0], xa[0], tr[0], xr[0]
+        return out
+
     def _at(self, role: str, tk: float) -> float:
         b, v = self.bt[role], self.bx[role]
         eps = self._eps

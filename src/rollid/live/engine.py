@@ -21,6 +21,7 @@ from ..estimators._kernels import rls as _kr
 from ..estimators.observer import SlidingModeObserver
 from ..estimators.rls import DEFAULT_PRIOR, RecursiveLeastSquares
 from ..model import RollModel
+from ..observer_k import BLOCK_S as K_BLOCK_S
 from ..roll_angle import TAU_DYNAMIC
 from .align import FAST, Held, OnlineAligner
 from .streams import FusionStream, RLSStream, RollAngleStream, SMOStream
@@ -37,8 +38,9 @@ class LiveSettings:
 
     fs : grid rate [Hz] the estimators run at.
     methods : any of "rls", "smo".
-    observer_k : Method 2's k [rad/m]; None = Method 1's current estimate, passed to the
-        observer at every grid sample once Method 1 has a plausible model.
+    observer_k : Method 2's k [rad/m]; None = Method 1's estimate as it evolves, by the
+        rule of :mod:`rollid.observer_k` (every ``BLOCK_S`` s Method 1's latest finite,
+        positive k; the prior's before it has one) — ``identify(k="rls-online")``.
     rls, smo : keyword settings of :class:`RecursiveLeastSquares` and
         :class:`SlidingModeObserver` (as ``identify_record(rls=..., smo=...)``).
     timeout : a role is stale when its newest sample is older than
@@ -131,6 +133,8 @@ class LiveEstimator:
         self.smo_fused = FusionStream(dt, TAU_DYNAMIC)
         self.smo_fused_phi = math.nan
         self.smo_start = math.nan
+        self.k_latest = math.nan
+        self.n_block = max(1, int(round(K_BLOCK_S / dt)))
         if "smo" in settings.methods and settings.observer_k is not None:
             self._start_smo(settings.observer_k)
         cycle = cycle or {}
@@ -181,6 +185,22 @@ class LiveEstimator:
             n += 1
         return n
 
+    def feed_pair(self, t: float, ay: float, rr: float) -> int:
+        """a_y and roll rate of one frame (same instant): as two :meth:`feed` calls."""
+        self.n_samples += 2
+        if self.t_first != self.t_first:
+            self.t_first = t
+        ls = self.last_seen
+        for r in FAST:
+            v = ls[r]
+            if not (v >= t) or t < v - self.s.max_gap:
+                ls[r] = t
+        n = 0
+        for tk, a, p in self.align.push_pair(t, ay, rr):
+            self._tick(tk, a, p)
+            n += 1
+        return n
+
     def _tick(self, tk: float, ay: float, rr: float) -> None:
         self.t_grid = tk
         self.n_grid += 1
@@ -189,13 +209,17 @@ class LiveEstimator:
         self.rls_fused_phi = self.rls_fused.step(self.rls_phi, rr)
         if "smo" in self.s.methods:
             k_rls = o[_kr.O_K]
-            rls_ok = o[_kr.O_STATUS] == 0 and k_rls > 0 and math.isfinite(k_rls)
-            if self.s.observer_k is None and rls_ok:
+            if k_rls > 0 and math.isfinite(k_rls):
+                self.k_latest = float(k_rls)
+            if self.s.observer_k is None and (self.n_grid - 1) % self.n_block == 0:
+                # observer_k's rule: at each block start, Method 1's latest k (the prior's
+                # before it has one) — what `identify --observer-k rls-online` does
+                k = self.k_latest if math.isfinite(self.k_latest) else DEFAULT_PRIOR.k
                 if self.smo is None:
-                    self._start_smo(float(k_rls))
+                    self._start_smo(k)
                     self.smo_start = tk
                 else:
-                    self.smo.set_k(float(k_rls))
+                    self.smo.set_k(k)
             if self.smo is not None:
                 self.smo_k1, self.smo_k2 = self.smo.step(ay, rr)
                 self.smo_phi = self.smo_phi_stream.step(ay, self.smo_k1, self.smo_k2,
@@ -249,7 +273,7 @@ class LiveEstimator:
                           "roll_angle_fused_rad": _f(self.rls_fused_phi)}
         if "smo" in self.s.methods:
             if self.smo is None:
-                model, reasons = None, ["waiting for Method 1's first plausible k"]
+                model, reasons = None, ["the observer has not started"]
                 k_used = None
             else:
                 k_used = self.smo.k
@@ -258,7 +282,7 @@ class LiveEstimator:
                 model, reasons = _checked(m, "the observer has no estimate yet")
             res["smo"] = {**_model_values(model), "valid": model is not None,
                           "reasons": reasons, "k_source": "user" if self.s.observer_k
-                          is not None else "rls", "k_used": k_used,
+                          is not None else "rls-online", "k_used": k_used,
                           "roll_angle_rad": _f(self.smo_phi),
                           "roll_angle_fused_rad": _f(self.smo_fused_phi)}
         return res
@@ -288,7 +312,8 @@ class LiveEstimator:
             "rls_out": np.array([self.rls_phi, self.rls_fused_phi]),
             "rls_fused": self.rls_fused.state.copy(),
             "smo_out": np.array([self.smo_k1, self.smo_k2, self.smo_phi, self.smo_fused_phi,
-                                 self.smo_start, math.nan if self.smo is None else self.smo.k]),
+                                 self.smo_start, math.nan if self.smo is None else self.smo.k,
+                                 self.k_latest]),
             "smo_phi": self.smo_phi_stream.get_state(),
             "smo_fused": self.smo_fused.state.copy(),
             "counters": np.array([self.t_first, self.t_grid, float(self.n_grid),
@@ -311,7 +336,7 @@ class LiveEstimator:
         self.rls = RLSStream(self.rls_est, st["rls_state"])
         self.rls_phi, self.rls_fused_phi = (float(x) for x in st["rls_out"])
         self.rls_fused.state = np.array(st["rls_fused"], dtype=float)
-        k1, k2, phi, fphi, start, k = (float(x) for x in st["smo_out"])
+        k1, k2, phi, fphi, start, k, self.k_latest = (float(x) for x in st["smo_out"])
         self.smo_k1, self.smo_k2, self.smo_phi, self.smo_fused_phi, self.smo_start = (
             k1, k2, phi, fphi, start)
         if "smo_state" in st:

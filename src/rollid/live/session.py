@@ -162,6 +162,13 @@ class LiveSession:
         self.ids: dict[int, tuple[Any, list[tuple[str, str, float]], Any, int]] = {
             fid: (m, sigs, _fast_plan(m, [n for n, _, _ in sigs]), int(m.length))
             for fid, (m, sigs) in ids.items()}
+        # a message that carries exactly a_y and roll rate (the usual IMU message): one
+        # call per frame; (index of a_y, index of roll rate) in its signal list
+        self.pair: dict[int, tuple[int, int]] = {}
+        for fid, (_, sigs, plan, _) in self.ids.items():
+            rl = [r for _, r, _ in sigs]
+            if plan is not None and sorted(rl) == ["ay", "roll_rate"]:
+                self.pair[fid] = (rl.index("ay"), rl.index("roll_rate"))
         if not (output_rate >= 0 and math.isfinite(output_rate)):
             raise ValueError(f"output rate must be >= 0 Hz, got {output_rate!r}")
         self.output_dt = 1.0 / output_rate if output_rate > 0 else 0.0
@@ -207,6 +214,21 @@ class LiveSession:
                 return
             word = int.from_bytes(data, "little")
             c.decoded += 1
+            pair = self.pair.get(msg.arbitration_id)
+            if pair is not None:
+                v = []
+                for (_, _, factor), (start, mask, sign, scale, offset) in zip(
+                        sigs, plan, strict=True):
+                    raw = (word >> start) & mask
+                    if raw & sign:
+                        raw -= sign << 1
+                    v.append((raw * scale + offset) * factor)
+                pr = c.per_role
+                pr["ay"] += 1
+                pr["roll_rate"] += 1
+                est.feed_pair(t, v[pair[0]], v[pair[1]])
+                self._clock()
+                return
             for (_, role, factor), (start, mask, sign, scale, offset) in zip(
                     sigs, plan, strict=True):
                 raw = (word >> start) & mask
@@ -356,6 +378,7 @@ def run_session(session: LiveSession, frames: Iterable[Any] | None = None, *,
 
     flag = flag or StopFlag()
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()
     t_log0 = math.nan
     last_ckpt = math.nan
     reason = "end of log"
@@ -440,14 +463,17 @@ def run_session(session: LiveSession, frames: Iterable[Any] | None = None, *,
     except KeyboardInterrupt:  # signal handler not installed (not the main thread)
         reason = "stopped (SIGINT)"
     wall = time.perf_counter() - wall0
+    cpu = time.process_time() - cpu0
     final = session.finish()
     if on_output is not None:
         on_output()
     if checkpoint is not None:
         write_checkpoint(checkpoint, session.est)
     est = session.est
-    return {"reason": reason, "wall_s": wall,
+    return {"reason": reason, "wall_s": wall, "cpu_s": cpu,
             "frames_per_s": session.count.frames / wall if wall > 0 else math.nan,
+            # per CPU second of this process: what one core of its own would do
+            "frames_per_cpu_s": session.count.frames / cpu if cpu > 0 else math.nan,
             **session.count.as_dict(), "grid_samples": est.n_grid,
             "grid_gaps": est.align.gaps, "dropped_out_of_order": est.align.dropped,
             "timeouts": {r: n for r, n in est.stale_events.items() if n},
