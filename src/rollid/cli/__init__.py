@@ -1,15 +1,25 @@
 """The ``rollid`` command: thin layer that parses, calls the library and prints.
 
 Errors in the user's input (:class:`~rollid.record.InputError`, and any
-``ValueError`` the library raises about arguments) end the command with a
-one-line message on stderr and exit status 2, never a traceback.  Set
+``ValueError`` the library raises about arguments) and outputs that cannot or must
+not be written (:class:`~rollid.io.safe_write.OutputError`, any ``OSError``) end the
+command with a one-line message on stderr and exit status 2, never a traceback.  Set
 ``ROLLID_DEBUG=1`` to get the traceback anyway.
+
+Ctrl-C (SIGINT) and SIGTERM end it with the line "interrupted" and exit status 130 or
+143, after every temporary output has been removed (the writes are atomic: see
+``rollid.io.safe_write``).
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
+import unicodedata
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import typer
 
@@ -43,19 +53,96 @@ def _register() -> None:
     from . import demo, identify, live, simulate  # noqa: F401
 
 
+# Bidirectional overrides and line/paragraph separators reorder or break what a terminal
+# shows; other format characters (zero-width joiners in emoji, soft hyphens) are harmless.
+_UNSAFE_FORMAT = frozenset("\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e"
+                           "\u2066\u2067\u2068\u2069\u2028\u2029")
+
+
+def printable(text: object) -> str:
+    """``text`` safe for a terminal: control characters (escape sequences, bells, carriage
+    returns, newlines) and bidi overrides shown as ``\\x1b``/``\\u202e`` escapes.
+
+    For everything a file supplies (paths, channel names, notes) before it is printed.
+    Print the result as a rich ``Text`` (never as markup) so ``[bold]`` stays literal.
+    """
+    s = str(text)
+    if s.isprintable():
+        return s
+    out = []
+    for ch in s:
+        if ch == " " or ch.isprintable() and ch not in _UNSAFE_FORMAT:
+            out.append(ch)
+        elif unicodedata.category(ch) in ("Cc", "Zl", "Zp") or ch in _UNSAFE_FORMAT:
+            code = ord(ch)
+            out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}")
+        else:
+            out.append(ch)  # other format or private-use characters: displayed as they are
+    return "".join(out)
+
+
 def error_message(exc: BaseException) -> str:
-    """The one line shown for a refused input."""
+    """The one line shown for a refused input or output."""
     text = " ".join(str(exc).split())  # one line, whatever the message contained
-    return f"error: {text}" if text else f"error: {type(exc).__name__}"
+    return printable(f"error: {text}" if text else f"error: {type(exc).__name__}")
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived: unwinds like KeyboardInterrupt (removing temporaries on
+    the way) but is not caught by typer, which would turn it into a silent exit."""
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+def _raise_interrupted(signum: int, frame: object) -> None:
+    raise Interrupted(signum)
+
+
+@contextmanager
+def _signals_raise() -> Iterator[None]:
+    """SIGINT and SIGTERM raise :class:`Interrupted` while the command runs."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, _raise_interrupted) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+
+
+def _os_error_message(exc: OSError) -> str:
+    where = f"{exc.filename}: " if exc.filename else ""
+    return error_message(f"{where}{exc.strerror or exc}")
 
 
 def run(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); return the exit status."""
     _register()
     try:
+        with _signals_raise():
+            return _run(argv)
+    except Interrupted as exc:
+        # The signal came after the command had finished (e.g. while restoring handlers).
+        _print_error("interrupted")
+        return 128 + exc.signum
+
+
+def _run(argv: list[str] | None) -> int:
+    try:
         # Without standalone mode click returns an Exit's code instead of calling sys.exit.
         rv = app(args=argv, prog_name="rollid", standalone_mode=False)
+    except Interrupted as exc:
+        _print_error("interrupted")
+        return 128 + exc.signum
     except typer.Exit as exc:
+        if isinstance(exc.__cause__, KeyboardInterrupt):
+            # typer's own translation of a Ctrl-C raised outside our handler
+            _print_error("interrupted")
+            return 130
         return int(exc.exit_code or 0)
     except typer.Abort:
         _print_error("aborted")
@@ -70,8 +157,14 @@ def run(argv: list[str] | None = None) -> int:
                                                                 int):
             exc.show()
             return exc.exit_code
-        if isinstance(exc, ValueError) and not os.environ.get("ROLLID_DEBUG"):
+        if os.environ.get("ROLLID_DEBUG"):
+            raise
+        if isinstance(exc, ValueError):
             _print_error(error_message(exc))
+            return EXIT_INPUT
+        if isinstance(exc, OSError):
+            # a file-system problem the command did not foresee (the writers name theirs)
+            _print_error(_os_error_message(exc))
             return EXIT_INPUT
         raise
     return rv if isinstance(rv, int) else 0

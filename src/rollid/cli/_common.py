@@ -16,6 +16,7 @@ from rich.text import Text
 
 from ..numfmt import fmt
 from ..record import InputError, Record
+from . import printable
 
 #: Printed output (tables, notes) goes to stdout; errors and progress to stderr.
 
@@ -63,15 +64,16 @@ def print_record(rec: Record, console: Console = out) -> None:
     seg = ""
     if meta.get("segments", 1) > 1:
         seg = f", segment {meta['segment'] + 1} of {meta['segments']}"
-    console.print(Text(f"{rec.source}{seg}: {rec.n} samples, {rec.duration:.2f} s at "
-                       f"{rec.fs:.6g} Hz (t = {rec.t[0]:.3f} ... {rec.t[-1]:.3f} s), "
-                       f"a_y frame: {rec.ay_frame}", style="bold"), soft_wrap=True)
+    console.print(Text(printable(f"{rec.source}{seg}: {rec.n} samples, {rec.duration:.2f} s "
+                                 f"at {rec.fs:.6g} Hz (t = {rec.t[0]:.3f} ... "
+                                 f"{rec.t[-1]:.3f} s), a_y frame: {rec.ay_frame}"),
+                       style="bold"), soft_wrap=True)
     for line in meta.get("picked", []):
-        console.print(Text(f"  channel  {line}"), soft_wrap=True)
+        console.print(Text(printable(f"  channel  {line}")), soft_wrap=True)
     for line in meta.get("notes", []):
-        console.print(Text(f"  note     {line}", style="dim"), soft_wrap=True)
+        console.print(Text(printable(f"  note     {line}"), style="dim"), soft_wrap=True)
     for line in meta.get("warnings", []):
-        console.print(Text(f"  warning  {line}", style="yellow"), soft_wrap=True)
+        console.print(Text(printable(f"  warning  {line}"), style="yellow"), soft_wrap=True)
 
 
 def _f(x: Any, key: str | None = None) -> str:
@@ -245,13 +247,13 @@ def print_results(data: dict[str, Any], *, truth: dict[str, Any] | None = None,
 
 def print_reasons(data: dict[str, Any], console: Console = out) -> None:
     for line in data.get("preprocessing_notes") or []:
-        console.print(Text(f"  note     {line}", style="dim"), soft_wrap=True)
+        console.print(Text(printable(f"  note     {line}"), style="dim"), soft_wrap=True)
     verdict = data.get("identifiability") or {}
     if verdict.get("identifiable"):
-        console.print(Text(f"  identifiable: {verdict['identifiable']}", style="bold"),
-                      soft_wrap=True)
+        console.print(Text(printable(f"  identifiable: {verdict['identifiable']}"),
+                           style="bold"), soft_wrap=True)
         for reason in verdict.get("reasons") or []:
-            console.print(Text(f"    {reason}", style="dim"), soft_wrap=True)
+            console.print(Text(printable(f"    {reason}"), style="dim"), soft_wrap=True)
     for w in verdict.get("windows") or []:
         console.print(Text(f"  window {w['t_start_s']:.1f}-{w['t_end_s']:.1f} s: "
                            f"{w['identifiable']}"), soft_wrap=True)
@@ -262,9 +264,9 @@ def print_reasons(data: dict[str, Any], console: Console = out) -> None:
                                style="bold"), soft_wrap=True)
         for reason in m.get("reasons") or []:
             style = "dim" if m.get("valid") else "yellow"
-            console.print(Text(f"  {name}: {reason}", style=style), soft_wrap=True)
+            console.print(Text(printable(f"  {name}: {reason}"), style=style), soft_wrap=True)
         for note in m.get("notes") or []:
-            console.print(Text(f"  {name}: {note}", style="yellow"), soft_wrap=True)
+            console.print(Text(printable(f"  {name}: {note}"), style="yellow"), soft_wrap=True)
 
 
 @contextmanager

@@ -6,10 +6,12 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.text import Text
 
+from ..io.safe_write import check_outputs
 from ..model import RollModel
 from ..record import Record
-from . import _common, app
+from . import _common, app, printable
 from ._common import out, print_record, print_results, progress
 
 
@@ -44,6 +46,9 @@ def demo_cmd(
         "start (default: online estimates from each method's settle time + 2 s, the final "
         "model's roll angle over the whole record).")] = None,
     json_path: Annotated[Path | None, typer.Option("--json", help="Also write JSON.")] = None,
+    force: Annotated[bool, typer.Option(
+        "--force", help="Replace an existing --json file, or write into a --report folder "
+        "holding files, that rollid did not write.")] = False,
 ) -> None:
     """Simulate the paper's identification drive and identify it with both methods.
 
@@ -51,10 +56,19 @@ def demo_cmd(
     errors, and writes the report (figures and index.html) to --report.
     """
     from ..io import model_values, results_dict, write_results
-    from ..report import PAPER_ERROR_WINDOW, PAPER_FIGURES  # the paper's errors (§6)
+    from ..report import (  # the paper's errors (§6)
+        PAPER_ERROR_WINDOW,
+        PAPER_FIGURES,
+        report_files,
+    )
 
+    # Before any work: the outputs replace neither the vehicle file nor a file rollid did
+    # not write.
+    check_outputs([Path(vehicle)] if Path(vehicle).is_file() else [],
+                  [] if json_path is None else [json_path],
+                  folders={} if no_report else {report: report_files()}, force=force)
     rec, truth, what = demo_drive(vehicle, speed_kmh, fs, sensor, seed)
-    out.print(f"[bold]rollid demo[/]: {what}", highlight=False)
+    out.print(Text.assemble(("rollid demo", "bold"), printable(f": {what}")))
     print_record(rec)
     with progress("identifying", stages=2) as cb:
         ident = _common.identifier()(rec, methods=("rls", "smo"), progress=cb)
@@ -70,11 +84,11 @@ def demo_cmd(
                   "φ̂ and the undelayed reference in the 4 Hz sweep)", highlight=False)
     if json_path is not None:
         for p in write_results(ident, json_path, settle=settle):
-            out.print(f"wrote {p}", highlight=False)
+            out.print(Text(printable(f"wrote {p}")))
     if not no_report:
         from ..report import write_report
 
         paths = write_report(ident, report, title="rollid demo: the paper's identification drive",
                              settle=None if settle is None else float(rec.t[0] + settle),
-                             truth=truth, reference_figures=PAPER_FIGURES)
-        out.print(f"wrote {paths['index.html']}", highlight=False)
+                             truth=truth, reference_figures=PAPER_FIGURES, force=force)
+        out.print(Text(printable(f"wrote {paths['index.html']}")))

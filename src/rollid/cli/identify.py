@@ -10,9 +10,11 @@ from typing import Annotated, Any
 
 import numpy as np
 import typer
+from rich.text import Text
 
+from ..io.safe_write import check_outputs, table_outputs, write_text
 from ..record import InputError
-from . import EXIT_INPUT, _common, app, error_message
+from . import EXIT_INPUT, _common, app, error_message, printable
 from ._common import (
     err,
     numbered,
@@ -171,6 +173,30 @@ def method_settings(forgetting: str | None, lam: float | None, rate: float | Non
     return rls, k
 
 
+def report_folder(report: Path, stem: str, i: int, n: int) -> Path:
+    """The report folder of the i-th of n results (``report`` itself when n == 1)."""
+    return report if n == 1 else report / f"{stem}-{i + 1}"
+
+
+def planned_outputs(stems: list[str], json_path: Path | None,
+                    series_path: Path | None, report: Path | None
+                    ) -> tuple[list[Path], dict[Path, list[str]]]:
+    """Every file ``identify`` writes for results named ``stems``, and its report folders,
+    as :func:`rollid.io.safe_write.check_outputs` takes them."""
+    from ..report import report_files
+
+    n = len(stems)
+    outputs: list[Path] = []
+    if json_path is not None:
+        outputs.append(json_path)
+    if series_path is not None:
+        for i in range(n):
+            outputs += table_outputs(numbered(series_path, i, n))
+    folders = ({} if report is None else
+               {report_folder(report, stem, i, n): report_files() for i, stem in enumerate(stems)})
+    return outputs, folders
+
+
 @app.command("identify")
 def identify_cmd(
     files: Annotated[list[Path], typer.Argument(help="Measurement files: CSV (.csv, .csv.gz), "
@@ -278,6 +304,9 @@ def identify_cmd(
         "--series", help="Write the time series (CSV, .csv.gz or Parquet).")] = None,
     report: Annotated[Path | None, typer.Option(
         "--report", help="Write figures and an HTML report into this directory.")] = None,
+    force: Annotated[bool, typer.Option(
+        "--force", help="Replace existing output files (and write into report folders "
+        "holding files) that rollid did not write. Outputs never replace inputs.")] = False,
 ) -> None:
     """Identify the roll dynamics from measurement files and print a table per file.
 
@@ -310,6 +339,11 @@ def identify_cmd(
                 raise InputError(f"{flag} must be positive, got {val}")
             smo[name] = val
     methods = ("rls", "smo", "oe") if method is Method.all else (method.value,)
+    # Before any work: no output may replace an input, another output or someone's file.
+    # Segments are not known yet (one result per file assumed); checked again at the end.
+    outs, folders = planned_outputs([Path(f).stem for f in files], json_path, series_path,
+                                    report)
+    check_outputs(files, outs, folders=folders, force=force)
     identify_record = _common.identifier()
     from ..io import read_records, results_dict, results_document, write_results
 
@@ -325,7 +359,7 @@ def identify_cmd(
         except InputError as exc:
             if len(files) == 1:
                 raise
-            err.print(f"[bold red]{error_message(exc)}[/]", highlight=False)
+            err.print(Text(error_message(exc), style="bold red"))
             failed += 1
             continue
         if longest and len(recs) > 1:
@@ -349,15 +383,17 @@ def identify_cmd(
             results.append((ident, data))
     n = len(results)
     written: list[Path] = []
+    if n:
+        outs, folders = planned_outputs([Path(ident.record.source).stem for ident, _ in results],
+                                        json_path, series_path, report)
+        check_outputs(files, outs, folders=folders, force=force)
     if json_path is not None and n:
         if n == 1:
             written += write_results(results[0][0], json_path, settle=settle, J_xs=j_xs,
                                      m_s=m_s)
         else:
-            json_path.parent.mkdir(parents=True, exist_ok=True)
-            json_path.write_text(json.dumps(results_document([d for _, d in results]),
-                                            indent=2, allow_nan=False) + "\n", encoding="utf-8")
-            written.append(json_path)
+            written.append(write_text(json_path, json.dumps(
+                results_document([d for _, d in results]), indent=2, allow_nan=False) + "\n"))
     if series_path is not None:
         for i, (ident, _) in enumerate(results):
             written += write_results(ident, series_path=numbered(series_path, i, n))
@@ -366,11 +402,12 @@ def identify_cmd(
 
         for i, (ident, _) in enumerate(results):
             rec = ident.record
-            d = report if n == 1 else report / f"{Path(rec.source).stem}-{i + 1}"
+            d = report_folder(report, Path(rec.source).stem, i, n)
             paths = write_report(ident, d, title=f"rollid: {Path(rec.source).name}",
-                                 settle=None if settle is None else float(rec.t[0] + settle))
+                                 settle=None if settle is None else float(rec.t[0] + settle),
+                                 force=force)
             written.append(paths["index.html"])
     for p in written:
-        out.print(f"wrote {p}", highlight=False)
+        out.print(Text(printable(f"wrote {p}")))
     if failed:
         raise typer.Exit(EXIT_INPUT)

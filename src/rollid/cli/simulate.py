@@ -7,10 +7,13 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich.text import Text
 
-from ..io.can import CAN_LOG_SUFFIXES, write_can_log
+from ..io.can import CAN_LOG_SUFFIXES, DRIVE_DBC, write_can_log
+from ..io.safe_write import check_outputs, table_outputs
+from ..io.writers import table_format
 from ..record import InputError
-from . import app
+from . import app, printable
 from ._common import out, progress
 
 
@@ -100,6 +103,9 @@ def simulate_cmd(
                        "file.")] = 0.0,
     list_all: Annotated[bool, typer.Option("--list", help="List vehicles, manoeuvres and "
                         "sensor presets, then exit.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --out file that "
+                     "rollid did not write. Never replaces the vehicle or manoeuvre file.")]
+    = False,
 ) -> None:
     """Simulate a test drive of a built-in (or your) vehicle and write what a logger records."""
     from ..sim import MANOEUVRES, SENSOR_PRESETS, list_vehicles, load_vehicle, simulate
@@ -118,6 +124,18 @@ def simulate_cmd(
     if out_path is None:
         raise InputError("--out FILE is required (.csv, .csv.gz, .parquet, .mf4, .blf, "
                          ".asc, .log or .trc)")
+    # Before any work: the drive replaces neither an input nor a file rollid did not write,
+    # in a format rollid writes.
+    inputs = [Path(x) for x in (vehicle, manoeuvre) if Path(x).is_file()]
+    if out_path.suffix.lower() in CAN_LOG_SUFFIXES:
+        # A CAN log carries no rollid mark (a rerun over one needs --force); the DBC beside
+        # it counts only when it is not already the shipped one.
+        dbc = out_path.parent / "drive.dbc"
+        same = dbc.is_file() and dbc.read_bytes() == DRIVE_DBC.read_bytes()
+        check_outputs(inputs, [out_path] + ([] if same else [dbc]), force=force)
+    else:
+        check_outputs(inputs, table_outputs(out_path), force=force)
+        table_format(out_path)
     man: Any = manoeuvre
     if manoeuvre not in MANOEUVRES and (manoeuvre.lower().endswith((".csv", ".csv.gz"))
                                         or Path(manoeuvre).is_file()):
@@ -141,12 +159,13 @@ def simulate_cmd(
         files = run.write(out_path, **raw)
     eq = run.equivalent
     m = run.meta
-    out.print(f"{m['vehicle']} / {m['manoeuvre']} at {m['speed_kmh']:g} km/h, "
-              f"{run.record.duration:g} s at {m['fs']:g} Hz, sensor {m['sensor']['name']}, "
-              f"seed {m['seed']}")
+    out.print(Text(printable(
+        f"{m['vehicle']} / {m['manoeuvre']} at {m['speed_kmh']:g} km/h, "
+        f"{run.record.duration:g} s at {m['fs']:g} Hz, sensor {m['sensor']['name']}, "
+        f"seed {m['seed']}")))
     out.print(f"equivalent linear roll model: k1 = {eq.k1:.5g} 1/s², k2 = {eq.k2:.4g} 1/s, "
               f"k = {eq.k:.4g} rad/m (f_n = {eq.natural_frequency_hz:.3g} Hz, "
               f"ζ = {eq.damping_ratio:.3g}, {eq.roll_gradient_deg_per_g:.3g} deg/g; "
               f"J_xs = {m['J_xs']:.4g} kg·m², m_s·h_r = {m['ms_hr']:.4g} kg·m)")
     for f in files:
-        out.print(f"wrote {f}")
+        out.print(Text(printable(f"wrote {f}")))

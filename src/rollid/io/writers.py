@@ -10,8 +10,11 @@ only the sidecar).  Free-form metadata always goes beside the file as
 from __future__ import annotations
 
 import dataclasses
+import gzip
+import io
 import json
 import math
+import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -22,6 +25,7 @@ import pandas as pd
 from ..model import RollModel
 from ..result import Identification
 from ..uncertainty import CI_KEYS
+from .safe_write import AtomicWrite, write_text
 
 __all__ = ["RESULTS_SCHEMA", "jsonable", "results_dict", "results_document", "series_table",
            "write_results", "write_table"]
@@ -63,7 +67,10 @@ def _meta_path(path: Path) -> Path:
     return path.with_name(path.name + ".meta.json")
 
 
-def _kind(path: Path) -> str:
+def table_format(path: str | Path) -> str:
+    """The format :func:`write_table` writes ``path`` in ("csv", "parquet", "mdf4", "mdf3"),
+    by suffix; a ``ValueError`` for any other suffix."""
+    path = Path(path)
     name = path.name.lower()
     if name.endswith((".csv", ".csv.gz")):
         return "csv"
@@ -101,34 +108,53 @@ def write_table(
         only in the .meta.json, which :func:`rollid.io.read_records` also reads).
     """
     path = Path(path)
-    kind = _kind(path)
+    kind = table_format(path)
     if csv_units not in ("header", "sidecar"):
         raise ValueError(f"csv_units must be 'header' or 'sidecar', not {csv_units!r}")
     units = {str(k): str(v) for k, v in units.items() if v}
     unknown = sorted(set(units) - {str(c) for c in table.columns})
     if unknown:
         raise ValueError(f"{path}: units given for columns not in the table: {unknown}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if kind == "csv":
-        out = table.copy()
-        if csv_units == "header":
-            out.columns = [f"{c} [{units[c]}]" if c in units else str(c) for c in table.columns]
-        # repr-precision floats: reading the file back gives the same float64 values
-        out.to_csv(path, index=False, float_format=None)
-    elif kind == "parquet":
-        _write_parquet(path, table, units, metadata)
-    else:
-        _write_mdf(path, table, units, metadata, time, "4.10" if kind == "mdf4" else "3.30")
     side = _meta_path(path)
-    side.write_text(json.dumps(jsonable({
-        "written_by": f"rollid {_version()}",
-        "file": path.name,
-        "format": kind,
-        "columns": [str(c) for c in table.columns],
-        "units": units,
-        "metadata": dict(metadata or {}),
-    }), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    # Each file goes to a temporary beside it and is moved into place only when both are
+    # complete: an interrupt or a full disk leaves the previous pair as it was.
+    with AtomicWrite() as tx:
+        tmp = tx.file(path)
+        if kind == "csv":
+            out = table.copy()
+            if csv_units == "header":
+                out.columns = [f"{c} [{units[c]}]" if c in units else str(c)
+                               for c in table.columns]
+            _write_csv(tmp, out, path.name)
+        elif kind == "parquet":
+            _write_parquet(tmp, table, units, metadata)
+        else:
+            _write_mdf(path, tmp, table, units, metadata, time,
+                       "4.10" if kind == "mdf4" else "3.30", tx)
+        size = os.stat(tmp).st_size
+        tx.file(side).write_text(json.dumps(jsonable({
+            # the mark by which a rerun knows it may replace this file (rollid.io.safe_write)
+            "written_by": f"rollid {_version()}",
+            "file": path.name,
+            "bytes": size,
+            "format": kind,
+            "columns": [str(c) for c in table.columns],
+            "units": units,
+            "metadata": dict(metadata or {}),
+        }), indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return [path, side]
+
+
+def _write_csv(tmp: Path, table: pd.DataFrame, name: str) -> None:
+    # repr-precision floats: reading the file back gives the same float64 values
+    if not name.lower().endswith(".gz"):
+        table.to_csv(tmp, index=False, float_format=None)
+        return
+    # gzip keeps a file name in its header: the final one, not the temporary's.
+    with open(tmp, "wb") as raw, gzip.GzipFile(filename=name[:-3], mode="wb",
+                                               fileobj=raw) as gz, \
+            io.TextIOWrapper(gz, encoding="utf-8", newline="") as text:
+        table.to_csv(text, index=False, float_format=None)
 
 
 def _write_parquet(path: Path, table: pd.DataFrame, units: dict[str, str],
@@ -147,8 +173,9 @@ def _write_parquet(path: Path, table: pd.DataFrame, units: dict[str, str],
     pq.write_table(tab.cast(schema), path)
 
 
-def _write_mdf(path: Path, table: pd.DataFrame, units: dict[str, str],
-               metadata: Mapping[str, Any] | None, time: str | None, version: str) -> None:
+def _write_mdf(path: Path, tmp: Path, table: pd.DataFrame, units: dict[str, str],
+               metadata: Mapping[str, Any] | None, time: str | None, version: str,
+               tx: AtomicWrite) -> None:
     from asammdf import MDF, Signal
 
     cols = [str(c) for c in table.columns]
@@ -164,11 +191,15 @@ def _write_mdf(path: Path, table: pd.DataFrame, units: dict[str, str],
     mdf = MDF(version=version)
     comment = json.dumps(jsonable(dict(metadata or {})))[:4000]
     mdf.append(sigs, comment="rollid" if version < "4" else comment)
-    saved = Path(mdf.save(str(path), overwrite=True))
-    mdf.close()
-    if saved.resolve() != path.resolve():
-        # asammdf picks the suffix by version (.mdf for MDF3, .mf4 for MDF4); keep ours.
-        saved.replace(path)
+    # asammdf picks the suffix by version (.mdf for MDF3, .mf4 for MDF4); keep ours.
+    for other in (".mf4", ".mdf"):
+        tx.also_remove(tmp.with_suffix(other))
+    try:
+        saved = Path(mdf.save(str(tmp), overwrite=True))
+    finally:
+        mdf.close()
+    if saved.resolve() != tmp.resolve():
+        os.replace(saved, tmp)
 
 
 # -- identification results -------------------------------------------------------------
@@ -373,14 +404,11 @@ def write_results(
     written: list[Path] = []
     data = results_dict(identification, settle=settle, J_xs=J_xs, m_s=m_s)
     if json_path is not None:
-        p = Path(json_path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(results_document([data]), indent=2, allow_nan=False) + "\n",
-                     encoding="utf-8")
-        written.append(p)
+        written.append(write_text(json_path, json.dumps(results_document([data]), indent=2,
+                                                        allow_nan=False) + "\n"))
     if series_path is not None:
         p = Path(series_path)
-        if _kind(p) not in ("csv", "parquet"):
+        if table_format(p) not in ("csv", "parquet"):
             raise ValueError(f"{p}: the series file must be .csv, .csv.gz or .parquet")
         table, units = series_table(identification)
         written += write_table(p, table, units, {"source": data["source"],

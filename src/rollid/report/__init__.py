@@ -5,7 +5,7 @@ Depends on the core (``model``, ``record``, ``result``); the core never imports 
 
 from .figures import FIGURE_KEYS, figures
 from .frf import FrequencyResponseEstimate, estimate_frf
-from .html import PAPER_ERROR_WINDOW, PAPER_FIGURES, render_html, write_report
+from .html import PAPER_ERROR_WINDOW, PAPER_FIGURES, render_html, report_files, write_report
 
 __all__ = [
     "FIGURE_KEYS",
@@ -15,5 +15,6 @@ __all__ = [
     "estimate_frf",
     "figures",
     "render_html",
+    "report_files",
     "write_report",
 ]

@@ -171,7 +171,8 @@ def signals_figure(ident: Identification) -> Figure:
         # A title, not a legend: any legend corner hides part of a ramp or a sweep.
         ax.set_title(name, loc="left", fontsize=9, pad=3)
     _time_axis(axes[-1], ident)
-    fig.suptitle(f"Measured signals — {rec.source}")
+    # The path is the file's, not ours: a "$" in it must not start matplotlib's math text.
+    fig.suptitle(f"Measured signals — {rec.source}", parse_math=False, usetex=False)
     return fig
 
 

@@ -11,6 +11,7 @@ import base64
 import datetime as _dt
 import html
 import io
+import json
 import math
 import pathlib
 from collections.abc import Mapping
@@ -19,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..io.safe_write import MANIFEST, AtomicWrite, check_outputs
 from ..io.writers import model_values, results_dict
 from ..model import RollModel
 from ..numfmt import fmt
@@ -26,7 +28,7 @@ from ..result import ErrorFigures, Identification, MethodResult
 from .figures import FIGURE_KEYS, figures, method_label
 from .frf import COHERENCE_OK, FrequencyResponseEstimate, estimate_frf
 
-__all__ = ["PAPER_ERROR_WINDOW", "PAPER_FIGURES", "render_html", "write_report"]
+__all__ = ["PAPER_ERROR_WINDOW", "PAPER_FIGURES", "render_html", "report_files", "write_report"]
 
 #: The paper's reported errors after settling (Tafner et al. 2012, §6), for ``reference_figures``.
 PAPER_FIGURES: dict[str, dict[str, float]] = {
@@ -439,11 +441,16 @@ def render_html(
     return "\n".join(parts) + "\n"
 
 
+def report_files() -> list[str]:
+    """The names of the files :func:`write_report` puts into its folder."""
+    return ["index.html", *(f"{key}.png" for key in FIGURE_KEYS), MANIFEST]
+
+
 def write_report(
     identification: Identification, out_dir: str | pathlib.Path, *, title: str | None = None,
     settle: float | None = None, truth: RollModel | None = None,
     reference_figures: Mapping[str, Any] | None = None,
-    data: Mapping[str, Any] | None = None,
+    data: Mapping[str, Any] | None = None, force: bool = False,
 ) -> dict[str, pathlib.Path]:
     """Write the figures as PNGs and a self-contained ``index.html`` into ``out_dir``.
 
@@ -454,23 +461,37 @@ def write_report(
     (e.g. :data:`PAPER_FIGURES`), each an ``ErrorFigures`` or a dict with its
     ``as_dict()`` keys; ``data``: the :func:`rollid.io.results_dict` already computed
     for the JSON and the CLI table (same ``settle``), so the page shows the same numbers.
+
+    The folder is rollid's: the report is built in a temporary sibling folder and
+    replaces a missing, empty or earlier rollid report folder as a whole (no stale
+    files).  A folder holding files rollid did not write is refused with
+    :class:`~rollid.io.safe_write.OutputError`; ``force=True`` writes the report's files
+    beside them and deletes none of them.
     """
+    from .. import __version__
+
     out = pathlib.Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    check_outputs((), folders={out: report_files()}, force=force)
     frf = estimate_frf(identification.record)
     if data is None:
         data = report_data(identification, settle)
     figs = figures(identification, settle=settle, truth=truth, frf=frf)
     paths: dict[str, pathlib.Path] = {}
-    pngs: dict[str, bytes] = {}
-    for key, fig in figs.items():
-        pngs[key] = _png_bytes(fig)
-        path = out / f"{key}.png"
-        path.write_bytes(pngs[key])
-        paths[key] = path
-    page = render_html(identification, pngs, title=title, settle=settle, truth=truth,
-                       reference_figures=reference_figures, frf=frf, data=data)
-    index = out / "index.html"
-    index.write_text(page, encoding="utf-8")
-    paths["index.html"] = index
+    with AtomicWrite() as tx:
+        tmp = tx.folder(out, force=force)
+        pngs: dict[str, bytes] = {}
+        for key, fig in figs.items():
+            pngs[key] = _png_bytes(fig)
+            (tmp / f"{key}.png").write_bytes(pngs[key])
+            paths[key] = out / f"{key}.png"
+        page = render_html(identification, pngs, title=title, settle=settle, truth=truth,
+                           reference_figures=reference_figures, frf=frf, data=data)
+        (tmp / "index.html").write_text(page, encoding="utf-8")
+        paths["index.html"] = out / "index.html"
+        # The mark by which a rerun knows this folder (and which files in it) are rollid's.
+        (tmp / MANIFEST).write_text(json.dumps({
+            "written_by": f"rollid {__version__}", "file": "index.html",
+            "bytes": len(page.encode("utf-8")), "format": "report",
+            "files": [p.name for p in paths.values()],
+        }, indent=2) + "\n", encoding="utf-8")
     return paths
