@@ -84,11 +84,11 @@ def demo_cmd(
                   "φ̂ and the undelayed reference in the 4 Hz sweep)", highlight=False)
     if json_path is not None:
         for p in write_results(ident, json_path, settle=settle):
-            out.print(Text(printable(f"wrote {p}")))
+            out.print(Text(printable(f"wrote {p}")), soft_wrap=True)
     if not no_report:
         from ..report import write_report
 
         paths = write_report(ident, report, title="rollid demo: the paper's identification drive",
                              settle=None if settle is None else float(rec.t[0] + settle),
                              truth=truth, reference_figures=PAPER_FIGURES, force=force)
-        out.print(Text(printable(f"wrote {paths['index.html']}")))
+        out.print(Text(printable(f"wrote {paths['index.html']}")), soft_wrap=True)

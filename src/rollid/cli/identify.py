@@ -183,8 +183,6 @@ def planned_outputs(stems: list[str], json_path: Path | None,
                     ) -> tuple[list[Path], dict[Path, list[str]]]:
     """Every file ``identify`` writes for results named ``stems``, and its report folders,
     as :func:`rollid.io.safe_write.check_outputs` takes them."""
-    from ..report import report_files
-
     n = len(stems)
     outputs: list[Path] = []
     if json_path is not None:
@@ -192,9 +190,12 @@ def planned_outputs(stems: list[str], json_path: Path | None,
     if series_path is not None:
         for i in range(n):
             outputs += table_outputs(numbered(series_path, i, n))
-    folders = ({} if report is None else
-               {report_folder(report, stem, i, n): report_files() for i, stem in enumerate(stems)})
-    return outputs, folders
+    if report is None:
+        return outputs, {}
+    from ..report import report_files  # matplotlib: only when a report is asked for
+
+    return outputs, {report_folder(report, stem, i, n): report_files()
+                     for i, stem in enumerate(stems)}
 
 
 @app.command("identify")
@@ -408,6 +409,6 @@ def identify_cmd(
                                  force=force)
             written.append(paths["index.html"])
     for p in written:
-        out.print(Text(printable(f"wrote {p}")))
+        out.print(Text(printable(f"wrote {p}")), soft_wrap=True)
     if failed:
         raise typer.Exit(EXIT_INPUT)

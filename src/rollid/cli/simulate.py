@@ -168,4 +168,4 @@ def simulate_cmd(
               f"ζ = {eq.damping_ratio:.3g}, {eq.roll_gradient_deg_per_g:.3g} deg/g; "
               f"J_xs = {m['J_xs']:.4g} kg·m², m_s·h_r = {m['ms_hr']:.4g} kg·m)")
     for f in files:
-        out.print(Text(printable(f"wrote {f}")))
+        out.print(Text(printable(f"wrote {f}")), soft_wrap=True)
