@@ -126,7 +126,7 @@ def test_rerun_over_a_good_result_replaces_it(cli, files, monkeypatch, digest):
     assert code == 0, err
     # replaced (a new file moved into place), and what replaced it is the new result
     assert all(os.stat(tmp_path / p).st_ino != ino for p, ino in first.items())
-    assert "rls" in json.loads((tmp_path / "r.json").read_text())["methods"]
+    assert "rls" in json.loads((tmp_path / "r.json").read_text())["results"][0]["methods"]
     assert _temps(tmp_path) == []
 
 
