@@ -148,6 +148,28 @@ def test_simulate_refuses_its_inputs_and_foreign_files(cli, tmp_path, monkeypatc
     assert {p.name: digest(p) for p in tmp_path.iterdir()} == before
 
 
+def test_numbered_series_of_several_files_checked_before_reading(cli, files, monkeypatch):
+    tmp_path, *_, snapshot = files
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.2.csv").write_text("mine\n")       # the second file's series name
+    before = snapshot()
+    monkeypatch.setattr("rollid.io.read_records", lambda *a, **k: 1 / 0)
+    code, _, err = cli("identify", "in.csv", "in.parquet", "--series", "s.csv", *FAST)
+    _one_line_error(code, err, "s.2.csv: exists and was not written by rollid")
+    assert snapshot() == before
+
+
+def test_demo_checks_its_outputs_before_simulating(cli, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notes.txt").write_text("mine")
+    monkeypatch.setattr("rollid.cli.demo.demo_drive", lambda *a, **k: 1 / 0)
+    code, _, err = cli("demo", "--report", ".")
+    _one_line_error(code, err, "the folder holds files rollid did not write (notes.txt)")
+    code, _, err = cli("demo", "--no-report", "--json", "notes.txt")
+    _one_line_error(code, err, "notes.txt: exists and was not written by rollid")
+    assert sorted(os.listdir(tmp_path)) == ["notes.txt"]
+
+
 def test_write_errors_one_line_exit_2(cli, files, monkeypatch):
     tmp_path, *_ = files
     monkeypatch.chdir(tmp_path)
