@@ -49,12 +49,26 @@ class InputError(ValueError):
         super().__init__(": ".join([*where, problem]) if where else problem)
 
 
+def _frozen(x: Any) -> bool:
+    """True for a 1-D float64 array that no reference can modify."""
+    if not (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 1):
+        return False
+    while isinstance(x, np.ndarray):
+        if x.flags.writeable:
+            return False
+        x = x.base
+    return x is None
+
+
 def check_signal(
     x: Any, name: str, *, n: int | None = None, source: str | None = None
 ) -> np.ndarray:
-    """Return ``x`` as a read-only float64 copy after checking it is a finite 1-D signal."""
+    """Return ``x`` as a read-only float64 copy after checking it is a finite 1-D signal
+    (``x`` itself if it is already a read-only float64 array that owns its data)."""
     try:
-        arr = np.array(x, dtype=np.float64, copy=True)
+        # An array nobody can write any more (read-only, owning its data or viewing only
+        # read-only arrays) is shared, not copied: a 10 h record at 1 kHz is 290 MB a signal.
+        arr = x if _frozen(x) else np.array(x, dtype=np.float64, copy=True)
     except (TypeError, ValueError) as exc:
         raise InputError(f"not numeric ({exc})", source=source, channel=name) from None
     if arr.ndim != 1:

@@ -516,11 +516,23 @@ def _read_parquet(path: Path) -> RawData:
         todo = [n for n in wanted if n not in cache]
         if not todo:
             return
-        # Only the columns used are read: a wide file costs what its few channels cost.
-        table = pf.read(columns=[field_of[n] for n in todo], use_threads=False)
-        for n, col in zip(todo, table.columns, strict=True):
-            cache[n] = _arrow_column(col, n in time_fields)
-        del table
+        # Only the columns used are read, a row group at a time into one float64 array
+        # per channel: a wide or long file costs what its few channels cost, once.
+        import pyarrow as pa
+
+        nrows = meta.num_rows
+        out = {n: np.empty(nrows, dtype=np.float64) for n in todo}
+        at = 0
+        for i in range(meta.num_row_groups):
+            table = pf.read_row_group(i, columns=[field_of[n] for n in todo], use_threads=False)
+            k = table.num_rows
+            for n, col in zip(todo, table.columns, strict=True):
+                out[n][at:at + k] = _arrow_column(col, n in time_fields)
+            at += k
+            del table
+        with contextlib.suppress(Exception):
+            pa.default_memory_pool().release_unused()   # give the chunks back to the OS
+        cache.update({n: a if at == nrows else a[:at].copy() for n, a in out.items()})
 
     def load(name: str) -> np.ndarray:
         fetch([name])
@@ -687,7 +699,14 @@ def _read_mdf(path: Path) -> RawData:
             if ts.shape[0] != samples.shape[0]:
                 raise InputError(f"the MDF channel has {samples.shape[0]} samples but its "
                                  f"master {ts.shape[0]} time stamps", source=src, channel=n)
-            cache[n] = (ts, samples.reshape(-1).astype(np.float64, copy=False))
+            # Channels of one group share one master: keep one copy of it, not one each.
+            for other, _ in cache.values():
+                if other.shape == ts.shape and np.array_equal(other, ts):
+                    ts = other
+                    break
+            cache[n] = (_owned(ts), _owned(samples))
+            del sig
+        del sigs
 
     def signal(name: str) -> tuple[np.ndarray, np.ndarray]:
         fetch([name])
@@ -706,6 +725,15 @@ def _read_mdf(path: Path) -> RawData:
     return RawData(src, "mdf", names, units, lambda n: signal(n)[1],
                    time_of=lambda n: signal(n)[0], fetch=fetch, masters=masters, notes=notes,
                    close=close)
+
+
+def _owned(a: np.ndarray) -> np.ndarray:
+    """``a`` as a 1-D float64 array owning its data (a view would keep its base alive
+    and be copied again by the Record)."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim != 1:
+        a = a.reshape(-1)
+    return a if a.flags.owndata else a.copy()
 
 
 def _check_conversion(mdf, gi: int, ci: int, name: str, src: str) -> None:

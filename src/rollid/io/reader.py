@@ -486,13 +486,15 @@ def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
                    warnings: list[str]) -> None:
     src, word = raw.source, f"{_ROLE_WORDS[ch.role]} '{ch.spec}'"
     t, x = ch.t, ch.x
-    ok = np.isfinite(t) & np.isfinite(x)
-    nbad = int((~ok).sum())
-    if ok.sum() == 0:
+    ok = np.isfinite(t)
+    ok &= np.isfinite(x)
+    nok = int(np.count_nonzero(ok))
+    if nok == 0:
         raise InputError("no finite samples (all empty or NaN)", source=src, channel=ch.name)
-    if nbad:
-        _say(grouped, ch, f"{nbad} NaN/empty sample(s) skipped (treated as gaps)")
-    t, x = t[ok], x[ok]
+    if nok < ok.size:   # copies only where something is dropped (long records: memory)
+        _say(grouped, ch, f"{ok.size - nok} NaN/empty sample(s) skipped (treated as gaps)")
+        t, x = t[ok], x[ok]
+    del ok
     dt = np.diff(t)
     if np.any(dt < 0):
         back = dt[dt < 0]
@@ -506,12 +508,14 @@ def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
         order = np.argsort(t, kind="stable")
         t, x = t[order], x[order]
         warnings.append(f"{word}: {back.size} time stamp(s) out of order; sorted")
-    dup = np.diff(t) == 0
-    if dup.any():
+        dt = np.diff(t)
+    ndup = int(np.count_nonzero(dt == 0))
+    del dt
+    if ndup:
         uniq, inv, counts = np.unique(t, return_inverse=True, return_counts=True)
         x = np.bincount(inv, weights=x) / counts
         t = uniq
-        _say(grouped, ch, f"{int(dup.sum())} duplicate time stamp(s) merged by averaging")
+        _say(grouped, ch, f"{ndup} duplicate time stamp(s) merged by averaging")
     if t.size < 2:
         raise InputError(f"too short: {t.size} usable sample(s)", source=src, channel=ch.name)
     _check_magnitude(ch, x, src)
@@ -745,11 +749,21 @@ def _record(raw: RawData, chans: dict[str, _Channel], tinfo: _TimeInfo, t: np.nd
     }
     units = {"t": tinfo.unit, **{r: c.unit_text for r, c in chans.items()}}
     channels = {"t": tinfo.name, **{r: c.spec for r, c in chans.items()}}
+    t = _hand_over(t)
+    vals = {r: _hand_over(v) for r, v in vals.items()}
     return Record(t=t, ay=vals["ay"], roll_rate=vals["roll_rate"],
                   roll_angle=vals.get("roll_angle"), speed=vals.get("speed"),
                   steer=vals.get("steer"), yaw_rate=vals.get("yaw_rate"),
                   ax=vals.get("ax"), ay_frame=ay_frame, source=raw.source,
                   channels=channels, units=units, meta=meta)
+
+
+def _hand_over(a: np.ndarray) -> np.ndarray:
+    """Make an array the reader owns read-only, so that the Record takes it without a copy
+    (the reader writes none of its arrays after this point)."""
+    if isinstance(a, np.ndarray) and a.flags.owndata and a.dtype == np.float64:
+        a.setflags(write=False)
+    return a
 
 
 def _checked(records: list[Record], src: str) -> list[Record]:

@@ -1,0 +1,151 @@
+"""Peak memory of reading and identifying long records (issue 13, bounded memory).
+
+Writes a record of HOURS at FS (default 1 h at 1 kHz) as Parquet, MDF4 and CSV, each with
+the five channels rollid reads plus EXTRA channels it does not, and measures in a fresh
+process each (peak RSS from ``os.wait4``'s ``ru_maxrss``):
+
+- ``read``: ``rollid.io.read_records(file)`` alone (what the readers cost);
+- ``identify``: ``rollid identify FILE`` (reader, identifiability check and both methods).
+
+The signals are a linear roll plant driven by a band-limited random a_y (scipy.lfilter,
+cheap to make for hours of data), with sensor noise, so the identification does its full
+work.  Targets from the issue: 1 h at 1 kHz <= 600 MB, 10 h <= 2 GB peak RSS.
+
+Run:  python benchmarks/memory.py [--hours 1 10] [--formats parquet mf4 csv] [--write]
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from _bench import parser, write
+
+ROOT = Path(__file__).resolve().parents[1]
+TARGET_MB = {1.0: 600.0, 10.0: 2048.0}
+
+
+def make_table(hours: float, fs: float, extra: int, seed: int = 1):
+    import pandas as pd
+    import scipy.signal
+
+    n = int(round(hours * 3600 * fs)) + 1
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / fs
+    # a_y: white noise through a 0.1-2 Hz band-pass, scaled to about 2 m/s^2 RMS
+    b, a = scipy.signal.butter(2, [0.1, 2.0], btype="band", fs=fs)
+    ay = scipy.signal.lfilter(b, a, rng.standard_normal(n))
+    ay *= 2.0 / np.std(ay)
+    # roll plant phi'' + k2 phi' + k1 phi = k a_y, discretised (bilinear)
+    k1, k2, k = 120.0, 9.0, 1.2
+    bd, ad = scipy.signal.bilinear([k], [1.0, k2, k1], fs=fs)
+    phi = scipy.signal.lfilter(bd, ad, ay)
+    rr = np.gradient(phi, t)
+    cols = {"t": t, "ay": ay + 0.02 * rng.standard_normal(n),
+            "roll_rate": rr + 0.002 * rng.standard_normal(n), "roll_angle": phi,
+            "speed": np.full(n, 20.0)}
+    for i in range(extra):
+        cols[f"unused_{i}"] = rng.standard_normal(n).astype(np.float32)
+    units = {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s", "roll_angle": "rad",
+             "speed": "m/s", **{f"unused_{i}": "m/s^2" for i in range(extra)}}
+    return pd.DataFrame(cols), units
+
+
+def peak_rss_mb(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int, str]:
+    """Run ``cmd``; return (peak RSS [MB], wall time [s], exit status, last stderr line)."""
+    t0 = time.perf_counter()
+    with tempfile.TemporaryFile() as err:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env)
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        lines = err.read().decode(errors="replace").strip().splitlines()
+    wall = time.perf_counter() - t0
+    return usage.ru_maxrss / 1024.0, wall, proc.returncode, (lines[-1] if lines else "")
+
+
+def main() -> None:
+    ap = parser(__doc__, "benchmarks-memory.md")
+    ap.add_argument("--hours", type=float, nargs="+", default=[1.0],
+                    help="record lengths [h] (default: 1; the issue also asks for 10)")
+    ap.add_argument("--fs", type=float, default=1000.0, help="sample rate [Hz]")
+    ap.add_argument("--formats", nargs="+", default=["parquet", "mf4", "csv"],
+                    choices=["parquet", "mf4", "csv"], help="file formats to measure")
+    ap.add_argument("--extra", type=int, default=5, help="channels rollid does not read")
+    ap.add_argument("--no-identify", action="store_true",
+                    help="measure the reader only (not `rollid identify`)")
+    ap.add_argument("--dir", type=Path, default=None,
+                    help="folder for the generated files (default: a temporary one)")
+    args = ap.parse_args()
+
+    from rollid.io import write_table
+
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    rows = []
+    with tempfile.TemporaryDirectory(dir=args.dir) as tmp:
+        for hours in args.hours:
+            table, units = make_table(hours, args.fs, args.extra)
+            n = len(table)
+            for fmt in args.formats:
+                path = Path(tmp) / f"rec_{hours:g}h.{fmt}"
+                t0 = time.perf_counter()
+                write_table(path, table, units)
+                wrote = time.perf_counter() - t0
+                size = path.stat().st_size / 2**20
+                read_cmd = [sys.executable, "-c",
+                            "import sys; from rollid.io import read_records; "
+                            "read_records(sys.argv[1])", str(path)]
+                r_mb, r_s, r_rc, r_err = peak_rss_mb(read_cmd, env)
+                if args.no_identify:
+                    i_mb, i_s, i_rc, i_err = float("nan"), float("nan"), 0, ""
+                else:
+                    i_mb, i_s, i_rc, i_err = peak_rss_mb(
+                        [sys.executable, "-m", "rollid", "identify", str(path)], env)
+                rows.append((hours, fmt, n, size, wrote, r_mb, r_s, r_rc, i_mb, i_s, i_rc,
+                             i_err if i_rc else ""))
+                print(f"{hours:g} h {fmt:8s} {size:8.0f} MB file  read {r_mb:7.0f} MB "
+                      f"{r_s:6.1f} s (rc {r_rc})  identify {i_mb:7.0f} MB {i_s:6.1f} s "
+                      f"(rc {i_rc}) {i_err if i_rc else ''}", flush=True)
+                path.unlink()
+            del table
+
+    lines = [
+        "# Peak memory: reading and identifying long records",
+        "",
+        f"`python benchmarks/memory.py --hours {' '.join(f'{h:g}' for h in args.hours)}"
+        f" --write` on {platform.machine()} ({os.cpu_count()} cores, Python "
+        f"{platform.python_version()}); a fresh process per cell, peak RSS from "
+        "`os.wait4` (`ru_maxrss`). Each file holds the 5 channels rollid reads (t, ay, "
+        f"roll_rate, roll_angle, speed) and {args.extra} float32 channels it does not, at "
+        f"{args.fs:g} Hz. Targets (issue 13): 1 h <= 600 MB, 10 h <= 2 GB.",
+        "",
+        "| record | format | samples | file [MB] | read: peak RSS [MB] | read [s] "
+        "| identify: peak RSS [MB] | identify [s] | target [MB] | met |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (hours, fmt, n, size, _w, r_mb, r_s, r_rc, i_mb, i_s, i_rc, i_err) in rows:
+        target = TARGET_MB.get(hours)
+        worst = i_mb if np.isfinite(i_mb) else r_mb
+        met = "—" if target is None else ("yes" if worst <= target and not (r_rc or i_rc)
+                                          else "no")
+        status = "" if not (r_rc or i_rc) else f" (exit {r_rc or i_rc}: {i_err})"
+        lines.append(f"| {hours:g} h | {fmt} | {n:,} | {size:.0f} | {r_mb:.0f} | {r_s:.1f} | "
+                     f"{i_mb:.0f} | {i_s:.1f}{status} | "
+                     f"{'—' if target is None else f'{target:.0f}'} | {met} |")
+    lines += ["", "The baseline is the Python interpreter with numpy, scipy, pandas, pyarrow, "
+              "numba and asammdf imported (about 250 MB of the figures above).", ""]
+    text = "\n".join(lines)
+    print()
+    print(text)
+    write(args, text)
+
+
+if __name__ == "__main__":
+    main()
