@@ -385,3 +385,27 @@ def test_reading_never_changes_the_input(tmp_path, mf4):
     read_record(mf4)
     assert mf4.read_bytes() == before
     assert not any(n.startswith("rollid-mdf-") for n in os.listdir(tmp_path))
+
+
+# -- saturation judged on the samples that matter (issue 9, point 4) -----------------------
+
+def test_step_run_in_at_rest_is_not_saturation(tmp_path):
+    from rollid.sim import simulate
+
+    run_ = simulate(manoeuvre="step", duration=20.0, fs=100.0)
+    p = tmp_path / "step.csv"
+    rec = run_.record
+    write_table(p, pd.DataFrame({"t": rec.t, "ay": rec.ay, "roll_rate": rec.roll_rate,
+                                 "roll_angle": rec.roll_angle}),
+                {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s", "roll_angle": "rad"})
+    got = read_record(p)
+    assert not any("saturated" in w for w in got.meta["warnings"]), got.meta["warnings"]
+
+
+def test_real_clipping_at_1_ms2_is_still_flagged(tmp_path):
+    t, ay, rr = _signals()
+    rng = np.random.default_rng(3)
+    ay = np.clip(ay + 0.02 * rng.standard_normal(t.size), -1.0, 1.0)
+    got = read_record(_csv(tmp_path / "clip.csv", t, ay, rr))
+    warn = " ".join(got.meta["warnings"])
+    assert "saturated" in warn and "at 1;" in warn and "at -1 " in warn
