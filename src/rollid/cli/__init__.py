@@ -50,7 +50,7 @@ def _main_options(
 
 def _register() -> None:
     # Sub-commands live in their own modules; importing them registers them on ``app``.
-    from . import demo, identify, live, simulate  # noqa: F401
+    from . import batch, demo, identify, live, simulate  # noqa: F401
 
 
 # Bidirectional overrides and line/paragraph separators reorder or break what a terminal

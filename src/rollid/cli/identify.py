@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, NamedTuple
 
 import numpy as np
 import typer
@@ -198,6 +199,72 @@ def planned_outputs(stems: list[str], json_path: Path | None,
                      for i, stem in enumerate(stems)}
 
 
+class Options(NamedTuple):
+    """The options ``identify`` and ``batch`` share, checked, as the library's keywords."""
+
+    read: dict[str, Any]       # read_records(path, **read)
+    imu_frame: str | None      # apply_imu_frame(record, imu_frame)
+    flip: list[str] | None     # apply_flips(record, flip), after the IMU frame
+    longest: bool              # only the longest segment of a file
+    identify: dict[str, Any]   # identify_record(record, **identify)
+    results: dict[str, Any]    # results_dict(identification, **results)
+
+
+def shared_options(
+    *, time: str | None, ay: str | None, roll_rate: str | None, roll_angle: str | None,
+    speed: str | None, steer: str | None, yaw_rate: str | None, ax: str | None, bank: str,
+    imu_height: float | None, reference_frame: str, unit: list[str] | None, ay_frame: str,
+    imu_frame: str | None,
+    flip: list[str] | None, skew: str | None, offsets: str, check: bool,
+    windows: float | None, fs: float | None, on_gap: str, max_gap: float, longest: bool,
+    method: str, config: str, forgetting: str | None, lam: float | None, rate: float | None,
+    observer_k: str | None, k1_nominal: float | None, k2_nominal: float | None,
+    j_xs: float | None, m_s: float | None, settle: float | None,
+) -> Options:
+    """Check the shared options (named as ``identify_cmd``'s parameters) and turn them into
+    the keywords of read_records, identify_record and results_dict; raises InputError."""
+    units = parse_units(unit)
+    skew_s = parse_skew(skew)
+    rls, k = method_settings(None if forgetting is None else str(forgetting), lam, rate,
+                             observer_k)
+    if j_xs is not None and not j_xs > 0:
+        raise InputError(f"--J-xs must be a positive roll inertia in kg m^2, got {j_xs}")
+    if m_s is not None and j_xs is None:
+        raise InputError("--m-s needs --J-xs as well")
+    if windows is not None:
+        from ..identifiability import BLOCK_S
+
+        # A verdict fits the roll gradient on blocks of BLOCK_S: a shorter window holds none.
+        if not (math.isfinite(windows) and windows >= BLOCK_S):
+            raise InputError(f"--windows {windows:g}: a window must be at least {BLOCK_S:g} s "
+                             "(one block of the gradient fit)")
+    for role in flip or []:   # checked here too, so that batch refuses it before any work
+        if role.strip().lower().replace("-", "_") not in FLIPPABLE:
+            raise InputError(f"--flip wants one of {', '.join(FLIPPABLE)}, got '{role}'")
+    smo: dict[str, Any] = {}
+    for flag, name, val in (("--k1-nominal", "k1_nominal", k1_nominal),
+                            ("--k2-nominal", "k2_nominal", k2_nominal)):
+        if val is not None:
+            if not (val > 0 and math.isfinite(val)):
+                raise InputError(f"{flag} must be positive, got {val}")
+            smo[name] = val
+    methods = ("rls", "smo", "oe") if method == Method.all else (str(method),)
+    return Options(
+        read={"time": time, "ay": ay, "roll_rate": roll_rate, "roll_angle": roll_angle,
+              "speed": speed, "steer": steer, "yaw_rate": yaw_rate, "ax": ax, "units": units,
+              "ay_frame": str(ay_frame), "fs": fs, "on_gap": str(on_gap), "max_gap": max_gap},
+        imu_frame=imu_frame, flip=list(flip) if flip else None, longest=longest,
+        identify={"methods": methods, "config": str(config), "rls": rls or None,
+                  "smo": smo or None, "k": k, "check": check, "windows": windows,
+                  "offsets": str(offsets), "skew": skew_s, "bank": str(bank),
+                  "reference_frame": str(reference_frame), "imu_height": imu_height},
+        results={"settle": settle, "J_xs": j_xs, "m_s": m_s})
+
+
+#: The names of identify_cmd's parameters that shared_options takes (batch has them too).
+SHARED = tuple(inspect.signature(shared_options).parameters)
+
+
 @app.command("identify")
 def identify_cmd(
     files: Annotated[list[Path], typer.Argument(help="Measurement files: CSV (.csv, .csv.gz), "
@@ -314,32 +381,11 @@ def identify_cmd(
     Channels are found by built-in names (CarMaker, INS, IMU, rollid's own) unless
     given; units come from the file, else --unit, else an assumption that is printed.
     """
-    units = parse_units(unit)
-    skew_s = parse_skew(skew)
-    rls, k = method_settings(None if forgetting is None else forgetting.value, lam, rate,
-                             observer_k)
     if series_path is not None and not series_path.name.lower().endswith(
             (".csv", ".csv.gz", ".parquet", ".pq")):
         raise InputError(f"{series_path}: --series must end in .csv, .csv.gz or .parquet")
-    if j_xs is not None and not j_xs > 0:
-        raise InputError(f"--J-xs must be a positive roll inertia in kg m^2, got {j_xs}")
-    if m_s is not None and j_xs is None:
-        raise InputError("--m-s needs --J-xs as well")
-    if windows is not None:
-        from ..identifiability import BLOCK_S
-
-        # A verdict fits the roll gradient on blocks of BLOCK_S: a shorter window holds none.
-        if not (math.isfinite(windows) and windows >= BLOCK_S):
-            raise InputError(f"--windows {windows:g}: a window must be at least {BLOCK_S:g} s "
-                             "(one block of the gradient fit)")
-    smo: dict[str, Any] = {}
-    for flag, name, val in (("--k1-nominal", "k1_nominal", k1_nominal),
-                            ("--k2-nominal", "k2_nominal", k2_nominal)):
-        if val is not None:
-            if not (val > 0 and math.isfinite(val)):
-                raise InputError(f"{flag} must be positive, got {val}")
-            smo[name] = val
-    methods = ("rls", "smo", "oe") if method is Method.all else (method.value,)
+    # the options `rollid batch` shares, checked once, as the library's keywords
+    opts = shared_options(**{n: v for n, v in locals().items() if n in SHARED})
     # Before any work: no output may replace an input, another output or someone's file.
     # Segments are not known yet (one result per file assumed); checked again at the end.
     outs, folders = planned_outputs([Path(f).stem for f in files], json_path, series_path,
@@ -352,33 +398,25 @@ def identify_cmd(
     failed = 0
     for path in files:
         try:
-            recs = read_records(path, time=time, ay=ay, roll_rate=roll_rate,
-                                roll_angle=roll_angle, speed=speed, steer=steer,
-                                yaw_rate=yaw_rate, ax=ax, units=units,
-                                ay_frame=ay_frame.value, fs=fs, on_gap=on_gap.value,
-                                max_gap=max_gap)
+            recs = read_records(path, **opts.read)
         except InputError as exc:
             if len(files) == 1:
                 raise
             err.print(Text(error_message(exc), style="bold red"))
             failed += 1
             continue
-        if longest and len(recs) > 1:
+        if opts.longest and len(recs) > 1:
             best = max(recs, key=lambda r: r.duration)
             best.meta["notes"].append(f"--longest: segment {best.meta['segment'] + 1} of "
                                       f"{len(recs)} kept")
             recs = [best]
         for rec in recs:
-            rec = apply_flips(apply_imu_frame(rec, imu_frame), flip)
+            rec = apply_flips(apply_imu_frame(rec, opts.imu_frame), opts.flip)
             print_record(rec)
-            with progress(f"identifying {path.name}", stages=len(methods) + 2) as cb:
-                ident = identify_record(rec, methods=methods, config=config.value,
-                                        rls=rls or None, smo=smo or None, k=k, check=check,
-                                        windows=windows,
-                                        offsets=offsets.value, skew=skew_s, bank=bank.value,
-                                        reference_frame=reference_frame.value,
-                                        imu_height=imu_height, progress=cb)
-            data = results_dict(ident, settle=settle, J_xs=j_xs, m_s=m_s)
+            with progress(f"identifying {path.name}",
+                          stages=len(opts.identify["methods"]) + 2) as cb:
+                ident = identify_record(rec, **opts.identify, progress=cb)
+            data = results_dict(ident, **opts.results)
             print_results(data)
             out.print()
             results.append((ident, data))
