@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.text import Text
 
-from ..io.safe_write import check_outputs
+from ..io.safe_write import check_outputs, write_text
 from ..model import RollModel
 from ..record import Record
 from . import _common, app, printable
@@ -55,7 +56,7 @@ def demo_cmd(
     Prints the results beside the true equivalent linear model and the paper's reported
     errors, and writes the report (figures and index.html) to --report.
     """
-    from ..io import model_values, results_dict, write_results
+    from ..io import model_values, results_dict, results_document
     from ..report import (  # the paper's errors (§6)
         PAPER_ERROR_WINDOW,
         PAPER_FIGURES,
@@ -83,12 +84,15 @@ def demo_cmd(
                   "automotive IMU (its 10 ms latency and 30 Hz filter alone put ~0.2° between "
                   "φ̂ and the undelayed reference in the 4 Hz sweep)", highlight=False)
     if json_path is not None:
-        for p in write_results(ident, json_path, settle=settle):
-            out.print(Text(printable(f"wrote {p}")), soft_wrap=True)
+        # the dict the tables were printed from: the JSON shows the same numbers
+        p = write_text(json_path, json.dumps(results_document([data]), indent=2,
+                                             allow_nan=False) + "\n")
+        out.print(Text(printable(f"wrote {p}")), soft_wrap=True)
     if not no_report:
         from ..report import write_report
 
         paths = write_report(ident, report, title="rollid demo: the paper's identification drive",
                              settle=None if settle is None else float(rec.t[0] + settle),
-                             truth=truth, reference_figures=PAPER_FIGURES, force=force)
+                             truth=truth, reference_figures=PAPER_FIGURES, force=force,
+                             data=data)
         out.print(Text(printable(f"wrote {paths['index.html']}")), soft_wrap=True)

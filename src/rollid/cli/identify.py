@@ -427,24 +427,21 @@ def identify_cmd(
                                         json_path, series_path, report)
         check_outputs(files, outs, folders=folders, force=force)
     if json_path is not None and n:
-        if n == 1:
-            written += write_results(results[0][0], json_path, settle=settle, J_xs=j_xs,
-                                     m_s=m_s)
-        else:
-            written.append(write_text(json_path, json.dumps(
-                results_document([d for _, d in results]), indent=2, allow_nan=False) + "\n"))
+        # the very dicts the tables were printed from: one computation, three outputs
+        written.append(write_text(json_path, json.dumps(
+            results_document([d for _, d in results]), indent=2, allow_nan=False) + "\n"))
     if series_path is not None:
         for i, (ident, _) in enumerate(results):
             written += write_results(ident, series_path=numbered(series_path, i, n))
     if report is not None:
         from ..report import write_report
 
-        for i, (ident, _) in enumerate(results):
+        for i, (ident, data) in enumerate(results):
             rec = ident.record
             d = report_folder(report, Path(rec.source).stem, i, n)
             paths = write_report(ident, d, title=f"rollid: {Path(rec.source).name}",
                                  settle=None if settle is None else float(rec.t[0] + settle),
-                                 force=force)
+                                 force=force, data=data)
             written.append(paths["index.html"])
     for p in written:
         out.print(Text(printable(f"wrote {p}")), soft_wrap=True)
