@@ -84,7 +84,8 @@ def test_bias_and_initial_state_are_recovered(drive):
     # start in the middle of the manoeuvre (the body is rolling) with a gyro bias
     a = int(18.3 * drive.fs)
     bias = math.radians(0.5)
-    fit = OutputError().fit(drive.ay[a:], drive.roll_rate[a:] + bias, 0.01)
+    # (without the default low-pass, whose zero-phase ends would blur the first samples)
+    fit = OutputError(lowpass_hz=None).fit(drive.ay[a:], drive.roll_rate[a:] + bias, 0.01)
     seg = fit.segments[0]
     assert seg.rate_bias == pytest.approx(bias, rel=1e-3)
     assert seg.x0[0] == pytest.approx(drive.roll_angle[a], abs=1e-5)

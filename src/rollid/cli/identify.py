@@ -375,6 +375,10 @@ def identify_cmd(
     force: Annotated[bool, typer.Option(
         "--force", help="Replace existing output files (and write into report folders "
         "holding files) that rollid did not write. Outputs never replace inputs.")] = False,
+    joint: Annotated[bool, typer.Option(
+        "--joint", help="One model from all the records together (Method 3: shared k1, k2, "
+        "k; each record its own initial state and offsets); verdict for the combination "
+        "and per record, and which record disagrees.")] = False,
 ) -> None:
     """Identify the roll dynamics from measurement files and print a table per file.
 
@@ -395,6 +399,7 @@ def identify_cmd(
     from ..io import read_records, results_dict, results_document, write_results
 
     results = []   # (identification, data)
+    joint_records = []
     failed = 0
     for path in files:
         try:
@@ -413,6 +418,9 @@ def identify_cmd(
         for rec in recs:
             rec = apply_flips(apply_imu_frame(rec, opts.imu_frame), opts.flip)
             print_record(rec)
+            if joint:
+                joint_records.append(rec)
+                continue
             with progress(f"identifying {path.name}",
                           stages=len(opts.identify["methods"]) + 2) as cb:
                 ident = identify_record(rec, **opts.identify, progress=cb)
@@ -420,6 +428,12 @@ def identify_cmd(
             print_results(data)
             out.print()
             results.append((ident, data))
+    if joint:
+        from .joint import run_joint
+
+        run_joint(joint_records, json_path=json_path, offsets=opts.identify["offsets"],
+                  skew=opts.identify["skew"])
+        return
     n = len(results)
     written: list[Path] = []
     if n:

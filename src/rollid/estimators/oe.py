@@ -92,6 +92,15 @@ START_FN_HZ = tuple(np.geomspace(0.4, 5.0, 12))
 START_ZETA = (0.1, 0.25, 0.45, 0.7, 1.1)
 #: Rate [Hz] of the view the start grid is searched on.
 START_FS = 40.0
+#: Default low-pass [Hz] applied alike to a_y and roll rate before the fit (zero phase).
+#: The roll lives below it; above it a_y carries sensor noise only, which — fed through
+#: the model — correlates with the sensitivities and biases the fit (errors in variables:
+#: −0.3 % on k1 from 0.02 m/s² a_y noise on three slow sines, −0.02 % with it).
+LOWPASS_HZ = 5.0
+#: Shortest Bartlett lag [s] of the robust covariance: the scores are correlated over the
+#: roll response (a period and its decay); Andrews' plug-in alone, on a residual that is
+#: mostly white sensor noise, picks a few samples and misses that.
+MIN_HAC_S = 1.0
 
 
 def decimated_view(
@@ -380,6 +389,33 @@ class OEProblem:
             p[self.seg_slice(s)] = q
         return cost, p
 
+    def fit_nuisance(self, model: RollModel) -> np.ndarray:
+        """p with (k1, k2, k) of ``model`` and each segment's bias and initial state solved
+        by linear least squares on its weighted samples (skew 0): e.g. to score a model
+        on held-out data with the record's own nuisances."""
+        p = np.zeros(self.n_params)
+        p[0], p[1], p[2] = math.log(model.k1), math.log(model.k2), model.k
+        m = self.n_seg_params - int(self.skew)
+        for s, seg in enumerate(self.segments):
+            c = np.empty(8)
+            foh_coefficients(model.k1, model.k2, model.k, seg.dt, c)
+            u = _correct(seg.u) if self.input_correction else seg.u
+            x0 = np.zeros(2) if self.initial_state else np.array(
+                [model.roll_gradient * u[0], 0.0])
+            ff = free_forced(c, np.ascontiguousarray(u), x0)
+            cols = []
+            if self.rate_bias:
+                cols.append(np.ones(u.size))
+            if self.initial_state:
+                cols += [ff[:, 1], ff[:, 2]]
+            q = np.zeros(self.n_seg_params)
+            if cols:
+                a = np.column_stack(cols) * seg.w[:, None]
+                coef = np.linalg.lstsq(a, (seg.y - ff[:, 0]) * seg.w, rcond=None)[0]
+                q[:m] = coef
+            p[self.seg_slice(s)] = q
+        return p
+
     def coarse(self, fs: float) -> OEProblem:
         """The same problem on views decimated to ≤ ``fs`` (for the start search only)."""
         segs = []
@@ -406,7 +442,8 @@ class OEProblem:
 class SegmentFit:
     """Per-record nuisance values and residual figures of an output-error fit.
 
-    rate_bias [rad/s]; x0 = (φ0 [rad], φ̇0 [rad/s]) on the view's first sample;
+    rate_bias [rad/s]; x0 = (φ0 [rad], φ̇0 [rad/s]) on the view's first sample (of the
+    low-passed signals, when the fit low-passes);
     skew [s] (a_y late by it; 0 unless fitted); sigma: residual RMS [rad/s];
     n: samples that entered the cost; residual: ŷ − y on the view [rad/s].
     """
@@ -466,17 +503,23 @@ class OutputError:
     skew : fit the channel skew τ per record (a_y late by τ), within ±``max_skew`` s.
     input_correction : pre-filter the input so that the FOH step is O(h⁴) accurate
         for a band-limited a_y.
+    lowpass_hz : zero-phase low-pass applied to both signals first (None: off).
     max_nfev : most residual evaluations of ``least_squares``.
     """
 
     def __init__(self, *, fit_fs: float = FIT_FS, rate_bias: bool = True,
                  initial_state: bool = True, skew: bool = False, max_skew: float = 0.1,
-                 input_correction: bool = True, max_nfev: int = 60) -> None:
+                 input_correction: bool = True, lowpass_hz: float | None = LOWPASS_HZ,
+                 max_nfev: int = 60) -> None:
         if not (fit_fs > 0 and math.isfinite(fit_fs)):
             raise ValueError(f"fit_fs must be a positive rate in Hz, got {fit_fs!r}")
         self.fit_fs, self.rate_bias, self.initial_state = float(fit_fs), rate_bias, initial_state
         self.skew, self.max_skew = skew, float(max_skew)
         self.input_correction, self.max_nfev = input_correction, int(max_nfev)
+        if lowpass_hz is not None and not (lowpass_hz > 0 and math.isfinite(lowpass_hz)):
+            raise ValueError(f"lowpass_hz must be a positive frequency in Hz or None, got "
+                             f"{lowpass_hz!r}")
+        self.lowpass_hz = lowpass_hz
 
     def problem(self, data: Sequence[tuple]) -> OEProblem:
         """The least-squares problem for records given as (ay, roll_rate, dt, mask[, edge]).
@@ -492,6 +535,12 @@ class OutputError:
             ay = check_signal(ay, "ay")
             rr = check_signal(rr, "roll_rate", n=ay.size)
             u, y, h, q = decimated_view(ay, rr, dt, self.fit_fs)
+            if self.lowpass_hz is not None and self.lowpass_hz < 0.4 / h:
+                # one zero-phase filter on both: the input-output relation is unchanged
+                sos = scipy.signal.butter(2, self.lowpass_hz, fs=1.0 / h, output="sos")
+                pad = min(u.size - 1, 3 * int(round(1.0 / (self.lowpass_hz * h))))
+                u = np.ascontiguousarray(scipy.signal.sosfiltfilt(sos, u, padlen=pad))
+                y = np.ascontiguousarray(scipy.signal.sosfiltfilt(sos, y, padlen=pad))
             w = np.ones(u.size)
             if mask is not None:
                 m = np.asarray(mask, bool)
@@ -609,6 +658,7 @@ class OutputError:
             i += n
             m = seg.w > 0
             lag = _andrews_lag(hs[m]) if m.sum() > 10 else 0
+            lag = min(max(lag, int(round(MIN_HAC_S / seg.dt))), n // 4)
             lags.append(lag)
             meat += hac_covariance(hs, lag)
         n_fit = int(sum((seg.w > 0).sum() for seg in prob.segments))
