@@ -194,6 +194,7 @@ def test_batch_has_every_identification_option_of_identify():
 
     from rollid.cli.identify import SHARED, identify_cmd
 
-    own_outputs = {"files", "json_path", "series_path", "report", "force"}
+    # (--joint makes one model of all files: a mode of identify, not a per-file option)
+    own_outputs = {"files", "json_path", "series_path", "report", "force", "joint"}
     params = set(inspect.signature(identify_cmd).parameters)
     assert params - own_outputs == set(SHARED)
