@@ -147,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help=f"write {OUT.name} into docs/")
     ap.add_argument("--quick", action="store_true", help="one plant and one car only")
+    ap.add_argument("--out", type=Path, default=OUT, help="where --write writes")
     args = ap.parse_args(argv)
     warm = linear_drive(RollModel(120.0, 7.5, 0.95), fs=100.0, duration=20.0)
     oe_fit(warm.ay, warm.roll_rate, 0.01)                                   # compile
@@ -179,10 +180,10 @@ def main(argv: list[str] | None = None) -> int:
                 .rsplit("\n\nRun:", 1)[0] + "\n\nErrors against the reference (linear: the "
                 "plant; simulator: the ground-truth fit).\n\n" + "\n".join(lines) + "\n\n"
                 + summary + "\n\n" + "\n".join(speed) + "\n")
-        tmp = OUT.with_suffix(".md.tmp")
+        tmp = args.out.with_name(args.out.name + ".tmp")
         tmp.write_text(text, encoding="utf-8")
-        tmp.replace(OUT)
-        print(f"wrote {OUT}")
+        tmp.replace(args.out)
+        print(f"wrote {args.out}")
     return 0
 
 
