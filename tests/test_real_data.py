@@ -71,7 +71,7 @@ def test_skew_is_estimated_and_compensated():
     d = linear_drive(LIGHT, fs=100.0)
     delay = 0.040  # a_y stamped 40 ms late (the third v-tap absorbs about one sample)
     ay_late = np.interp(d.t - delay, d.t, d.ay)
-    plain = identify(d.t, ay_late, d.roll_rate, methods=["rls"], check=False)["rls"]
+    plain = identify(d.t, ay_late, d.roll_rate, methods=["rls"], check=False, skew=0)["rls"]
     fixed = identify(d.t, ay_late, d.roll_rate, methods=["rls"], skew="auto", check=False)
     est = fixed.identifiability["preprocessing"]["skew"]
     assert est["identifiable"]

@@ -14,9 +14,11 @@ import re
 
 import numpy as np
 
-from .identifiability import GRADIENT_BAND, bandpass, gradient_fit
+from .fits import gradient_fit
 from .model import G
+from .policy import DEFAULT_POLICY
 from .record import Record
+from .signals import bandpass
 
 __all__ = ["ConventionCheck", "check_conventions", "convention_notes"]
 
@@ -55,7 +57,7 @@ class ConventionCheck:
 def check_conventions(record: Record) -> ConventionCheck:
     """The sign and scale of a_y against the integrated roll rate, in the gradient band."""
     t, ay, rr, fs = record.t, record.ay, record.roll_rate, record.fs
-    lo, hi = GRADIENT_BAND
+    lo, hi = DEFAULT_POLICY.gradient_band
     hi = min(hi, 0.4 * fs)
     x = bandpass(ay, fs, lo, hi, order=4)
     theta = np.r_[0.0, np.cumsum(0.5 * (rr[1:] + rr[:-1]) / fs)]

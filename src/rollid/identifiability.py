@@ -35,12 +35,22 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.optimize
-import scipy.signal
 
+from .fits import (
+    GradientFit,
+    OutputErrorFit,
+    as_record,
+    fit_output_error,
+    gradient_fit,
+    plausible,
+    static_gradient_fit,
+    static_rate,
+)
+from .frames import model_road_to_body
 from .model import G, RollModel
-from .preprocess import bandpass, gradient_road_to_body, model_road_to_body, shift
-from .record import check_signal
+from .policy import DEFAULT_POLICY, Policy
+from .record import Record
+from .signals import bandpass, coherent_shares, dominant_tone, interleaved_folds
 
 __all__ = [
     "GradientFit",
@@ -49,384 +59,77 @@ __all__ = [
     "WindowVerdict",
     "assess",
     "assess_windows",
+    "best_gradient",
     "cross_validate",
     "fit_output_error",
     "gradient_fit",
+    "gradient_ok",
     "interleaved_folds",
     "plausible",
+    "score_held_out",
+    "static_gradient_fit",
 ]
 
-# -- thresholds (documented in docs/real-data.md) ------------------------------
-#: Band-passed a_y RMS [m/s²] below which nothing is identified (0.03 g: the roll
-#: it causes, ~0.1°, is the size of an INS roll error or a gyro-bias drift).
-MIN_AY_RMS = 0.3
-#: Mean coherence of roll rate with a_y where a_y has its power (gradient band).
-MIN_COHERENCE = 0.6
-#: The static gradient model must explain this share of the roll angle variance.
-MIN_GRADIENT_R2 = 0.7
-#: Interleaved folds must agree on the gradient within this relative spread.
-MAX_GRADIENT_SPREAD = 0.15
-#: Highest power-weighted frequency [Hz] of a_y in the gradient band at which the roll may
-#: be read as static: the static model's gain error is about (f/f_n)², 36 % at 0.6 Hz for
-#: the softest car (f_n = 1 Hz), 9-16 % for usual ones (1.5-2 Hz).
-MAX_STATIC_FREQUENCY = 0.6
-#: Coherent a_y power share above 0.5·f_n needed to see k1 and k2 separately.
-MIN_DYNAMIC_SHARE = 0.05
-#: Fold agreement for f_n and ζ, and the output-error CRB limits (relative).
-MAX_FN_SPREAD, MAX_ZETA_SPREAD = 0.10, 0.25
-MAX_FN_SD, MAX_ZETA_SD = 0.10, 0.25
-#: Out-of-sample roll-rate error of the dynamic model / that of the static model.
-MAX_CV_RATIO = 0.8
-#: Physically plausible ranges for a road vehicle's roll (passenger cars: f_n
-#: 1–3 Hz, ζ 0.2–0.8, gradient 2–8 deg/g; generous margins around those).
-PLAUSIBLE_FN_HZ = (0.3, 6.0)
-PLAUSIBLE_ZETA = (0.05, 2.0)
-PLAUSIBLE_GRADIENT_DEG_PER_G = (0.3, 15.0)
-#: Default roll eigenfrequency [Hz] when nothing better is known.
-F_N_DEFAULT = 1.5
-#: Length [s] of the interleaved blocks the folds are made of.
-BLOCK_S = 5.0
-#: Band [Hz] for the gradient (well below f_n: |G/K0 − 1| ≈ (f/f_n)² stays small)
-#: and for the dynamic fit (must reach above f_n).
-GRADIENT_BAND = (0.05, 1.0)
-DYNAMIC_BAND = (0.1, 5.0)
 
+# -- held-out scoring ----------------------------------------------------------------
 
-def _fs(t: np.ndarray) -> float:
-    return 1.0 / float((t[-1] - t[0]) / (t.size - 1))
-
-
-def interleaved_folds(n: int, fs: float, block: float = BLOCK_S) -> np.ndarray:
-    """Fold index 0/1 per sample, alternating in blocks of ``block`` seconds.
-
-    Interleaving (rather than halves) gives both folds the same mix of the
-    manoeuvre: the first half of a frequency sweep alone is quasi-static.
-    """
-    nb = max(1, int(round(block * fs)))
-    return (np.arange(n) // nb) % 2
-
-
-def plausible(model: RollModel) -> tuple[bool, tuple[str, ...]]:
-    """Whether a body-frame model is stable and within the plausible ranges."""
-    why = []
-    if not model.is_stable:
-        why.append(f"unstable (k1 = {model.k1:.4g}, k2 = {model.k2:.4g})")
-        return False, tuple(why)
-    fn, z, k0 = model.natural_frequency_hz, model.damping_ratio, model.roll_gradient_deg_per_g
-    if not PLAUSIBLE_FN_HZ[0] <= fn <= PLAUSIBLE_FN_HZ[1]:
-        why.append(f"f_n {fn:.2f} Hz outside {PLAUSIBLE_FN_HZ} Hz")
-    if not PLAUSIBLE_ZETA[0] <= z <= PLAUSIBLE_ZETA[1]:
-        why.append(f"damping ratio {z:.3f} outside {PLAUSIBLE_ZETA}")
-    if not PLAUSIBLE_GRADIENT_DEG_PER_G[0] <= k0 <= PLAUSIBLE_GRADIENT_DEG_PER_G[1]:
-        why.append(f"roll gradient {k0:.2f} deg/g outside {PLAUSIBLE_GRADIENT_DEG_PER_G}")
-    return not why, tuple(why)
-
-
-# -- the roll gradient -----------------------------------------------------------
-
-@dataclass(frozen=True)
-class GradientFit:
-    """Roll gradient from roll rate and a_y alone (the INS roll is not used).
-
-    value : K0 = k/k1 against body-frame a_y,m [rad per m/s²] (the model's).
-    value_in_frame : the gradient against the a_y as given (= value for body;
-        K0' = k/(k1 − g·k) for road), i.e. what to multiply *that* a_y with.
-    ci95 : 95 % interval of ``value`` (regression error with the effective number
-        of independent samples, widened to the fold disagreement).
-    r2 : share of the band-passed roll-angle variance explained.
-    folds : the value on each interleaved fold; spread : |K_a − K_b|/|K|.
-    rate_bias : the roll-rate bias [rad/s] fitted alongside (the ramp it makes in ∫φ̇).
-    f_eff : power-weighted frequency [Hz] of a_y between the band's lower edge and 5 Hz:
-        the static reading holds only well below f_n.
-    """
-
-    value: float
-    value_in_frame: float
-    ay_frame: str
-    ci95: tuple[float, float]
-    r2: float
-    folds: tuple[float, float]
-    spread: float
-    ay_rms: float
-    band: tuple[float, float]
-    rate_bias: float = 0.0
-    f_eff: float = 0.0
-
-    @property
-    def deg_per_g(self) -> float:
-        """Body-frame roll gradient [deg/g]."""
-        return math.degrees(self.value) * G
-
-
-def _integrate(rate: np.ndarray, dt: float) -> np.ndarray:
-    """Trapezoidal running integral (the band-pass removes its constant and drift)."""
-    return np.r_[0.0, np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)]
-
-
-def _mean_frequency(x: np.ndarray, fs: float) -> float:
-    """Power-weighted mean frequency [Hz] of x."""
-    X = np.abs(np.fft.rfft(x)) ** 2
-    f = np.fft.rfftfreq(x.size, 1.0 / fs)
-    tot = float(X.sum())
-    return float((f * X).sum() / tot) if tot > 0 else math.nan
-
-
-def _lstsq2(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """(coefficients, gradient, bias) of y = K·x + b·r; nan where x carries no power."""
-    if not float(X[:, 0] @ X[:, 0]) > 0:
-        return np.full(2, np.nan), math.nan, math.nan
-    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
-    return coef, float(coef[0]), float(coef[1])
-
-
-def gradient_fit(
-    t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, *, ay_frame: str = "body",
-    band: tuple[float, float] = GRADIENT_BAND, block: float = BLOCK_S,
-) -> GradientFit:
-    """Least-squares roll gradient from the integrated roll rate and a_y.
-
-    With θ = ∫φ̇ dt and B a zero-phase band-pass on ``band``, regress
-    B·θ = K·B·a_y (no intercept: B removes offsets, a roll-rate bias — a ramp in
-    θ — and the unknown initial angle).  In a band well below f_n the roll is
-    static, φ ≈ K·a_y, so K is the gradient against the a_y given; for road-frame
-    a_y it is converted to the body frame, K0 = K'/(1 + g·K').
-    """
-    t = check_signal(t, "t")
-    ay = check_signal(ay, "ay", n=t.size)
-    rr = check_signal(roll_rate, "roll_rate", n=t.size)
-    fs = _fs(t)
-    # Order 4 (8 after filtfilt): a steep upper edge keeps the resonance out.
-    x = bandpass(ay, fs, *band, order=4)
-    y = bandpass(_integrate(rr, 1.0 / fs), fs, *band, order=4)
-    # A roll-rate bias b is a ramp b·t in θ. The band-pass removes most of it, but not on a
-    # record of a few periods of the lower edge, so b is fitted as a second regressor
-    # (SPEC §7: "a bias on the roll rate can be removed by a constant regressor").
-    r = bandpass(t - t[0], fs, *band, order=4)
-    X = np.column_stack([x, r])
-    sxx = float(x @ x)
-    coef, k, b = _lstsq2(X, y)
-    e = y - X @ coef if np.all(np.isfinite(coef)) else y
-    r2 = 1.0 - float(e @ e) / float(y @ y) if float(y @ y) > 0 else math.nan
-    fold = interleaved_folds(t.size, fs, block)
-    ks = []
-    for f in (0, 1):
-        s = fold == f
-        ks.append(_lstsq2(X[s], y[s])[1])
-    spread = abs(ks[0] - ks[1]) / abs(k) if k else math.inf
-    # Band-limited residuals are correlated: ~2·(hi − lo)·T independent samples.
-    n_eff = max(2.0, 2.0 * (band[1] - band[0]) * float(t[-1] - t[0]))
-    if sxx > 0:
-        # the gradient's share of (XᵀX)⁻¹: the bias regressor widens it where it competes
-        xtx = X.T @ X
-        det = float(xtx[0, 0] * xtx[1, 1] - xtx[0, 1] ** 2)
-        inv00 = float(xtx[1, 1]) / det if det > 0 else 1.0 / sxx
-        se = math.sqrt(float(e @ e) / max(n_eff - 2, 1.0) * inv00)
-    else:
-        se = math.inf
-    half = max(1.96 * se, 0.5 * abs(ks[0] - ks[1]))
-    conv = gradient_road_to_body if ay_frame == "road" else (lambda v: v)
-    if ay_frame not in ("body", "road"):
-        raise ValueError(f"ay_frame must be 'body' or 'road', not {ay_frame!r}")
-    return GradientFit(
-        value=conv(k), value_in_frame=k, ay_frame=ay_frame,
-        ci95=(conv(k - half), conv(k + half)), r2=r2,
-        folds=(conv(ks[0]), conv(ks[1])), spread=spread,
-        ay_rms=float(np.std(x)), band=tuple(band), rate_bias=b,
-        # where the lateral excitation lies overall, not only inside the gradient band,
-        # whose upper edge would hide a sine just above it
-        f_eff=_mean_frequency(bandpass(ay, fs, band[0], min(5.0, 0.4 * fs), order=4), fs))
-
-
-# -- the dynamic model by output error ----------------------------------------------
-
-@dataclass(frozen=True)
-class OutputErrorFit:
-    """Roll model fitted to the band-passed roll rate by output error.
-
-    model : body-frame :class:`RollModel` (converted when a_y was road frame);
-    model_in_frame : the model against the a_y as given.
-    skew : fitted delay of a_y behind the roll rate [s] (0 unless fitted).
-    at_bound : names of the parameters that ended on a bound.
-    rel_sd : Cramér–Rao standard deviations (relative for f_n, ζ, K0; in s for
-        the skew), from the Jacobian with the effective sample count.
-    cond : condition number of the column-normalised Jacobian.
-    rss, rss_static : residual sum of squares of this and of the static model
-        (φ̇ = K·d a_y/dt) on the fitted samples.
-    """
-
-    model: RollModel | None
-    model_in_frame: RollModel | None
-    skew: float
-    at_bound: tuple[str, ...]
-    rel_sd: dict[str, float]
-    cond: float
-    rss: float
-    rss_static: float
-    static_gradient_in_frame: float
-
-
-def _static_rate(bu: np.ndarray, fs: float) -> np.ndarray:
-    return np.gradient(bu, 1.0 / fs)
-
-
-def fit_output_error(
-    t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, *, ay_frame: str = "body",
-    band: tuple[float, float] = DYNAMIC_BAND, mask: np.ndarray | None = None,
-    f_n_hint: float | None = None, skew: bool = False, max_skew: float = 0.1,
-    model: RollModel | None = None, edge: float = 1.0, start: RollModel | None = None,
-) -> OutputErrorFit:
-    """Fit (f_n, ζ, K0) [and a skew τ] so that G(s)·s·e^(−sτ) driven by B·a_y
-    reproduces B·φ̇ (B the zero-phase band-pass on ``band``).
-
-    Output error is used because it needs no derivative of the noisy roll rate
-    and is not biased by roll-rate noise (equation-error regressions are: SPEC
-    §7).  The parametrisation ln ω_n, ln ζ keeps the model stable; a fit that
-    wants instability (negative damping) ends on the ζ bound and is reported
-    as ``at_bound``.  Only samples in ``mask`` (and not within ``edge`` s of the
-    ends) enter the cost; the model is simulated over the whole record, so the
-    input before a masked stretch sets its initial state.  With ``model`` given
-    only the skew is fitted; ``start`` (in the frame of ``ay``) adds a start point.
-    """
-    t = check_signal(t, "t")
-    ay = check_signal(ay, "ay", n=t.size)
-    rr = check_signal(roll_rate, "roll_rate", n=t.size)
-    fs = _fs(t)
-    dt = 1.0 / fs
-    bu = bandpass(ay, fs, *band)
-    by = bandpass(rr, fs, *band)
-    w = np.ones(t.size, bool)
-    ne = int(edge * fs)
-    w[:ne] = False
-    w[t.size - ne:] = False
-    if mask is not None:
-        w &= np.asarray(mask, bool)
-    du = _static_rate(bu, fs)
-    den = float(du[w] @ du[w])
-    ks = float(du[w] @ by[w]) / den if den > 0 else 0.0
-    rss_static = float(np.sum((by - ks * du)[w] ** 2))
-    fn_hi = min(10.0, 0.2 * fs)
-    lo = [math.log(2 * math.pi * 0.2), math.log(0.02), -np.inf]
-    hi = [math.log(2 * math.pi * fn_hi), math.log(5.0), np.inf]
-    names = ["f_n", "zeta", "K0"]
-    fixed = model is not None
-    if fixed:
-        lo, hi, names = [], [], []
-    if skew:
-        lo.append(-max_skew)
-        hi.append(max_skew)
-        names.append("skew_s")
-
-    def unpack(p: np.ndarray) -> tuple[RollModel, float]:
-        if fixed:
-            m = model
-            tau = p[0] if skew else 0.0
-        else:
-            wn, z = math.exp(p[0]), math.exp(p[1])
-            m = RollModel(wn * wn, 2 * z * wn, p[2] * wn * wn)
-            tau = p[3] if skew else 0.0
-        return m, tau
-
-    def predict(p: np.ndarray) -> np.ndarray:
-        m, tau = unpack(p)
-        u = shift(bu, dt, -tau) if tau else bu
-        x0 = (m.roll_gradient * u[0], 0.0) if m.k1 else (0.0, 0.0)
-        return m.simulate(u, dt, x0=x0)[1]
-
-    def resid(p: np.ndarray) -> np.ndarray:
-        return (predict(p) - by)[w]
-
-    fn0 = f_n_hint or F_N_DEFAULT
-    starts = []
-    for f0 in ((fn0,) if fixed else (fn0, 2.5 * fn0)):
-        p0 = [] if fixed else [math.log(2 * math.pi * min(f0, 0.9 * fn_hi)), math.log(0.4),
-                               ks if ks else 1e-3]
-        for tau0 in ((0.0,) if not skew else (0.0,)):
-            starts.append(np.array(p0 + ([tau0] if skew else []), float))
-    if start is not None and not fixed and start.is_stable:
-        fz = min(max(start.natural_frequency, math.exp(lo[0]) * 1.01), math.exp(hi[0]) * 0.99)
-        zz = min(max(start.damping_ratio, 0.021), 4.9)
-        starts.insert(0, np.array([math.log(fz), math.log(zz), start.roll_gradient]
-                                  + ([0.0] if skew else []), float))
-    best = None
-    scale = ([] if fixed else [0.3, 0.3, abs(ks) or 1e-3]) + ([0.01] if skew else [])
-    for p0 in starts:
-        try:
-            r = scipy.optimize.least_squares(resid, p0, bounds=(lo, hi), x_scale=scale,
-                                             diff_step=1e-4 if skew else None)
-        except (ValueError, np.linalg.LinAlgError):
-            continue
-        if best is None or r.cost < best.cost:
-            best = r
-    if best is None:
-        return OutputErrorFit(None, None, 0.0, ("failed",), {}, math.inf, math.nan,
-                              rss_static, ks)
-    p = best.x
-    # Within 0.01 (log units) or 0.1 ms of a bound counts as "on the bound".
-    tol = {"f_n": 1e-2, "zeta": 1e-2, "K0": 0.0, "skew_s": 1e-4}
-    at = tuple(nm for nm, v, a, b in zip(names, p, lo, hi, strict=True)
-               if v - a <= tol[nm] or b - v <= tol[nm])
-    m_frame, tau = unpack(p)
-    jac = np.asarray(best.jac, float)
-    n_fit = int(w.sum())
-    n_eff = max(len(p) + 2.0, 2.0 * (band[1] - band[0]) * n_fit / fs)
-    sigma2 = 2.0 * best.cost / max(n_eff - len(p), 1.0) * (n_eff / n_fit)
-    try:
-        cov = np.linalg.inv(jac.T @ jac) * sigma2 * (n_fit / n_eff)
-        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        norms = np.linalg.norm(jac, axis=0)
-        sv = np.linalg.svd(jac / np.where(norms > 0, norms, 1.0), compute_uv=False)
-        cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
-    except np.linalg.LinAlgError:
-        sd = np.full(len(p), math.inf)
-        cond = math.inf
-    rel = {}
-    for i, nm in enumerate(names):
-        # d(ln f_n) and d(ln ζ) are relative errors already; K0 is made relative.
-        rel[nm] = float(sd[i] / abs(p[i])) if nm == "K0" and p[i] else float(sd[i])
-    body = model_road_to_body(m_frame) if (ay_frame == "road" and not fixed) else m_frame
-    return OutputErrorFit(model=body, model_in_frame=m_frame, skew=float(tau), at_bound=at,
-                          rel_sd=rel, cond=cond, rss=2.0 * float(best.cost),
-                          rss_static=rss_static, static_gradient_in_frame=ks)
+def _fold_energy(bu: np.ndarray, sel: np.ndarray) -> float:
+    tot = float(bu @ bu)
+    return float(bu[sel] @ bu[sel]) / tot if tot > 0 else 0.0
 
 
 def cross_validate(
-    t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, *, ay_frame: str = "body",
-    band: tuple[float, float] = DYNAMIC_BAND, block: float = BLOCK_S,
+    record: Record | np.ndarray, ay: np.ndarray | None = None,
+    roll_rate: np.ndarray | None = None, *, ay_frame: str = "body",
     f_n_hint: float | None = None, fit_dynamic: Any = None,
-    candidate: RollModel | None = None, start: RollModel | None = None,
+    start: RollModel | None = None, policy: Policy = DEFAULT_POLICY,
 ) -> dict[str, Any]:
-    """Two-fold cross-validation of the dynamic model against the static gradient model.
+    """Two-fold cross-validation of the dynamic structure against the static gradient model.
 
-    The record is cut into interleaved blocks; each model is fitted on one fold
-    and predicts the band-passed roll rate on the other.  Returns the pooled
-    held-out error ratio ``cv_ratio`` = SSE_dynamic / SSE_static (< 1: the
-    dynamic model generalises better), the static model's held-out R², and the
-    per-fold models.  ``fit_dynamic(t, ay, roll_rate, train_mask) -> RollModel |
-    None`` (against the a_y as given) replaces the output-error fit, e.g. an RLS
-    frozen outside ``train_mask``.  A ``candidate`` model (fitted elsewhere on
-    the whole record) is scored on the same held-out samples: ``cv_ratio_candidate``.
+    The record is cut into interleaved blocks (``policy.block_s``); each model is fitted
+    on one fold (the output-error fit only sees that fold's samples in its cost; the input
+    is known everywhere) and predicts the band-passed roll rate on the other.  A training
+    fold with less than ``policy.min_fold_share`` of the band-passed a_y energy carries no
+    dynamics to fit (a step steer has its one transient in one fold) and a test fold with
+    less has nothing to score: such pairs are left out and counted in ``n_scored``.
+    Returns the pooled held-out error ratio ``cv_ratio`` = SSE_dynamic / SSE_static
+    (< 1: the dynamic model generalises better; nan when no pair could be scored),
+    the static model's held-out R², the per-fold models (body frame) and fold energies.
+    ``fit_dynamic(t, ay, roll_rate, train_mask) -> RollModel | None`` (in the frame of
+    the a_y given) replaces the output-error fit.
     """
-    t = check_signal(t, "t")
-    fs = _fs(t)
+    rec = as_record(record if isinstance(record, Record) else None,
+                    None if isinstance(record, Record) else record, ay, roll_rate,
+                    ay_frame=ay_frame)
+    t, ay, rr, fs = rec.t, rec.ay, rec.roll_rate, rec.fs
+    band = policy.dynamic_band
     bu = bandpass(ay, fs, *band)
-    by = bandpass(roll_rate, fs, *band)
-    du = _static_rate(bu, fs)
-    fold = interleaved_folds(t.size, fs, block)
+    by = bandpass(rr, fs, *band)
+    du = static_rate(bu, fs)
+    fold = interleaved_folds(t.size, fs, policy.block_s)
     ne = int(fs)
     inner = np.zeros(t.size, bool)
     inner[ne:t.size - ne] = True
-    sse_d = sse_s = sse_c = sst = 0.0
+    sse_d = sse_s = sst = 0.0
+    n_scored = 0
     models: list[RollModel | None] = []
+    energy = [_fold_energy(bu, (fold == f) & inner) for f in (0, 1)]
     for f in (0, 1):
         train = (fold != f) & inner
         test = (fold == f) & inner
-        ks = float(du[train] @ by[train]) / max(float(du[train] @ du[train]), 1e-300)
+        if energy[1 - f] < policy.min_fold_share:
+            models.append(None)
+            continue
         if fit_dynamic is None:
-            m = fit_output_error(t, ay, roll_rate, band=band, mask=train,
-                                 f_n_hint=f_n_hint, start=start).model_in_frame
+            m = fit_output_error(rec, mask=train, f_n_hint=f_n_hint, start=start,
+                                 policy=policy).model_in_frame
         else:
-            m = fit_dynamic(t, ay, roll_rate, train)
+            m = fit_dynamic(t, ay, rr, train)
         models.append(m)
+        if energy[f] < policy.min_fold_share:
+            continue
+        n_scored += 1
+        ks = float(du[train] @ by[train]) / max(float(du[train] @ du[train]), 1e-300)
         sse_s += float(np.sum((by - ks * du)[test] ** 2))
         sst += float(np.sum(by[test] ** 2))
         if m is not None and m.is_stable:
@@ -434,20 +137,55 @@ def cross_validate(
             sse_d += float(np.sum((by - yd)[test] ** 2))
         else:
             sse_d = math.inf
-        if candidate is not None and candidate.is_stable:
-            yc = candidate.simulate(bu, 1.0 / fs, x0=(candidate.roll_gradient * bu[0], 0.0))[1]
-            sse_c += float(np.sum((by - yc)[test] ** 2))
-    body = [(model_road_to_body(m) if (m is not None and ay_frame == "road") else m)
+    body = [(model_road_to_body(m) if (m is not None and rec.ay_frame == "road") else m)
             for m in models]
-    out: dict[str, Any] = {
-        "cv_ratio": sse_d / sse_s if sse_s > 0 else math.inf,
-        "cv_r2_static": 1.0 - sse_s / sst if sst > 0 else math.nan,
-        "fold_models": tuple(body),
-    }
-    if candidate is not None:
-        out["cv_ratio_candidate"] = (sse_c / sse_s if candidate.is_stable and sse_s > 0
-                                     else math.inf)
-    return out
+    if n_scored == 0:
+        ratio, r2s = math.nan, math.nan
+    else:
+        ratio = sse_d / sse_s if sse_s > 0 else math.inf
+        r2s = 1.0 - sse_s / sst if sst > 0 else math.nan
+    return {"cv_ratio": ratio, "cv_r2_static": r2s, "fold_models": tuple(body),
+            "fold_energy": tuple(energy), "n_scored": n_scored}
+
+
+def score_held_out(
+    record: Record, folds: list[tuple[np.ndarray, np.ndarray, RollModel | None]], *,
+    policy: Policy = DEFAULT_POLICY,
+) -> dict[str, Any]:
+    """Held-out score of models fitted elsewhere on given training stretches.
+
+    ``folds``: (train mask, test mask, model in the a_y frame of ``record`` or None) per
+    fold, the model fitted on the training samples only (e.g. a streaming estimator run
+    on a contiguous stretch).  Each model is simulated from a_y over the whole record
+    (the input is known everywhere) and scored on its test samples against the static
+    gradient model fitted on the same training samples.  Test folds with less than
+    ``policy.min_fold_share`` of the band-passed a_y energy are not scored.
+    """
+    fs = record.fs
+    bu = bandpass(record.ay, fs, *policy.dynamic_band)
+    by = bandpass(record.roll_rate, fs, *policy.dynamic_band)
+    du = static_rate(bu, fs)
+    ne = int(fs)
+    inner = np.zeros(record.n, bool)
+    inner[ne:record.n - ne] = True
+    sse_d = sse_s = sst = 0.0
+    n_scored, n_missing = 0, 0
+    for train, test, m in folds:
+        test = test & inner
+        if _fold_energy(bu, test) < policy.min_fold_share:
+            continue
+        if m is None or not m.is_stable:
+            n_missing += 1
+            continue
+        n_scored += 1
+        ks = float(du[train] @ by[train]) / max(float(du[train] @ du[train]), 1e-300)
+        sse_s += float(np.sum((by - ks * du)[test] ** 2))
+        sst += float(np.sum(by[test] ** 2))
+        yd = m.simulate(bu, 1.0 / fs, x0=(m.roll_gradient * bu[0], 0.0))[1]
+        sse_d += float(np.sum((by - yd)[test] ** 2))
+    ratio = (sse_d / sse_s if sse_s > 0 else math.inf) if n_scored else math.nan
+    r2 = (1.0 - sse_d / sst if sst > 0 else math.nan) if n_scored else math.nan
+    return {"cv_ratio": ratio, "r2": r2, "n_scored": n_scored, "n_without_model": n_missing}
 
 
 # -- the verdict -------------------------------------------------------------------
@@ -458,7 +196,7 @@ class Identifiability:
 
     reasons : why (each failed or decisive test in words, with its figure);
     figures : the numbers behind it (JSON-ready floats and strings);
-    gradient : the roll gradient fit; model : the output-error dynamic model
+    gradient : the roll gradient fit used; model : the output-error dynamic model
         (body frame) — only meaningful when ``verdict == "dynamic"``.
     """
 
@@ -474,76 +212,105 @@ class Identifiability:
                 "figures": dict(self.figures)}
 
 
-def _coherent_shares(ay: np.ndarray, rr: np.ndarray, fs: float, f_edge: float,
-                     band: tuple[float, float]) -> tuple[float, float, float]:
-    """(share of coherent a_y power at f ≥ f_edge, mean coherence below, above)."""
-    nper = int(min(max(64, ay.size // 4), 4 * fs))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        f, coh = scipy.signal.coherence(ay, rr, fs, nperseg=nper)
-    # a band with no power at all (noise-free straight driving) is not coherent
-    coh = np.nan_to_num(coh, nan=0.0)
-    _, paa = scipy.signal.welch(ay, fs, nperseg=nper)
-    inb = (f >= band[0]) & (f <= band[1])
-    pc = paa * coh
-    tot = float(pc[inb].sum())
-    up = inb & (f >= f_edge)
-    low = inb & (f < f_edge)
-    share = float(pc[up].sum()) / tot if tot > 0 else 0.0
-    c_low = float(pc[low].sum() / paa[low].sum()) if paa[low].sum() > 0 else 0.0
-    c_up = float(pc[up].sum() / paa[up].sum()) if paa[up].sum() > 0 else 0.0
-    return share, c_low, c_up
+def _deg_g(v: float) -> float:
+    return math.degrees(v) * G
 
 
-def assess(
-    t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, *, ay_frame: str = "body",
-    f_n_hint: float | None = None, fit_dynamic: Any = None, block: float = BLOCK_S,
-    gradient_band: tuple[float, float] = GRADIENT_BAND,
-    dynamic_band: tuple[float, float] = DYNAMIC_BAND,
-) -> Identifiability:
-    """Decide what the record identifies.  Offsets and skew should be handled first
-    (:mod:`rollid.preprocess`); a skew left in shifts the fitted damping.
+def gradient_ok(gf: GradientFit, policy: Policy) -> list[str]:
+    """Why this gradient fit may not be used (empty: it may)."""
+    bad = []
+    if not math.isfinite(gf.value):
+        return ["no gradient fit (a_y does not vary)"]
+    if math.isnan(gf.spread) and not gf.r2 >= policy.quasi_static_r2:
+        # with one transition the folds cannot be compared: only an excellent fit counts
+        bad.append(f"one transition only and the fit explains {gf.r2:.1%} of the roll "
+                   f"(< {policy.quasi_static_r2:.0%})")
+    if not gf.r2 >= policy.min_gradient_r2:
+        bad.append(f"static gradient model explains only {gf.r2:.0%} of the roll "
+                   f"(R² < {policy.min_gradient_r2})")
+    if not (gf.spread <= policy.max_gradient_spread or math.isnan(gf.spread)):
+        bad.append(f"gradient not reproducible: folds give {_deg_g(gf.folds[0]):.2f} and "
+                   f"{_deg_g(gf.folds[1]):.2f} deg/g (spread {gf.spread:.0%} > "
+                   f"{policy.max_gradient_spread:.0%})")
+    lo_g, hi_g = policy.plausible_gradient_deg_per_g
+    if not lo_g <= gf.deg_per_g <= hi_g:
+        bad.append(f"gradient {gf.deg_per_g:.2f} deg/g outside the plausible {lo_g}-{hi_g}")
+    rel = 0.5 * _rel_ci(gf)
+    # only the quasi-static fit's interval carries the bias uncertainty that matters; the
+    # band-passed fit's rests on a rough count of independent samples and its folds decide
+    if gf.band[0] == 0.0 and not rel <= policy.max_gradient_ci:
+        bad.append(f"gradient too uncertain: 95 % interval ±{rel:.0%} (> "
+                   f"±{policy.max_gradient_ci:.0%}; from the {gf.source})")
+    return bad
 
-    "none" when a_y is too weak, the roll rate is not coherent with it, or the
-    gradient is not reproducible (fit R², fold spread, plausibility); "dynamic"
-    when, in addition, coherent excitation reaches above 0.5·f_n and the
-    output-error model is interior, stable, plausible, agrees between folds,
-    has small CRB deviations and predicts held-out roll rate better than the
-    static model (:data:`MAX_CV_RATIO`); "gradient" otherwise.
+
+def best_gradient(record: Record, policy: Policy = DEFAULT_POLICY
+                  ) -> tuple[GradientFit, GradientFit, GradientFit]:
+    """(the gradient fit to use, the band-passed one, the quasi-static one).
+
+    The quasi-static fit (:func:`~rollid.fits.static_gradient_fit`) is used when it
+    passes on its own with R² ≥ ``policy.quasi_static_r2`` and either the band-passed fit
+    fails or the quasi-static one has the narrower relative 95 % interval.
     """
-    t = check_signal(t, "t")
-    ay = check_signal(ay, "ay", n=t.size)
-    rr = check_signal(roll_rate, "roll_rate", n=t.size)
-    fs = _fs(t)
-    gf = gradient_fit(t, ay, rr, ay_frame=ay_frame, band=gradient_band, block=block)
-    figs: dict[str, Any] = {
-        "ay_frame": ay_frame, "duration_s": float(t[-1] - t[0]),
-        "ay_rms_mps2": gf.ay_rms, "gradient_deg_per_g": gf.deg_per_g,
-        "gradient_in_frame_deg_per_g": math.degrees(gf.value_in_frame) * G,
-        "gradient_ci95_deg_per_g": [math.degrees(v) * G for v in gf.ci95],
-        "gradient_r2": gf.r2, "gradient_fold_spread": gf.spread,
-        "gradient_band_frequency_Hz": gf.f_eff,
-    }
-    none: list[str] = []
-    if not gf.ay_rms >= MIN_AY_RMS:
-        none.append(f"too little lateral excitation: a_y RMS {gf.ay_rms:.2f} m/s² in "
-                    f"{gradient_band[0]}-{gradient_band[1]} Hz < {MIN_AY_RMS}")
-    fn_ref = f_n_hint or F_N_DEFAULT
-    share, c_low, _ = _coherent_shares(ay, rr, fs, 0.5 * fn_ref, dynamic_band)
-    figs["coherence_low"] = c_low
-    if not c_low >= MIN_COHERENCE:
-        none.append(f"roll rate not coherent with a_y below {0.5 * fn_ref:.2f} Hz "
-                    f"(coherence {c_low:.2f} < {MIN_COHERENCE})")
-    if none:
-        return Identifiability("none", tuple(none), figs, gf, None)
+    band = gradient_fit(record, policy=policy)
+    qs = static_gradient_fit(record, policy=policy)
+    band_bad = gradient_ok(band, policy) or not band.f_eff <= policy.max_static_frequency
+    qs_good = not gradient_ok(qs, policy) and qs.r2 >= policy.quasi_static_r2
+    use = qs if qs_good and (band_bad or _rel_ci(qs) <= _rel_ci(band)) else band
+    return use, band, qs
 
-    # Excitation and coherence hold; first the dynamics (when they are
-    # identified, the gradient is the model's k/k1), then the gradient alone.
-    oe = fit_output_error(t, ay, rr, ay_frame=ay_frame, band=dynamic_band, f_n_hint=f_n_hint)
+
+def _rel_ci(gf: GradientFit) -> float:
+    return abs(gf.ci95[1] - gf.ci95[0]) / abs(gf.value) if gf.value else math.inf
+
+
+def _gradient_figures(gf: GradientFit, band: GradientFit, qs: GradientFit,
+                      record: Record) -> dict[str, Any]:
+    return {
+        "ay_frame": record.ay_frame, "duration_s": record.duration,
+        "ay_rms_mps2": band.ay_rms, "gradient_deg_per_g": gf.deg_per_g,
+        "gradient_source": gf.source,
+        "gradient_in_frame_deg_per_g": _deg_g(gf.value_in_frame),
+        "gradient_ci95_deg_per_g": [_deg_g(v) for v in gf.ci95],
+        "gradient_r2": gf.r2, "gradient_fold_spread": gf.spread,
+        "gradient_band_frequency_Hz": band.f_eff,
+        "gradient_band_deg_per_g": band.deg_per_g, "gradient_band_r2": band.r2,
+        "gradient_static_deg_per_g": qs.deg_per_g, "gradient_static_r2": qs.r2,
+    }
+
+
+def _excitation(record: Record, band: GradientFit, gf: GradientFit, fn_ref: float,
+                figs: dict[str, Any], policy: Policy) -> list[str]:
+    """Reasons for "none" before any model: too little a_y, roll not driven by a_y."""
+    none: list[str] = []
+    quasi = gf is not band
+    if not gf.ay_rms >= policy.min_ay_band_rms:
+        lo, hi = gf.band
+        none.append(f"too little lateral excitation: a_y RMS {gf.ay_rms:.2f} m/s² in "
+                    f"{lo}-{hi} Hz < {policy.min_ay_band_rms}")
+    _, c_low, _ = coherent_shares(record.ay, record.roll_rate, record.fs, 0.5 * fn_ref,
+                                  policy.dynamic_band)
+    figs["coherence_low"] = c_low
+    # A steady circle has almost no a_y power away from DC: its coherence is low although
+    # the roll follows a_y statically (R² of the quasi-static fit), which then decides.
+    if not c_low >= policy.min_coherence and not quasi:
+        none.append(f"roll rate not coherent with a_y below {0.5 * fn_ref:.2f} Hz "
+                    f"(coherence {c_low:.2f} < {policy.min_coherence})")
+    return none
+
+
+def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
+                    fit_dynamic: Any, figs: dict[str, Any], policy: Policy,
+                    skew_uncertainty: float = 0.0) -> tuple[list[str], RollModel | None]:
+    """Reasons the dynamic model is not identified (empty: it is), and the model."""
+    fn_ref = f_n_hint or policy.f_n_default
+    oe = fit_output_error(record, f_n_hint=f_n_hint, policy=policy)
     dyn: list[str] = []
     m = oe.model
     if m is not None:
         figs.update({"oe_k1": m.k1, "oe_k2": m.k2, "oe_k": m.k,
                      "oe_f_n_Hz": m.natural_frequency_hz, "oe_zeta": m.damping_ratio,
+                     "oe_gradient_deg_per_g": m.roll_gradient_deg_per_g,
                      "oe_rel_sd_f_n": oe.rel_sd.get("f_n", math.nan),
                      "oe_rel_sd_zeta": oe.rel_sd.get("zeta", math.nan), "oe_cond": oe.cond,
                      "oe_rss_ratio_in_sample": oe.rss / oe.rss_static if oe.rss_static else
@@ -555,30 +322,40 @@ def assess(
                    + (" (f_n at the upper bound = static limit)" if "f_n" in oe.at_bound else "")
                    + (" (wants negative damping)" if "zeta" in oe.at_bound and m is not None
                       and m.damping_ratio < 0.05 else ""))
-    else:
-        ok, why = plausible(m)
-        if not ok:
-            dyn.append("dynamic fit not plausible: " + "; ".join(why))
-        fn_ref = m.natural_frequency_hz if ok else fn_ref
-        if oe.rel_sd.get("f_n", math.inf) > MAX_FN_SD or \
-                oe.rel_sd.get("zeta", math.inf) > MAX_ZETA_SD:
-            dyn.append(f"regression ill-conditioned: CRB sd f_n {oe.rel_sd['f_n']:.0%}, "
-                       f"zeta {oe.rel_sd['zeta']:.0%} (cond {oe.cond:.0f})")
-    share, _, c_up = _coherent_shares(ay, rr, fs, 0.5 * fn_ref, dynamic_band)
+        return dyn, None
+    ok, why = plausible(m, policy)
+    if not ok:
+        dyn.append("dynamic fit not plausible: " + "; ".join(why))
+    fn_ref = m.natural_frequency_hz if ok else fn_ref
+    sd_fn, sd_z = oe.rel_sd.get("f_n", math.inf), oe.rel_sd.get("zeta", math.inf)
+    if sd_fn > policy.max_fn_sd or sd_z > policy.max_zeta_sd:
+        dyn.append(f"regression ill-conditioned: CRB sd f_n {sd_fn:.0%}, zeta {sd_z:.0%} "
+                   f"(cond {oe.cond:.0f})")
+    if skew_uncertainty > 0:
+        # A skew τ left in moves the apparent damping by k1·τ (phase −ω·(k2/k1 + τ) at low
+        # frequency): the damping is known no better than that.
+        k2_bound = m.k1 * skew_uncertainty / m.k2
+        figs["k2_skew_bound"] = k2_bound
+        if k2_bound > policy.max_zeta_sd:
+            dyn.append(f"channel skew not pinned down (up to {1e3 * skew_uncertainty:.1f} ms "
+                       f"left): it could move k2 by {k2_bound:.0%} (> "
+                       f"{policy.max_zeta_sd:.0%}), so the damping is not identified")
+    share, _, c_up = coherent_shares(record.ay, record.roll_rate, record.fs, 0.5 * fn_ref,
+                                     policy.dynamic_band)
     figs.update({"f_n_ref_Hz": fn_ref, "coherent_share_above_half_fn": share,
                  "coherence_above_half_fn": c_up})
-    if share < MIN_DYNAMIC_SHARE:
+    if share < policy.min_dynamic_share:
         dyn.append(f"excitation below the roll eigenfrequency only: {share:.1%} of the "
-                   f"coherent a_y power above {0.5 * fn_ref:.2f} Hz (< {MIN_DYNAMIC_SHARE:.0%});"
-                   " such data carry k/k1 but not k1, k2 separately")
-    if m is not None:
-        cv = cross_validate(t, ay, rr, ay_frame=ay_frame, band=dynamic_band, block=block,
-                            f_n_hint=f_n_hint, fit_dynamic=fit_dynamic,
-                            start=oe.model_in_frame)
-        figs["cv_ratio"] = cv["cv_ratio"]
-        figs["cv_r2_static"] = cv["cv_r2_static"]
-        fms = cv["fold_models"]
-        if any(fm is None or not fm.is_stable for fm in fms):
+                   f"coherent a_y power above {0.5 * fn_ref:.2f} Hz (< "
+                   f"{policy.min_dynamic_share:.0%}); such data carry k/k1 but not k1, k2 "
+                   "separately")
+    cv = cross_validate(record, f_n_hint=f_n_hint, fit_dynamic=fit_dynamic,
+                        start=oe.model_in_frame, policy=policy)
+    figs.update({"cv_ratio": cv["cv_ratio"], "cv_r2_static": cv["cv_r2_static"],
+                 "fold_energy": list(cv["fold_energy"]), "cv_n_scored": cv["n_scored"]})
+    fms = [fm for fm in cv["fold_models"] if fm is not None]
+    if len(fms) == 2:
+        if not all(fm.is_stable for fm in fms):
             dyn.append("a fold's dynamic fit is unstable")
         else:
             fns = [fm.natural_frequency_hz for fm in fms]
@@ -587,40 +364,102 @@ def assess(
             sp_z = abs(zs[0] - zs[1]) / m.damping_ratio
             figs.update({"fold_f_n_Hz": fns, "fold_zeta": zs, "fold_spread_f_n": sp_fn,
                          "fold_spread_zeta": sp_z})
-            if sp_fn > MAX_FN_SPREAD or sp_z > MAX_ZETA_SPREAD:
+            if sp_fn > policy.max_fn_spread or sp_z > policy.max_zeta_spread:
                 dyn.append(f"folds disagree: f_n {fns[0]:.2f}/{fns[1]:.2f} Hz, "
                            f"zeta {zs[0]:.2f}/{zs[1]:.2f}")
-        if not cv["cv_ratio"] <= MAX_CV_RATIO:
+    if cv["n_scored"]:
+        if not cv["cv_ratio"] <= policy.max_cv_ratio:
             dyn.append(f"dynamic model does not predict held-out roll rate better than the "
                        f"static gradient model (error ratio {cv['cv_ratio']:.2f} > "
-                       f"{MAX_CV_RATIO})")
-    if dyn:
-        bad = []
-        if not gf.r2 >= MIN_GRADIENT_R2:
-            bad.append(f"static gradient model explains only {gf.r2:.0%} of the roll "
-                       f"(R² < {MIN_GRADIENT_R2})")
-        if not gf.spread <= MAX_GRADIENT_SPREAD:
-            bad.append(f"gradient not reproducible: folds give "
-                       f"{math.degrees(gf.folds[0]) * G:.2f} and "
-                       f"{math.degrees(gf.folds[1]) * G:.2f} deg/g "
-                       f"(spread {gf.spread:.0%} > {MAX_GRADIENT_SPREAD:.0%})")
-        if not gf.f_eff <= MAX_STATIC_FREQUENCY:
-            bad.append(f"the lateral excitation sits near the roll eigenfrequency "
-                       f"(power-weighted {gf.f_eff:.2f} Hz > {MAX_STATIC_FREQUENCY} Hz): the "
-                       "roll there is not static, so neither k/k1 nor k1, k2 can be read off")
-        lo_g, hi_g = PLAUSIBLE_GRADIENT_DEG_PER_G
-        if not lo_g <= gf.deg_per_g <= hi_g:
-            bad.append(f"gradient {gf.deg_per_g:.2f} deg/g outside the plausible "
-                       f"{lo_g}-{hi_g}")
-        if bad:
-            return Identifiability("none", ("neither the dynamics nor the gradient is "
-                                            "identifiable", *bad, *dyn), figs, gf, None)
-        return Identifiability("gradient", ("only the roll gradient k/k1 is identifiable",
-                                            *dyn), figs, gf, None)
-    return Identifiability("dynamic", (
-        f"dynamic model identifiable: f_n {m.natural_frequency_hz:.2f} Hz, zeta "
-        f"{m.damping_ratio:.2f}; held-out roll-rate error {figs['cv_ratio']:.2g}x the static "
-        "model's",), figs, gf, m)
+                       f"{policy.max_cv_ratio})")
+    else:
+        # One transient (a step steer): no fold split can hold it twice.  The fit is then
+        # accepted only if it is consistent: it explains the roll rate far better than the
+        # static model in-sample, and its k/k1 agrees with the record's static gradient.
+        rss_ratio = figs["oe_rss_ratio_in_sample"]
+        if not rss_ratio <= policy.max_cv_ratio ** 2:
+            dyn.append(f"the excitation is one event, so no held-out test is possible, and "
+                       f"the dynamic fit explains the roll rate only {rss_ratio:.2f}x the "
+                       f"static model's error (> {policy.max_cv_ratio ** 2:.2f})")
+        rel = abs(m.roll_gradient - gf.value) / abs(gf.value) if gf.value else math.inf
+        half = 0.5 * abs(gf.ci95[1] - gf.ci95[0]) / abs(gf.value) if gf.value else math.inf
+        figs["oe_gradient_vs_static"] = rel
+        if not rel <= max(policy.max_gradient_disagreement, half):
+            dyn.append(f"the excitation is one event, so no held-out test is possible, and "
+                       f"the dynamic fit's gradient {m.roll_gradient_deg_per_g:.2f} deg/g "
+                       f"disagrees with the static fit's {gf.deg_per_g:.2f} by {rel:.0%}")
+    return dyn, m
+
+
+def _single_tone(record: Record, figs: dict[str, Any], policy: Policy) -> str:
+    """What a single-frequency record can honestly say: the roll's gain and phase at that
+    one frequency (two numbers, three unknowns).  Empty when a_y is not one tone."""
+    f0, share, h = dominant_tone(record.ay, record.roll_rate, record.fs, policy.dynamic_band)
+    if not (math.isfinite(f0) and share >= policy.single_tone_share):
+        return ""
+    g = h / (2j * math.pi * f0)          # roll angle per a_y: φ = φ̇/(jω)
+    gain, phase = _deg_g(abs(g)), math.degrees(math.atan2(g.imag, g.real))
+    figs["single_tone"] = {"f_Hz": f0, "share": share, "gain_deg_per_g": gain,
+                           "phase_deg": phase}
+    return (f"a_y is one frequency ({f0:.2f} Hz, {share:.0%} of its power): the record "
+            f"gives the roll's gain {gain:.2f} deg/g and phase {phase:.0f}° there, two "
+            "numbers for the three unknowns k1, k2, k (and a skew would shift the phase)")
+
+
+def assess(
+    record: Record | np.ndarray, ay: np.ndarray | None = None,
+    roll_rate: np.ndarray | None = None, *, ay_frame: str = "body",
+    f_n_hint: float | None = None, fit_dynamic: Any = None,
+    skew_uncertainty: float = 0.0, policy: Policy = DEFAULT_POLICY,
+) -> Identifiability:
+    """Decide what the record identifies.  Offsets, skew and saturation should be
+    handled first (:mod:`rollid.preprocess`); a skew left in shifts the fitted damping.
+
+    "none" when a_y is too weak, the roll rate is not coherent with it and the gradient
+    is not reproducible (fit R², fold spread, plausibility); "dynamic" when, in addition,
+    the output-error model is interior, stable, plausible, has small CRB deviations,
+    agrees between folds that both carry excitation and predicts held-out roll rate
+    better than the static model (or, for a single transient that no fold split can
+    test, is consistent with the static gradient); "gradient" otherwise.  The thresholds
+    are ``policy``'s.  Takes a :class:`Record` or (t, ay, roll_rate) arrays.
+
+    ``skew_uncertainty`` [s]: how much a_y–roll-rate skew may be left in the record (the
+    skew estimate's |delay| + 2 sd when it was not compensated, 2 sd when it was); the
+    damping is then uncertain by k1·τ/k2 and the dynamics are refused when that exceeds
+    ``policy.max_zeta_sd``.
+    """
+    rec = as_record(record if isinstance(record, Record) else None,
+                    None if isinstance(record, Record) else record, ay, roll_rate,
+                    ay_frame=ay_frame)
+    gf, band, qs = best_gradient(rec, policy)
+    figs = _gradient_figures(gf, band, qs, rec)
+    fn_ref = f_n_hint or policy.f_n_default
+    none = _excitation(rec, band, gf, fn_ref, figs, policy)
+    if none:
+        return Identifiability("none", tuple(none), figs, gf, None)
+    # First the dynamics (when they are identified, the gradient is the model's k/k1),
+    # then the gradient alone.
+    dyn, m = _dynamic_checks(rec, gf, f_n_hint, fit_dynamic, figs, policy, skew_uncertainty)
+    tone = _single_tone(rec, figs, policy)
+    if tone:
+        dyn.append(tone)
+    if not dyn:
+        return Identifiability("dynamic", (
+            f"dynamic model identifiable: f_n {m.natural_frequency_hz:.2f} Hz, zeta "
+            f"{m.damping_ratio:.2f}; held-out roll-rate error "
+            + (f"{figs['cv_ratio']:.2g}x the static model's" if figs["cv_n_scored"] else
+               "not testable (one transient); consistent with the static gradient"),),
+            figs, gf, m)
+    bad = gradient_ok(gf, policy)
+    if gf is band and not gf.f_eff <= policy.max_static_frequency:
+        bad.append(f"the lateral excitation sits near the roll eigenfrequency "
+                   f"(power-weighted {gf.f_eff:.2f} Hz > {policy.max_static_frequency} Hz): "
+                   "the roll there is not static, so neither k/k1 nor k1, k2 can be read off")
+    if bad:
+        return Identifiability("none", ("neither the dynamics nor the gradient is "
+                                        "identifiable", *bad, *dyn), figs, gf, None)
+    return Identifiability("gradient", (f"only the roll gradient k/k1 is identifiable "
+                                        f"(from the {gf.source})", *dyn), figs, gf, None)
 
 
 @dataclass(frozen=True)
@@ -633,18 +472,21 @@ class WindowVerdict:
 
 
 def assess_windows(
-    t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, *, window: float = 20.0,
-    step: float = 10.0, **kwargs: Any,
+    record: Record | np.ndarray, ay: np.ndarray | None = None,
+    roll_rate: np.ndarray | None = None, *, window: float = 20.0, step: float = 10.0,
+    ay_frame: str = "body", **kwargs: Any,
 ) -> tuple[WindowVerdict, ...]:
     """The online verdict: :func:`assess` on sliding windows of ``window`` s every
     ``step`` s.  Each verdict uses only its window, so it is known at the window's
     end — what an online estimator may rely on at that time."""
-    t = check_signal(t, "t")
-    fs = _fs(t)
+    rec = as_record(record if isinstance(record, Record) else None,
+                    None if isinstance(record, Record) else record, ay, roll_rate,
+                    ay_frame=ay_frame)
+    fs = rec.fs
     nw, ns = int(round(window * fs)), max(1, int(round(step * fs)))
     out = []
-    for a in range(0, max(1, t.size - nw + 1), ns):
-        b = min(t.size, a + nw)
-        res = assess(t[a:b], ay[a:b], roll_rate[a:b], **kwargs)
-        out.append(WindowVerdict(float(t[a]), float(t[b - 1]), res))
+    for a in range(0, max(1, rec.n - nw + 1), ns):
+        b = min(rec.n, a + nw)
+        res = assess(rec.slice(a, b), **kwargs)
+        out.append(WindowVerdict(float(rec.t[a]), float(rec.t[b - 1]), res))
     return tuple(out)

@@ -16,6 +16,7 @@ forgetting, explicit super-twisting, delayed 2×2 solve).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -28,10 +29,12 @@ from . import preprocess as pre
 from . import road as rd
 from .conventions import convention_notes
 from .estimators.rls import DEFAULT_PRIOR, RecursiveLeastSquares
+from .frames import model_road_to_body
 from .lti import varying_simulate
 from .model import RollModel
-from .record import Record, check_excitation
-from .result import Identification, MethodResult, settle_time
+from .policy import DEFAULT_POLICY, Policy
+from .record import InputError, Record, check_excitation
+from .result import Identification, MethodResult, settle_times
 from .roll_angle import ModelChoice, choose_model, fuse_reference
 
 __all__ = ["METHODS", "identify", "identify_record", "preprocess_record", "roll_angle_offline",
@@ -39,12 +42,14 @@ __all__ = ["METHODS", "identify", "identify_record", "preprocess_record", "roll_
 
 METHODS = ("rls", "smo", "oe")
 CONFIGS = ("default", "paper")
+TIME_BASES = ("ay", "roll_rate")
 
-#: The identifiability analysis (output-error fits, coherence) needs no more than this.
-ANALYSIS_FS = 200.0      # Hz
-#: A roll-rate bias is taken from the record mean only when that is this good: the mean
-#: is off by (φ_end − φ_start)/T, bounded by 3°/T, so only records of a minute or more.
-MAX_BIAS_BOUND = math.radians(0.05)  # rad/s
+#: What the paper recipe is known to do at logger rates (docs/method.md, measured at
+#: 100 Hz noise-free); named in its output so that nobody mistakes it for a default.
+PAPER_WARNING = ("paper recipe: its explicit-Euler differentiator's v enters the regression "
+                 "late, which at 100 Hz was measured to give k1 +41 %, k2 −39 %, k −43 % "
+                 "noise-free (docs/method.md); its estimates pass the same model check as "
+                 "any other configuration")
 
 
 #: Length [s] of the start of a record averaged for the offline initial state.
@@ -87,14 +92,11 @@ def _plausibility(model: RollModel) -> list[str]:
     return reasons
 
 
-def _settle(t: np.ndarray, hist: dict[str, np.ndarray]) -> dict[str, float]:
-    return {name: settle_time(t, h) for name, h in hist.items()}
-
-
 def _finish(
     method: str, config: str, record: Record, model: RollModel | None, reasons: list[str],
     k1: np.ndarray, k2: np.ndarray, k: np.ndarray, phi: np.ndarray, phid: np.ndarray,
     diagnostics: dict[str, Any], check: _Check | None = None,
+    held_out: dict[str, Any] | None = None, policy: Policy = DEFAULT_POLICY,
 ) -> MethodResult:
     """Validity, the honest model choice, and the final roll angle of one method.
 
@@ -107,13 +109,18 @@ def _finish(
     body = None
     if model is not None and not reasons:
         body = pre.model_road_to_body(model) if road else model
-    identifiable, used, gradient = "dynamic", "dynamic" if body is not None else "none", math.nan
+    # Nothing is claimed that was not checked: without the model check the verdict is
+    # "unchecked", whatever the estimator says.
+    identifiable, used, gradient = "unchecked", "dynamic" if body is not None else "none", \
+        math.nan
     if body is not None:
         gradient = body.roll_gradient
     choice: ModelChoice | None = None
+    if held_out is not None:
+        diagnostics = {**diagnostics, "held_out": held_out}
     if check is not None:
         identifiable = check.verdict.verdict
-        choice = check.choose(body)
+        choice = check.choose(body, held_out)
         used = choice.kind
         diagnostics = {**diagnostics, "model_choice": {
             "kind": choice.kind, "reasons": list(choice.reasons),
@@ -148,10 +155,12 @@ def _finish(
     else:
         fused = nan.copy()
     hist = {"k1": k1, "k2": k2, "k": k}
+    settle = settle_times(record.t, hist, phi, phi_f, band=policy.settle_band,
+                          error=policy.settle_roll_error)
     return MethodResult(
         method=method, config=config, model=body if valid else None, valid=valid,
         reasons=tuple(reasons) if reasons else ("ok",), t=record.t, k1=k1, k2=k2, k=k,
-        settle=_settle(record.t, hist), roll_angle=phi, roll_rate=phid,
+        settle=settle, roll_angle=phi, roll_rate=phid,
         roll_angle_final=phi_f, roll_rate_final=phid_f, roll_angle_fused=fused,
         identifiable=identifiable,
         model_used=used, gradient=gradient,
@@ -160,27 +169,40 @@ def _finish(
     )
 
 
-class _Check:
-    """The per-record identifiability verdict and the model choice, on a view of the
-    record at no more than ANALYSIS_FS (the verdict needs no more bandwidth)."""
+def analysis_view(record: Record, policy: Policy = DEFAULT_POLICY) -> Record:
+    """The record at no more than ``policy.analysis_fs`` (the model check, the skew
+    estimate and the held-out scores need no more bandwidth)."""
+    q = max(1, int(record.fs // policy.analysis_fs))
+    if q == 1:
+        return record
+    # zero-phase anti-alias filter: the analysis is offline and must not add lag
+    dec = {r: (None if getattr(record, r) is None else
+               scipy.signal.decimate(getattr(record, r), q, ftype="fir", zero_phase=True))
+           for r in ("ay", "roll_rate", "roll_angle")}
+    t = record.t[0] + np.arange(dec["ay"].size) * record.dt * q
+    return Record(t=t, ay=dec["ay"], roll_rate=dec["roll_rate"], roll_angle=dec["roll_angle"],
+                  ay_frame=record.ay_frame, source=record.source, channels=record.channels)
 
-    def __init__(self, record: Record, windows: float | None = None) -> None:
-        q = max(1, int(record.fs // ANALYSIS_FS))
-        if q > 1:
-            # zero-phase anti-alias filter: the analysis is offline and must not add lag
-            ay = scipy.signal.decimate(record.ay, q, ftype="fir", zero_phase=True)
-            rr = scipy.signal.decimate(record.roll_rate, q, ftype="fir", zero_phase=True)
-            t = record.t[0] + np.arange(ay.size) * record.dt * q
-        else:
-            t, ay, rr = record.t, record.ay, record.roll_rate
-        self.t, self.ay, self.rr, self.frame = t, ay, rr, record.ay_frame
+
+class _Check:
+    """The per-record identifiability verdict and the model choice, on the analysis view
+    of the record (:func:`analysis_view`)."""
+
+    def __init__(self, record: Record, windows: float | None = None,
+                 policy: Policy = DEFAULT_POLICY, forced_none: tuple[str, ...] = (),
+                 skew_uncertainty: float = 0.0) -> None:
+        self.view = view = analysis_view(record, policy)
+        self.policy = policy
         self._fold_fits: dict[bytes, RollModel | None] = {}
-        self.verdict = idf.assess(t, ay, rr, ay_frame=record.ay_frame,
-                                  fit_dynamic=self._fit_fold)
+        verdict = idf.assess(view, fit_dynamic=self._fit_fold, policy=policy,
+                             skew_uncertainty=skew_uncertainty)
+        if forced_none:
+            verdict = idf.Identifiability("none", (*forced_none, *verdict.reasons),
+                                          verdict.figures, verdict.gradient, None)
+        self.verdict = verdict
         self.windows: list[dict[str, Any]] = []
         if windows is not None:
-            for w in idf.assess_windows(t, ay, rr, window=windows, step=windows / 2,
-                                        ay_frame=record.ay_frame):
+            for w in idf.assess_windows(view, window=windows, step=windows / 2, policy=policy):
                 self.windows.append({"t_start_s": w.t_start, "t_end_s": w.t_end,
                                      "identifiable": w.result.verdict,
                                      "reasons": list(w.result.reasons)})
@@ -191,10 +213,11 @@ class _Check:
         # fit each fold's output-error model once per record, not once per question.
         key = np.packbits(train).tobytes()
         if key not in self._fold_fits:
-            self._fold_fits[key] = idf.fit_output_error(t, ay, rr, mask=train).model_in_frame
+            self._fold_fits[key] = idf.fit_output_error(
+                self.view, mask=train, policy=self.policy).model_in_frame
         return self._fold_fits[key]
 
-    def choose(self, body: RollModel | None) -> ModelChoice:
+    def choose(self, body: RollModel | None, held_out: dict[str, Any] | None) -> ModelChoice:
         if self.verdict.verdict == "none":
             return ModelChoice("none", None, self.verdict.gradient,
                                tuple(f"not identifiable: {r}" for r in self.verdict.reasons))
@@ -208,29 +231,105 @@ class _Check:
                 + "; ".join(self.verdict.reasons),
                 f"static gradient model used for the roll angle: {gf.deg_per_g:.2f} deg/g "
                 "(body frame)"))
-        return choose_model(self.t, self.ay, self.rr, dynamic=body,
-                            gradient=self.verdict.gradient, ay_frame=self.frame,
-                            fit_dynamic=self._fit_fold)
+        return choose_model(self.view, dynamic=body, gradient=self.verdict.gradient,
+                            fit_dynamic=self._fit_fold, held_out=held_out,
+                            reference=self.verdict.model, policy=self.policy)
+
+
+# -- held out: each method fitted on stretches that exclude the block it is scored on ------
+
+def _fold_stretches(record: Record, policy: Policy) -> list[tuple[float, float, float, float]]:
+    """(test start, test end, train start, train end) [s] per contiguous block: the
+    training stretch is the longest contiguous part of the record outside the test block
+    (a streaming estimator cannot skip samples inside its run)."""
+    t0, t1 = float(record.t[0]), float(record.t[-1])
+    edges = np.linspace(t0, t1, policy.n_folds + 1)
+    out = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        before, after = a - t0, t1 - b
+        tr = (t0, a) if before >= after else (b, t1)
+        out.append((float(a), float(b), *tr))
+    return out
+
+
+def _held_out(record: Record, check: _Check, fit: Callable[[Record], RollModel | None],
+              policy: Policy) -> dict[str, Any]:
+    """Score a method on blocks it never saw: ``fit`` runs the method on a sub-record and
+    returns its model in the record's a_y frame (or None)."""
+    view = check.view
+    folds = []
+    models = []
+    for a, b, ta, tb in _fold_stretches(record, policy):
+        i0, i1 = np.searchsorted(record.t, [ta, tb])
+        m = None
+        if i1 - i0 >= 50:
+            try:
+                m = fit(record.slice(int(i0), int(i1) + 1))
+            except InputError:
+                m = None
+        models.append(m)
+        train = (view.t >= ta) & (view.t <= tb)
+        test = (view.t >= a) & (view.t <= b)
+        folds.append((train, test, m))
+    out = idf.score_held_out(view, folds, policy=policy)
+    body = [None if m is None else (model_road_to_body(m) if record.ay_frame == "road" else m)
+            for m in models]
+    out["fold_models"] = [None if m is None else m.summary() for m in body]
+    out["folds"] = "contiguous blocks"
+    return out
+
+
+def _rls_estimator(record: Record, config: str, options: dict[str, Any]
+                   ) -> RecursiveLeastSquares:
+    if config == "paper":
+        return RecursiveLeastSquares.paper(record.dt, **options)
+    return RecursiveLeastSquares(record.dt, **options)
+
+
+def _rls_model(record: Record, config: str, options: dict[str, Any]) -> RollModel | None:
+    est = _rls_estimator(record, config, options)
+    _, state = est.run(record.ay, record.roll_rate)
+    model, _ = est.model(state)
+    return model if model is not None and not _plausibility(model) else None
+
+
+def _smo_model(record: Record, config: str, options: dict[str, Any], k: float | None,
+               rls_options: dict[str, Any]) -> RollModel | None:
+    from .estimators.observer import SlidingModeObserver
+
+    if k is None:
+        m = _rls_model(record, config, rls_options)
+        if m is None or not m.k > 0:
+            return None
+        k = m.k
+    cls = SlidingModeObserver.paper if config == "paper" else SlidingModeObserver
+    out = cls(record.dt, k, **options).run(record.ay, record.roll_rate)
+    k1, k2 = float(np.asarray(out["k1"])[-1]), float(np.asarray(out["k2"])[-1])
+    if not (math.isfinite(k1) and math.isfinite(k2)):
+        return None
+    m = RollModel(k1, k2, float(k))
+    return m if not _plausibility(m) else None
 
 
 def _run_rls(record: Record, config: str, options: dict[str, Any],
-             check: _Check | None = None) -> MethodResult:
-    if config == "paper":
-        est = RecursiveLeastSquares.paper(record.dt, **options)
-    else:
-        est = RecursiveLeastSquares(record.dt, **options)
+             check: _Check | None = None, policy: Policy = DEFAULT_POLICY) -> MethodResult:
+    est = _rls_estimator(record, config, options)
     out, state = est.run(record.ay, record.roll_rate)
     model, why = est.model(state)
     reasons = [] if model is not None else [why]
     diag = {"updates": est.n_updates(state), "regression_dt": est.regression_dt,
             "theta": est.theta(state).tolist(),
             "trace_P": float(np.trace(est.covariance(state)))}
+    held = None
+    if check is not None and check.verdict.verdict == "dynamic" and model is not None:
+        held = _held_out(record, check, lambda r: _rls_model(r, config, options), policy)
     return _finish("rls", config, record, model, reasons, out.k1, out.k2, out.k,
-                   out.roll_angle, out.roll_rate, diag, check)
+                   out.roll_angle, out.roll_rate, diag, check, held, policy)
 
 
 def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
-             k_source: str, check: _Check | None = None) -> MethodResult:
+             k_source: str, check: _Check | None = None, policy: Policy = DEFAULT_POLICY,
+             rls_options: dict[str, Any] | None = None) -> MethodResult:
     from .estimators.observer import SlidingModeObserver
 
     if config == "paper":
@@ -250,11 +349,89 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
         reasons.append("the observer produced no estimate (injection never solvable)")
     diag = {"k_source": k_source, "k": float(k), "k1_nominal": float(obs.k1_nominal),
             "k2_nominal": float(obs.k2_nominal), "psi": float(obs.psi)}
-    return _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag, check)
+    held = None
+    if check is not None and check.verdict.verdict == "dynamic" and model is not None:
+        # with k from Method 1, each fold takes k from Method 1 run on that fold alone
+        k_fold = None if k_source == "rls" else float(k)
+        held = _held_out(record, check, lambda r: _smo_model(r, config, options, k_fold,
+                                                             dict(rls_options or {})), policy)
+    return _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag, check,
+                   held, policy)
+
+
+# -- preprocessing ------------------------------------------------------------------------
+
+def _offsets(record: Record, notes: list[str], figs: dict[str, Any], policy: Policy
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    ay, rr, ref = record.ay, record.roll_rate, record.roll_angle
+    if record.speed is not None:
+        still = pre.detect_standstill(record.t, speed=record.speed)
+    else:
+        still = np.zeros(record.n, dtype=bool)
+    off = pre.estimate_offsets(ay, rr, still, ref)
+    if off.source == "standstill":
+        ay, rr, ref = pre.remove_offsets(ay, rr, off, ref)
+        notes.append(f"offsets from {off.n_samples} standstill samples removed: a_y "
+                     f"{off.ay:+.4f} m/s², roll rate {math.degrees(off.roll_rate):+.4f} "
+                     "deg/s" + ("" if ref is None else
+                                f", reference roll {math.degrees(off.roll_angle):+.3f} deg"))
+    else:
+        bias, bound, _ = pre.roll_rate_bias(record.t, rr)
+        if bound <= policy.max_bias_bound:
+            rr = rr - bias
+            notes.append(f"no standstill: roll-rate bias taken as the record mean, "
+                         f"{math.degrees(bias):+.4f} deg/s (error ≤ "
+                         f"{math.degrees(bound):.3f} deg/s)")
+        else:
+            # a short manoeuvre rarely ends at the roll angle it started from: its mean
+            # roll rate is roll change over time, not a sensor bias
+            notes.append(f"no standstill and the record is too short to take a roll-rate "
+                         f"bias from its mean (error bound {math.degrees(bound):.2f} deg/s "
+                         f"> {math.degrees(policy.max_bias_bound):.2f}); roll rate left as read")
+    notes.extend(off.notes)
+    figs["offsets"] = {"ay_mps2": off.ay, "roll_rate_rad_s": off.roll_rate,
+                       "roll_angle_rad": off.roll_angle, "standstill_samples": off.n_samples,
+                       "source": off.source}
+    return ay, rr, ref
+
+
+def _skew(record: Record, skew: None | str | float, notes: list[str], figs: dict[str, Any],
+          policy: Policy) -> float:
+    """The delay [s] of a_y behind the roll rate to compensate (0: none)."""
+    if skew is None or (not isinstance(skew, str) and skew == 0):
+        figs["skew"] = {"delay_s": 0.0, "method": "off"}
+        return 0.0
+    if skew == "auto":
+        est = pre.estimate_skew(analysis_view(record, policy), policy=policy)
+        figs["skew"] = {"delay_s": est.delay, "std_s": est.std,
+                        "identifiable": est.identifiable, "method": est.method,
+                        "reasons": list(est.reasons), "threshold_s": policy.skew_min}
+        if not est.identifiable:
+            figs["skew"]["compensated"] = False
+            notes.append("channel skew not separable from the roll lag on this record ("
+                         + "; ".join(est.reasons) + "); not compensated: a skew τ left in "
+                         "moves the damping by k1·τ (k2 uncertain by that much)")
+            return 0.0
+        if abs(est.delay) < policy.skew_min:
+            figs["skew"]["compensated"] = False
+            notes.append(f"channel skew estimated at {1e3 * est.delay:+.1f} ms (below the "
+                         f"{1e3 * policy.skew_min:.0f} ms threshold); not compensated")
+            return 0.0
+        figs["skew"]["compensated"] = True
+        return est.delay
+    try:
+        delay = float(skew)
+    except (TypeError, ValueError):
+        raise InputError(f"skew must be None, 'auto' or a delay in s, got {skew!r}") from None
+    if not math.isfinite(delay):
+        raise InputError(f"skew must be finite, got {skew!r}")
+    figs["skew"] = {"delay_s": delay, "method": "given", "compensated": True}
+    return delay
 
 
 def preprocess_record(
-    record: Record, *, offsets: str = "standstill", skew: None | str | float = None,
+    record: Record, *, offsets: str = "standstill", skew: None | str | float = "auto",
+    time_base: str = "ay", policy: Policy = DEFAULT_POLICY,
 ) -> tuple[Record, list[str], dict[str, Any]]:
     """Offsets and channel skew, applied to a copy of the record.
 
@@ -263,70 +440,42 @@ def preprocess_record(
         a slow ramp steer looks just as quiet); without standstill, remove the record
         mean of the roll rate as its bias (the body cannot keep rolling one way);
         "none" — leave the signals as they are.
-    skew : None — leave timing alone; "auto" — estimate the delay of a_y behind the
-        roll rate and compensate it when the data can separate it from the roll
-        lag; a number — compensate that delay [s] (a_y stamped late by it).
+    skew : "auto" (default) — estimate the delay of a_y behind the roll rate and
+        compensate it when the data separate it from the roll lag and it is at least
+        ``policy.skew_min``; 0 or None — leave timing alone; a number — compensate that
+        delay [s] (a_y stamped late by it, i.e. the roll rate early).
+    time_base : which channel keeps its time stamps: "ay" (default: the roll-rate channel
+        is moved, so every output stays on the time stamps of a_y and of the reference
+        roll angle) or "roll_rate" (a_y is moved, as is the reference).
     Returns the record the methods will see, notes in words, and the figures.
     """
     if offsets not in ("standstill", "none"):
-        raise ValueError(f"offsets must be 'standstill' or 'none', got {offsets!r}")
+        raise InputError(f"offsets must be 'standstill' or 'none', got {offsets!r}")
+    if time_base not in TIME_BASES:
+        raise InputError(f"time_base must be 'ay' or 'roll_rate', got {time_base!r}")
     notes: list[str] = []
     figs: dict[str, Any] = {}
     ay, rr, ref = record.ay, record.roll_rate, record.roll_angle
     if offsets == "standstill":
-        if record.speed is not None:
-            still = pre.detect_standstill(record.t, speed=record.speed)
+        ay, rr, ref = _offsets(record, notes, figs, policy)
+    current = record if ay is record.ay and rr is record.roll_rate else \
+        record.replace(ay=ay, roll_rate=rr, roll_angle=ref)
+    delay = _skew(current, skew, notes, figs, policy)
+    if delay:
+        figs["skew"]["time_base"] = time_base
+        if time_base == "ay":
+            # a_y late by `delay` against the roll rate: delay the roll rate alike
+            rr = pre.shift(rr, record.dt, delay)
+            moved = "the roll-rate channel delayed by it (outputs on a_y's time stamps)"
         else:
-            still = np.zeros(record.n, dtype=bool)
-        off = pre.estimate_offsets(ay, rr, still, ref)
-        if off.source == "standstill":
-            ay, rr, ref = pre.remove_offsets(ay, rr, off, ref)
-            notes.append(f"offsets from {off.n_samples} standstill samples removed: a_y "
-                         f"{off.ay:+.4f} m/s², roll rate {math.degrees(off.roll_rate):+.4f} "
-                         "deg/s" + ("" if ref is None else
-                                    f", reference roll {math.degrees(off.roll_angle):+.3f} deg"))
-        else:
-            bias, bound, _ = pre.roll_rate_bias(record.t, rr)
-            if bound <= MAX_BIAS_BOUND:
-                rr = rr - bias
-                notes.append(f"no standstill: roll-rate bias taken as the record mean, "
-                             f"{math.degrees(bias):+.4f} deg/s (error ≤ "
-                             f"{math.degrees(bound):.3f} deg/s)")
-            else:
-                # a short manoeuvre rarely ends at the roll angle it started from: its mean
-                # roll rate is roll change over time, not a sensor bias
-                notes.append(f"no standstill and the record is too short to take a roll-rate "
-                             f"bias from its mean (error bound {math.degrees(bound):.2f} deg/s "
-                             f"> {math.degrees(MAX_BIAS_BOUND):.2f}); roll rate left as read")
-        notes.extend(off.notes)
-        figs["offsets"] = {"ay_mps2": off.ay, "roll_rate_rad_s": off.roll_rate,
-                           "roll_angle_rad": off.roll_angle, "standstill_samples": off.n_samples,
-                           "source": off.source}
-    if skew is not None:
-        if skew == "auto":
-            est = pre.estimate_skew(record.t, ay, rr)
-            figs["skew"] = {"delay_s": est.delay, "std_s": est.std,
-                            "identifiable": est.identifiable, "method": est.method,
-                            "reasons": list(est.reasons)}
-            if est.identifiable:
-                delay = est.delay
-                notes.append(f"channel skew estimated: a_y {1e3 * delay:+.1f} ms behind the "
-                             "roll rate; compensated")
-            else:
-                delay = 0.0
-                notes.append("channel skew not identifiable from this record ("
-                             + "; ".join(est.reasons) + "); not compensated")
-        else:
-            try:
-                delay = float(skew)
-            except (TypeError, ValueError):
-                raise ValueError(f"skew must be None, 'auto' or a delay in s, got {skew!r}") \
-                    from None
-            notes.append(f"channel skew {1e3 * delay:+.1f} ms compensated as given")
-            figs["skew"] = {"delay_s": delay, "method": "given"}
-        if delay:
             ay = pre.shift(ay, record.dt, -delay)
-    if ay is record.ay and rr is record.roll_rate:
+            if ref is not None:
+                ref = pre.shift(ref, record.dt, -delay)
+            moved = "a_y and the reference advanced by it (outputs on the roll rate's stamps)"
+        how = "estimated" if figs["skew"]["method"] != "given" else "given"
+        notes.append(f"channel skew {how}: a_y {1e3 * delay:+.1f} ms behind the roll rate; "
+                     f"compensated, {moved}")
+    if ay is record.ay and rr is record.roll_rate and ref is record.roll_angle:
         return record, notes, figs
     return record.replace(ay=ay, roll_rate=rr, roll_angle=ref), notes, figs
 
@@ -342,9 +491,9 @@ def road_step(record: Record, *, bank: str = "auto", reference_frame: str = "roa
     (where the bank is seen to change) and, for a reference roll angle to the horizontal,
     the estimated bank taken out of the reference, so that body roll meets body roll."""
     if bank not in BANK_MODES:
-        raise ValueError(f"bank must be one of {', '.join(BANK_MODES)}, got {bank!r}")
+        raise InputError(f"bank must be one of {', '.join(BANK_MODES)}, got {bank!r}")
     if reference_frame not in REFERENCE_FRAMES:
-        raise ValueError(f"reference_frame must be one of {', '.join(REFERENCE_FRAMES)}, "
+        raise InputError(f"reference_frame must be one of {', '.join(REFERENCE_FRAMES)}, "
                          f"got {reference_frame!r}")
     notes: list[str] = []
     have = record.speed is not None and record.yaw_rate is not None
@@ -390,6 +539,78 @@ def road_step(record: Record, *, bank: str = "auto", reference_frame: str = "roa
     return (record.replace(**changes) if changes else record), est, notes
 
 
+# -- disagreement is a finding ----------------------------------------------------------
+
+def _disagreements(results: dict[str, MethodResult], gradient: Any, policy: Policy
+                   ) -> list[str]:
+    """Warnings when the methods' models disagree beyond their uncertainty, or a dynamic
+    model's k/k1 disagrees with the record's static gradient fit."""
+    causes = ("likely causes: channel skew, road bank, IMU lever arm, non-linear roll "
+              "(large a_y), or a record that does not excite the dynamics")
+    out = []
+    models = {n: r.model for n, r in results.items() if r.valid and r.model is not None
+              and r.model_used == "dynamic"}
+
+    def fold_unc(r: MethodResult) -> float:
+        fm = [m for m in r.diagnostics.get("held_out", {}).get("fold_models", []) if m]
+        if len(fm) < 2:
+            return 0.0
+        k1s = [m["k1_1/s2"] for m in fm]
+        return 0.5 * (max(k1s) - min(k1s)) / abs(np.mean(k1s))
+
+    names = sorted(models)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            ma, mb = models[a], models[b]
+            d1 = abs(ma.k1 - mb.k1) / (0.5 * (ma.k1 + mb.k1))
+            dg = abs(ma.roll_gradient - mb.roll_gradient) / \
+                (0.5 * (ma.roll_gradient + mb.roll_gradient))
+            lim = max(policy.max_method_disagreement,
+                      fold_unc(results[a]) + fold_unc(results[b]))
+            if max(d1, dg) > lim:
+                out.append(f"warning: {a} and {b} disagree (k1 {d1:.1%}, k/k1 {dg:.1%}, more "
+                           f"than the {lim:.1%} their uncertainty allows); {causes}")
+    if gradient is not None and math.isfinite(gradient.value) and gradient.value > 0:
+        half = 0.5 * abs(gradient.ci95[1] - gradient.ci95[0]) / gradient.value
+        lim = max(policy.max_gradient_disagreement, half)
+        for n in names:
+            d = abs(models[n].roll_gradient - gradient.value) / gradient.value
+            if d > lim:
+                out.append(f"warning: {n}'s gradient {models[n].roll_gradient_deg_per_g:.2f} "
+                           f"deg/g disagrees with the record's static gradient fit "
+                           f"{gradient.deg_per_g:.2f} deg/g by {d:.0%} (> {lim:.0%}); {causes}")
+    return out
+
+
+def _with_warnings(r: MethodResult, warnings: list[str]) -> MethodResult:
+    if not warnings:
+        return r
+    reasons = tuple(x for x in r.reasons if x != "ok") + tuple(warnings)
+    return dataclasses.replace(r, reasons=reasons,
+                               diagnostics={**r.diagnostics, "warnings": list(warnings)})
+
+
+def _check_arguments(methods: tuple[str, ...], config: str, k: float | str,
+                     windows: float | None) -> float | None:
+    for m in methods:
+        if m not in METHODS:
+            raise InputError(f"unknown method {m!r}; choose from {', '.join(METHODS)}")
+    if config not in CONFIGS:
+        raise InputError(f"unknown config {config!r}; choose from {', '.join(CONFIGS)}")
+    if windows is not None and not (windows > 0 and math.isfinite(windows)):
+        raise InputError(f"windows must be a positive window length in s, got {windows!r}")
+    if k in ("rls", "rls-online"):
+        return None
+    try:
+        k_user = float(k)
+    except (TypeError, ValueError):
+        raise InputError(f"k must be a number in rad/m, 'rls' or 'rls-online', got {k!r}"
+                         ) from None
+    if not (k_user > 0 and math.isfinite(k_user)):
+        raise InputError(f"k must be positive and finite (rad/m), got {k!r}")
+    return k_user
+
+
 def identify_record(
     record: Record,
     *,
@@ -402,10 +623,12 @@ def identify_record(
     check: bool = True,
     windows: float | None = None,
     offsets: str = "standstill",
-    skew: None | str | float = None,
+    skew: None | str | float = "auto",
+    time_base: str = "ay",
     bank: str = "auto",
     reference_frame: str = "road",
     imu_height: float | None = None,
+    policy: Policy = DEFAULT_POLICY,
     progress: Callable[[str], None] | None = None,
 ) -> Identification:
     """Identify the roll model of one record with the chosen methods.
@@ -416,7 +639,8 @@ def identify_record(
         identified with k1' = k1 − g·k and reported in the body frame.
     methods : any of "rls", "smo", "oe" (all by default; "oe", the offline
         output-error fit, is the answer to read when the record is judged dynamic).
-    config : "default" (most accurate) or "paper" (as printed in the paper).
+    config : "default" (most accurate) or "paper" (as printed in the paper); both go
+        through the same model check.
     rls, smo : extra keyword settings for :class:`RecursiveLeastSquares` and
         :class:`~rollid.estimators.observer.SlidingModeObserver`; ``oe`` for
         :class:`~rollid.estimators.oe.OutputError`.
@@ -424,12 +648,15 @@ def identify_record(
         final estimate (Method 1 is then run even if not requested; that observer run is
         not causal), or "rls-online" for Method 1's estimate as it evolves (causal).
     check : decide what the record identifies (dynamic | gradient | none) and accept
-        a dynamic model only if it predicts held-out roll rate better than the static
-        gradient model; off = trust the estimators (the paper's behaviour).
+        a method's dynamic model only if the method, fitted without a block of the
+        record, predicts that block's roll rate better than the static gradient model;
+        off = trust the estimators (the paper's behaviour): ``identifiable`` is then
+        "unchecked".
     windows : also give the verdict online, on sliding windows of this length [s]
         (step half a window; each verdict known at its window's end), in
         ``identifiability["windows"]``.
-    offsets, skew : see :func:`preprocess_record`.
+    offsets, skew, time_base : see :func:`preprocess_record` (skew is estimated and,
+        when identifiable and above ``policy.skew_min``, compensated by default).
     bank : "auto" — with speed and yaw rate, estimate the road bank and the roll to the
         horizontal, and take a changing bank's rate out of the roll rate; "off".
     reference_frame : the reference roll angle is "road" (body roll relative to the road,
@@ -437,58 +664,113 @@ def identify_record(
     imu_height : height [m] of the accelerometer above the roll axis: a_y,m is corrected
         to the roll axis (:func:`rollid.road.lever_arm_correction`), so that k1, k2, k are
         the roll axis's; default: the apparent model of the sensor as mounted.
+    policy : the thresholds (:class:`~rollid.policy.Policy`).
     progress : called with the name of each stage as it starts.
+
+    Clipped a_y or roll rate (held at a limit, :func:`~rollid.preprocess.detect_saturation`)
+    beyond ``policy.max_clipped_share`` makes every result invalid and the verdict "none";
+    less is named in the notes and in each method's reasons.
     """
     methods = tuple(methods)
-    for m in methods:
-        if m not in METHODS:
-            raise ValueError(f"unknown method {m!r}; choose from {', '.join(METHODS)}")
-    if config not in CONFIGS:
-        raise ValueError(f"unknown config {config!r}; choose from {', '.join(CONFIGS)}")
-    k_user = None
-    if k not in ("rls", "rls-online"):
-        try:
-            k_user = float(k)
-        except (TypeError, ValueError):
-            raise ValueError(f"k must be a number in rad/m, 'rls' or 'rls-online', got {k!r}"
-                             ) from None
-        if not (k_user > 0 and math.isfinite(k_user)):
-            raise ValueError(f"k must be positive and finite (rad/m), got {k!r}")
+    k_user = _check_arguments(methods, config, k, windows)
     original = record
     check_excitation(record)
     if progress:
         progress("preprocess")
-    record, notes, figs = preprocess_record(record, offsets=offsets, skew=skew)
+    notes: list[str] = []
+    clipped = pre.detect_saturation(record, policy=policy)
+    clip_msgs = clipped.describe(record)
+    forced_none: tuple[str, ...] = ()
+    if clip_msgs:
+        heavy = max(clipped.share.values()) > policy.max_clipped_share
+        if heavy:
+            forced_none = tuple(f"clipped: {m}; no model or gradient is valid from clipped "
+                                "data" for m in clip_msgs)
+        notes.extend(f"saturation: {m}" for m in clip_msgs)
+    record, pre_notes, figs = preprocess_record(record, offsets=offsets, skew=skew,
+                                                time_base=time_base, policy=policy)
+    notes.extend(pre_notes)
     record, road, road_notes = road_step(record, bank=bank, reference_frame=reference_frame)
     notes.extend(road_notes)
     notes.extend(convention_notes(record))   # sign conventions, a_y in g: named, not fixed
     if imu_height is not None:
         if not (math.isfinite(imu_height) and abs(imu_height) < 3.0):
-            raise ValueError(f"imu_height must be a height in m within ±3, got {imu_height!r}")
+            raise InputError(f"imu_height must be a height in m within ±3, got {imu_height!r}")
         record = record.replace(ay=rd.lever_arm_correction(record.ay, record.roll_rate,
                                                            record.dt, imu_height))
         notes.append(f"a_y,m moved to the roll axis from a sensor {imu_height:+.3f} m above "
                      "it (a_y + h·φ̈, φ̈ from the roll rate): k1, k2, k are the roll axis's")
+    if road is not None:
+        figs["road"] = road.as_dict()
+    figs["saturation"] = {ch: {"share": clipped.share[ch], "limits": list(clipped.limits[ch])}
+                          for ch in clipped.share}
+    if config == "paper":
+        notes.append(PAPER_WARNING + f" (this record: {record.fs:.0f} Hz)")
     if record.ay_frame == "road":
         notes.append("road-frame a_y: identified as k1' = k1 − g·k, reported in the body "
                      "frame (small angles)")
-    if windows is not None and not (windows > 0 and math.isfinite(windows)):
-        raise ValueError(f"windows must be a positive window length in s, got {windows!r}")
     chk = None
     window_verdicts: list[dict[str, Any]] = []
     if check or windows is not None:
         if progress:
             progress("identifiability")
-        chk = _Check(record, windows)
+        chk = _Check(record, windows, policy, forced_none, _skew_uncertainty(figs))
         window_verdicts = chk.windows
         if not check:
             chk = None
+    results = _run_methods(record, methods, config, dict(rls or {}), dict(smo or {}),
+                           dict(oe or {}), k, k_user, chk, policy, progress)
+    gradient = chk.verdict.gradient if chk else idf.best_gradient(
+        analysis_view(record, policy), policy)[0]
+    warnings = _disagreements(results, gradient, policy)
+    if forced_none:
+        warnings = list(forced_none) + warnings
+    elif clip_msgs:
+        warnings = [f"warning: {m}" for m in clip_msgs] + warnings
+    results = {n: _with_warnings(r, warnings) for n, r in results.items()}
+    if forced_none:
+        results = {n: _invalidate(r) for n, r in results.items()}
+    verdict = chk.verdict.as_dict() if chk else {"identifiable": "unchecked", "reasons": [
+        "model check off (check=False): nothing was checked"], "figures": {}}
+    if window_verdicts:
+        verdict["windows"] = window_verdicts
+    if warnings:
+        verdict["warnings"] = warnings
+    return Identification(record=record, methods=results, original=original,
+                          notes=tuple(notes), identifiability={**verdict, "preprocessing": figs,
+                                                               "policy": policy.as_dict()},
+                          road=road)
+
+
+def _skew_uncertainty(figs: dict[str, Any]) -> float:
+    """How much skew [s] may be left after preprocessing (0 when the user set it)."""
+    sk = figs.get("skew", {})
+    if sk.get("method") in ("off", "given") or "std_s" not in sk:
+        return 0.0
+    sd = sk["std_s"] if math.isfinite(sk["std_s"]) else math.inf
+    left = 0.0 if sk.get("compensated") else abs(sk["delay_s"])
+    return left + 2.0 * sd
+
+
+def _invalidate(r: MethodResult) -> MethodResult:
+    """No model, no gradient, no roll angle from a model: the data were clipped."""
+    nan = np.full(r.t.size, np.nan)
+    return dataclasses.replace(
+        r, model=None, valid=False, model_used="none", gradient=math.nan,
+        roll_angle_final=nan, roll_rate_final=nan.copy(), roll_angle_fused=nan.copy(),
+        identifiable="none" if r.identifiable != "unchecked" else "unchecked")
+
+
+def _run_methods(record: Record, methods: tuple[str, ...], config: str,
+                 rls: dict[str, Any], smo: dict[str, Any], oe: dict[str, Any], k: float | str,
+                 k_user: float | None, chk: _Check | None, policy: Policy,
+                 progress: Callable[[str], None] | None) -> dict[str, MethodResult]:
     results: dict[str, MethodResult] = {}
     rls_result = None
     if "rls" in methods or k_user is None:
         if progress:
             progress("rls")
-        rls_result = _run_rls(record, config, dict(rls or {}), chk)
+        rls_result = _run_rls(record, config, rls, chk, policy)
         if "rls" in methods:
             results["rls"] = rls_result
     if "smo" in methods:
@@ -497,36 +779,32 @@ def identify_record(
         if k == "rls-online":
             assert rls_result is not None
             results["smo"] = _run_smo_k_online(record, config, rls_result, dict(smo or {}),
-                                               chk)
+                                               chk, policy, rls)
         elif k_user is None:
             assert rls_result is not None
             cand = rls_result.diagnostics.get("candidate_in_record_frame")
             if cand is None or not (cand.k > 0):
-                results["smo"] = _no_prior(record, config, rls_result, chk)
+                results["smo"] = _no_prior(record, config, rls_result, chk, policy)
             else:
                 # k is the same in both a_y frames; the candidate is used even where the
                 # dynamic model is not identifiable, so the observer's answer is judged too
-                results["smo"] = _run_smo(record, config, cand.k, dict(smo or {}), "rls", chk)
+                results["smo"] = _run_smo(record, config, cand.k, smo, "rls", chk, policy,
+                                          rls)
         else:
-            results["smo"] = _run_smo(record, config, k_user, dict(smo or {}), "user", chk)
+            results["smo"] = _run_smo(record, config, k_user, smo, "user", chk, policy, rls)
     if "oe" in methods:
         if progress:
             progress("oe")
         start = None if rls_result is None else \
             rls_result.diagnostics.get("candidate_in_record_frame")
-        results["oe"] = _run_oe(record, config, dict(oe or {}), start, chk)
-    verdict = chk.verdict.as_dict() if chk else {}
-    if window_verdicts:
-        verdict["windows"] = window_verdicts
-    if road is not None:
-        figs["road"] = road.as_dict()
-    return Identification(record=record, methods=results, original=original,
-                          notes=tuple(notes), identifiability={**verdict, "preprocessing": figs},
-                          road=road)
+        results["oe"] = _run_oe(record, config, oe, start, chk, policy)
+    return results
 
 
 def _run_smo_k_online(record: Record, config: str, rls_result: MethodResult,
-                      options: dict[str, Any], check: _Check | None) -> MethodResult:
+                      options: dict[str, Any], check: _Check | None,
+                      policy: Policy = DEFAULT_POLICY,
+                      rls_options: dict[str, Any] | None = None) -> MethodResult:
     """Method 2 with k from Method 1 as it evolved (``k="rls-online"``): causal."""
     from .observer_k import BLOCK_S, run_observer_k_online
 
@@ -543,47 +821,74 @@ def _run_smo_k_online(record: Record, config: str, rls_result: MethodResult,
     diag = {"k_source": "rls-online", "k": float(kh[-1]), "k_block_s": BLOCK_S,
             "k1_nominal": float(obs.k1_nominal), "k2_nominal": float(obs.k2_nominal),
             "psi": float(obs.psi)}
-    return _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag, check)
+    held = None
+    if check is not None and check.verdict.verdict == "dynamic" and model is not None:
+        # held out: on each fold the observer takes k from Method 1 run on that fold alone
+        held = _held_out(record, check, lambda r: _smo_model(r, config, options, None,
+                                                             dict(rls_options or {})), policy)
+    return _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag, check,
+                   held, policy)
 
 
 def _no_prior(record: Record, config: str, rls_result: MethodResult,
-              check: _Check | None) -> MethodResult:
+              check: _Check | None, policy: Policy) -> MethodResult:
     nan = np.full(record.n, np.nan)
     return _finish("smo", config, record, None,
                    ["k was to come from Method 1, which has no estimate: "
                     + "; ".join(rls_result.reasons)],
-                   nan, nan, nan, nan.copy(), nan.copy(), {"k_source": "rls"}, check)
+                   nan, nan, nan, nan.copy(), nan.copy(), {"k_source": "rls"}, check,
+                   None, policy)
 
 
 # -- Method 3: the offline output-error fit (rollid.offline does the work) ----------------
 
-def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollModel | None,
-            check: _Check | None) -> MethodResult:
-    from dataclasses import replace
-
+def _oe_fit(record: Record, config: str, options: dict[str, Any], start: RollModel | None,
+            check: _Check | None, policy: Policy) -> Any:
     from .offline import fit_record
 
+    if check is not None and "fit_fs" not in options:
+        # the check's view is the one the fit would make (same zero-phase FIR, ≤ 200 Hz)
+        q = max(1, int(record.fs // policy.analysis_fs))
+        v = check.view
+        return fit_record(v.ay, v.roll_rate, v.dt, ay_frame=record.ay_frame, start=start,
+                          options=options, edge=10 if q > 1 else 0)
+    return fit_record(record.ay, record.roll_rate, record.dt, ay_frame=record.ay_frame,
+                      start=start, options=options)
+
+
+def _oe_model(record: Record, config: str, options: dict[str, Any],
+              start: RollModel | None) -> RollModel | None:
+    """Method 3 on a stretch of the record, for its held-out score."""
     try:
-        if check is not None and "fit_fs" not in options:
-            # the check's view is the one the fit would make (same zero-phase FIR, ≤ 200 Hz)
-            q = max(1, int(record.fs // ANALYSIS_FS))
-            dt = float(check.t[1] - check.t[0]) if check.t.size > 1 else record.dt
-            res = fit_record(check.ay, check.rr, dt, ay_frame=record.ay_frame, start=start,
-                             options=options, edge=10 if q > 1 else 0)
-        else:
-            res = fit_record(record.ay, record.roll_rate, record.dt,
-                             ay_frame=record.ay_frame, start=start, options=options)
+        res = _oe_fit(record, config, {**options}, start, None, DEFAULT_POLICY)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return None
+    m = res.model_in_frame
+    return m if m is not None and not res.reasons and not _plausibility(m) else None
+
+
+def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollModel | None,
+            check: _Check | None, policy: Policy = DEFAULT_POLICY) -> MethodResult:
+    from dataclasses import replace
+
+    try:
+        res = _oe_fit(record, config, options, start, check, policy)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         nan = np.full(record.n, np.nan)
         return _finish("oe", config, record, None, [f"output-error fit failed: {exc}"],
-                       nan, nan, nan, nan.copy(), nan.copy(), {}, check)
+                       nan, nan, nan, nan.copy(), nan.copy(), {}, check, None, policy)
     model = res.model_in_frame
     n = record.n
     phi, phid = roll_angle_offline(model, record) if model.k1 != 0 else (
         np.full(n, np.nan), np.full(n, np.nan))
     hist = [np.full(n, v) for v in (model.k1, model.k2, model.k)]
+    held = None
+    if check is not None and check.verdict.verdict == "dynamic" and not res.reasons:
+        # held out like the other methods: the fit re-run on stretches without the block
+        held = _held_out(record, check, lambda r: _oe_model(r, config, options, start),
+                         policy)
     out = _finish("oe", config, record, model, list(res.reasons), *hist, phi, phid,
-                  res.diagnostics, check)
+                  res.diagnostics, check, held, policy)
     return replace(out, uncertainty=res.uncertainty) if out.valid else out
 
 

@@ -4,7 +4,7 @@
 signals (or on a decimated view of them that the caller already has), converts the
 result to the body frame, and gives the 95 % intervals of every figure from the
 fit's robust covariance (:mod:`rollid.uncertainty`).  It also refits the two
-interleaved folds of the record (blocks of ``BLOCK_S`` s, as the identifiability
+interleaved folds of the record (blocks of ``Policy.block_s`` s, as the identifiability
 check uses) from the full fit: their spread is an estimate of the parameter scatter
 that owes nothing to the covariance formula, and is reported beside it.
 """
@@ -18,9 +18,10 @@ from typing import Any
 import numpy as np
 
 from .estimators.oe import OEFit, OutputError
-from .identifiability import BLOCK_S, interleaved_folds
+from .frames import model_road_to_body
 from .model import RollModel
-from .preprocess import model_road_to_body
+from .policy import DEFAULT_POLICY
+from .signals import interleaved_folds
 from .uncertainty import intervals, road_to_body_covariance
 
 __all__ = ["OERecordFit", "fit_record", "uncertainty_of"]
@@ -95,7 +96,7 @@ def fit_record(
     }
     if folds and not reasons:
         n = np.asarray(ay).size
-        fold = interleaved_folds(n, 1.0 / dt, BLOCK_S)
+        fold = interleaved_folds(n, 1.0 / dt, DEFAULT_POLICY.block_s)
         models = []
         for f in (0, 1):
             try:

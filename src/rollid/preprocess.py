@@ -34,14 +34,24 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.interpolate
-import scipy.signal
 
-from .model import G, RollModel
-from .record import check_signal
+from .fits import as_record, fit_output_error
+from .frames import (
+    ay_body_to_road,
+    ay_road_to_body,
+    gradient_body_to_road,
+    gradient_road_to_body,
+    model_body_to_road,
+    model_road_to_body,
+)
+from .model import RollModel
+from .policy import DEFAULT_POLICY, Policy
+from .record import InputError, Record, check_signal
+from .signals import apparent_delay, bandpass, shift
 
 __all__ = [
     "Offsets",
+    "Saturation",
     "SkewEstimate",
     "apparent_delay",
     "ay_body_to_road",
@@ -49,6 +59,7 @@ __all__ = [
     "bandpass",
     "detect_standstill",
     "estimate_offsets",
+    "detect_saturation",
     "estimate_skew",
     "gradient_body_to_road",
     "gradient_road_to_body",
@@ -62,70 +73,7 @@ __all__ = [
 ]
 
 
-# -- filters and time shifts ---------------------------------------------------
-
-def bandpass(x: np.ndarray, fs: float, lo: float | None, hi: float | None,
-             order: int = 2) -> np.ndarray:
-    """Zero-phase Butterworth band-pass (``lo`` or ``hi`` may be ``None``).
-
-    ``scipy.signal.sosfiltfilt``: the same filter applied to input and output of
-    a linear system leaves the input-output relation intact (LTI operators
-    commute), which is why every analysis here filters a_y and roll rate alike.
-    Zero phase matters: a causal filter would add its own delay to the skew.
-    ``hi`` is clipped to 0.45·fs.
-    """
-    x = np.asarray(x, dtype=float)
-    nyq = 0.5 * fs
-    if hi is not None and hi >= 0.9 * nyq:
-        hi = 0.9 * nyq
-    if lo and hi:
-        sos = scipy.signal.butter(order, [lo, hi], "bandpass", fs=fs, output="sos")
-    elif lo:
-        sos = scipy.signal.butter(order, lo, "highpass", fs=fs, output="sos")
-    elif hi:
-        sos = scipy.signal.butter(order, hi, "lowpass", fs=fs, output="sos")
-    else:
-        return x.copy()
-    padlen = min(x.size - 1, 3 * (2 * sos.shape[0] + 1) * 10)
-    return scipy.signal.sosfiltfilt(sos, x, padlen=padlen)
-
-
-def shift(x: np.ndarray, dt: float, delay: float) -> np.ndarray:
-    """The signal delayed by ``delay`` seconds: y(t) = x(t − delay).
-
-    Sub-sample delays use a cubic spline through the samples (error O((ω·dt)⁴),
-    0.01 % at 5 Hz and 100 Hz); outside the record the end values are held.
-    A negative ``delay`` advances the signal.  To compensate an a_y channel that
-    lags the roll rate by ``skew`` seconds, use ``shift(ay, dt, -skew)``.
-    """
-    x = check_signal(x, "x")
-    if delay == 0.0:
-        return np.array(x)
-    n = x.size
-    tq = np.arange(n) - delay / dt
-    spline = scipy.interpolate.CubicSpline(np.arange(n), x, bc_type="natural")
-    y = spline(np.clip(tq, 0, n - 1))
-    return np.asarray(y, dtype=float)
-
-
-def apparent_delay(u: np.ndarray, y: np.ndarray, fs: float, *, max_lag: float = 0.2) -> float:
-    """Lag [s] at which ``y`` best matches ``u`` (cross-correlation peak, parabolic
-    interpolation between samples).  Positive: ``y`` comes after ``u``."""
-    u = np.asarray(u, float) - np.mean(u)
-    y = np.asarray(y, float) - np.mean(y)
-    m = int(math.ceil(max_lag * fs))
-    n = u.size
-    lags = np.arange(-m, m + 1)
-    c = np.array([np.dot(u[max(0, -k):n - max(0, k)], y[max(0, k):n - max(0, -k)])
-                  for k in lags])
-    i = int(np.argmax(c))
-    if 0 < i < c.size - 1:
-        den = c[i - 1] - 2 * c[i] + c[i + 1]
-        frac = 0.5 * (c[i - 1] - c[i + 1]) / den if den != 0 else 0.0
-    else:
-        frac = 0.0
-    return float((lags[i] + frac) / fs)
-
+# -- channel skew ------------------------------------------------------------
 
 @dataclass(frozen=True)
 class SkewEstimate:
@@ -149,10 +97,11 @@ class SkewEstimate:
 
 
 def estimate_skew(
-    t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, *,
+    record: Record | np.ndarray, ay: np.ndarray | None = None,
+    roll_rate: np.ndarray | None = None, *,
     model: RollModel | None = None, method: str = "fit",
-    band: tuple[float, float] = (0.1, 5.0), max_skew: float = 0.1,
-    f_n_hint: float | None = None,
+    band: tuple[float, float] | None = None, max_skew: float | None = None,
+    f_n_hint: float | None = None, policy: Policy = DEFAULT_POLICY,
 ) -> SkewEstimate:
     """Estimate the delay of a_y behind the roll rate.
 
@@ -165,15 +114,14 @@ def estimate_skew(
     ``method="xcorr"`` (needs ``model``) subtracts the model's own apparent lag
     from the apparent lag of the measured roll rate behind d a_y/dt.
     """
-    from .identifiability import fit_output_error  # lazy: identifiability imports us
-
-    t = check_signal(t, "t")
-    ay = check_signal(ay, "ay", n=t.size)
-    roll_rate = check_signal(roll_rate, "roll_rate", n=t.size)
-    fs = 1.0 / float((t[-1] - t[0]) / (t.size - 1))
+    rec = as_record(record if isinstance(record, Record) else None,
+                    None if isinstance(record, Record) else record, ay, roll_rate)
+    ay, roll_rate, fs = rec.ay, rec.roll_rate, rec.fs
+    band = policy.dynamic_band if band is None else band
+    max_skew = policy.skew_search if max_skew is None else max_skew
     if method == "xcorr":
         if model is None:
-            raise ValueError("estimate_skew(method='xcorr') needs a model: the apparent "
+            raise InputError("estimate_skew(method='xcorr') needs a model: the apparent "
                              "delay contains the roll lag k2/k1 as well as the skew")
         bu = bandpass(ay, fs, *band)
         du = np.gradient(bu, 1.0 / fs)
@@ -183,16 +131,16 @@ def estimate_skew(
                             method="xcorr",
                             figures={"apparent_delay_s": d_meas, "model_delay_s": d_model})
     if method != "fit":
-        raise ValueError(f"estimate_skew: method must be 'fit' or 'xcorr', not {method!r}")
-    fit = fit_output_error(t, ay, roll_rate, band=band, f_n_hint=f_n_hint, skew=True,
-                           max_skew=max_skew, model=model)
+        raise InputError(f"estimate_skew: method must be 'fit' or 'xcorr', not {method!r}")
+    fit = fit_output_error(rec, band=band, f_n_hint=f_n_hint, skew=True,
+                           max_skew=max_skew, model=model, policy=policy)
     reasons = []
     sd = fit.rel_sd.get("skew_s", math.nan)
     ok = True
     if fit.at_bound:
         ok = False
         reasons.append(f"fit ran into a bound ({', '.join(fit.at_bound)})")
-    if not (sd < 0.002):
+    if not (sd < policy.skew_max_sd):
         ok = False
         reasons.append(f"skew not separable from the roll lag (sd {sd * 1e3:.1f} ms)")
     figs = {"skew_s": fit.skew, "skew_sd_s": sd, "cond": fit.cond}
@@ -201,6 +149,95 @@ def estimate_skew(
     return SkewEstimate(delay=fit.skew, std=sd, identifiable=ok,
                         method="model" if model is not None else "fit",
                         reasons=tuple(reasons), figures=figs)
+
+
+# -- saturation -------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Saturation:
+    """Samples where a channel is held at a limit (a sensor or logger clipping).
+
+    mask : per channel ("ay", "roll_rate"), True where the sample is held at the limit.
+    limits : per channel, the held levels found (low, high; nan where none).
+    share : per channel, the share of samples clipped.
+    """
+
+    mask: dict[str, np.ndarray]
+    limits: dict[str, tuple[float, float]]
+    share: dict[str, float]
+
+    @property
+    def any(self) -> bool:
+        """Whether any sample of any channel is clipped."""
+        return any(m.any() for m in self.mask.values())
+
+    def describe(self, record: Record) -> list[str]:
+        """One sentence per clipped channel, naming it, its limit and the share held."""
+        out = []
+        for ch, m in self.mask.items():
+            if m.any():
+                lo, hi = self.limits[ch]
+                lv = " and ".join(f"{v:+.4g}" for v in (lo, hi) if math.isfinite(v))
+                unit = "m/s²" if ch == "ay" else "rad/s"
+                out.append(f"channel '{record.name_of(ch)}' held at its limit {lv} {unit} for "
+                           f"{self.share[ch]:.1%} of the samples (sensor or logger "
+                           "saturation)")
+        return out
+
+
+def _held_runs(x: np.ndarray, level: float, need: int) -> np.ndarray:
+    """Mask of runs of at least ``need`` consecutive samples exactly at ``level``."""
+    at = x == level
+    out = np.zeros(x.size, bool)
+    d = np.diff(np.r_[0, at.astype(np.int8), 0])
+    for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):
+        if b - a >= need:
+            out[a:b] = True
+    return out
+
+
+def detect_saturation(record: Record, *, policy: Policy = DEFAULT_POLICY) -> Saturation:
+    """Find a_y and roll-rate samples held exactly at the record's extreme value.
+
+    A clipping sensor repeats its rail value while the true signal goes beyond it; a
+    real signal with noise never repeats its extreme for ``policy.clip_min_run_s``.  A
+    noise-free steady corner does hold a_y constant at its maximum, but reaches it
+    smoothly; so for a_y a held run counts only if it is entered or left at a corner:
+    the a_y slope next to it is at least ``policy.clip_corner_share`` of the record's
+    99th-percentile slope.  A roll rate held at a non-zero extreme is clipped (a body
+    cannot roll at an exactly constant non-zero rate).
+    """
+    need = max(policy.clip_min_samples, int(math.ceil(policy.clip_min_run_s * record.fs)))
+    masks: dict[str, np.ndarray] = {}
+    limits: dict[str, tuple[float, float]] = {}
+    for ch in ("ay", "roll_rate"):
+        x = getattr(record, ch)
+        m = np.zeros(record.n, bool)
+        lv = [math.nan, math.nan]
+        for i, level in enumerate((float(np.min(x)), float(np.max(x)))):
+            if level == 0.0:
+                continue
+            runs = _held_runs(x, level, need)
+            if not runs.any():
+                continue
+            if ch == "ay":
+                # keep only runs entered or left at a corner: a true a_y reaches a steady
+                # value smoothly (through the vehicle's lateral dynamics), a clipped one
+                # hits the rail at speed
+                slope = np.abs(np.diff(x)) * record.fs
+                ref = float(np.percentile(slope, 99)) or 1.0
+                d = np.diff(np.r_[0, runs.astype(np.int8), 0])
+                for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):
+                    edges = ([slope[a - 1]] if a > 0 else []) + \
+                        ([slope[b - 1]] if b < x.size else [])
+                    if not edges or max(edges) < policy.clip_corner_share * ref:
+                        runs[a:b] = False
+            if runs.any():
+                m |= runs
+                lv[i] = level
+        masks[ch] = m
+        limits[ch] = (lv[0], lv[1])
+    return Saturation(masks, limits, {ch: float(m.mean()) for ch, m in masks.items()})
 
 
 # -- standstill and offsets ----------------------------------------------------
@@ -238,7 +275,7 @@ def detect_standstill(
         still &= np.abs(check_signal(speed, "speed", n=n)) < v_max
     else:
         if ay is None and roll_rate is None:
-            raise ValueError("detect_standstill needs speed, or ay and/or roll_rate")
+            raise InputError("detect_standstill needs speed, or ay and/or roll_rate")
         w = max(3, int(round(window / dt)))
         if ay is not None:
             still &= _moving_std(check_signal(ay, "ay", n=n), w) < ay_std_max
@@ -336,53 +373,6 @@ def roll_rate_bias(
     return float(np.mean(rr)), max_roll_change / dur, "record mean"
 
 
-# -- acceleration frame --------------------------------------------------------
-
-def ay_road_to_body(ay_road: np.ndarray, roll_angle: np.ndarray | float,
-                    bank: np.ndarray | float = 0.0) -> np.ndarray:
-    """What a chassis-fixed sensor reads: a_y,m = a_y·cos φ_t + g·sin φ_t.
-
-    φ_t = roll_angle + bank is the body's roll with respect to gravity (body roll
-    on the road plus the road's bank; ISO 8855 signs).  Pitch is neglected
-    (its effect is cos θ − 1, 0.1 % at 2.5°).
-    """
-    phi = np.asarray(roll_angle, float) + np.asarray(bank, float)
-    return np.asarray(ay_road, float) * np.cos(phi) + G * np.sin(phi)
-
-
-def ay_body_to_road(ay_body: np.ndarray, roll_angle: np.ndarray | float,
-                    bank: np.ndarray | float = 0.0) -> np.ndarray:
-    """Inverse of :func:`ay_road_to_body`: a_y = (a_y,m − g·sin φ_t)/cos φ_t."""
-    phi = np.asarray(roll_angle, float) + np.asarray(bank, float)
-    return (np.asarray(ay_body, float) - G * np.sin(phi)) / np.cos(phi)
-
-
-def model_road_to_body(model: RollModel) -> RollModel:
-    """The body-frame model (the paper's) from one identified on road-frame a_y.
-
-    With a_y,m = a_y + g·φ (small angles), φ̈ = −k1·φ − k2·φ̇ + k·a_y,m becomes
-    φ̈ = −(k1 − g·k)·φ − k2·φ̇ + k·a_y: same k2 and k, k1' = k1 − g·k.  So
-    k1 = k1' + g·k.  Exact for the linear model; the small-angle error is
-    (φ − sin φ)/φ ≈ φ²/6 (0.02 % at 2°).
-    """
-    return RollModel(k1=model.k1 + G * model.k, k2=model.k2, k=model.k)
-
-
-def model_body_to_road(model: RollModel) -> RollModel:
-    """Inverse of :func:`model_road_to_body`: k1' = k1 − g·k."""
-    return RollModel(k1=model.k1 - G * model.k, k2=model.k2, k=model.k)
-
-
-def gradient_road_to_body(gradient_road: float) -> float:
-    """K0 = k/k1 from K0' = k/(k1 − g·k): 1/K0 = 1/K0' + g, K0 = K0'/(1 + g·K0')."""
-    return gradient_road / (1.0 + G * gradient_road)
-
-
-def gradient_body_to_road(gradient_body: float) -> float:
-    """K0' = k/(k1 − g·k) = K0/(1 − g·K0) [rad per m/s²]."""
-    return gradient_body / (1.0 - G * gradient_body)
-
-
 # -- sensor axes -----------------------------------------------------------------
 
 _AXES = {"F": (1, 0, 0), "B": (-1, 0, 0), "L": (0, 1, 0), "R": (0, -1, 0),
@@ -401,13 +391,13 @@ def to_iso8855(vec: np.ndarray, frame: str) -> np.ndarray:
     """
     frame = frame.upper()
     if len(frame) != 3 or any(c not in _AXES for c in frame):
-        raise ValueError(f"frame must be three of F/B/L/R/U/D, e.g. 'FRD', not {frame!r}")
+        raise InputError(f"frame must be three of F/B/L/R/U/D, e.g. 'FRD', not {frame!r}")
     r = np.array([_AXES[c] for c in frame], dtype=float).T  # columns: sensor axes in ISO
     if not np.isclose(np.linalg.det(r), 1.0):
-        raise ValueError(f"frame {frame!r} is not a right-handed set of axes")
+        raise InputError(f"frame {frame!r} is not a right-handed set of axes")
     v = np.asarray(vec, float)
     if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"expected vectors of shape (N, 3), got {v.shape}")
+        raise InputError(f"expected vectors of shape (N, 3), got {v.shape}")
     return v @ r.T
 
 
@@ -426,7 +416,7 @@ def imu_to_iso8855(acc: np.ndarray, gyro: np.ndarray, frame: str,
     ax = [i for i, c in enumerate(frame.upper()) if c in "LR"]
     rx = [i for i, c in enumerate(frame.upper()) if c in "FB"]
     if not ax or not rx:
-        raise ValueError(f"frame {frame!r} has no lateral or longitudinal axis")
+        raise InputError(f"frame {frame!r} has no lateral or longitudinal axis")
     stmt = (f"sensor frame {frame.upper()} -> ISO 8855: a_y = {sign[frame.upper()[ax[0]]]}"
             f"acc[{ax[0]}], roll rate = {'+' if frame.upper()[rx[0]] == 'F' else '-'}"
             f"gyro[{rx[0]}]; a_y {'includes gravity (body frame)' if gravity_included else 'is gravity-free (road frame)'}")  # noqa: E501

@@ -19,11 +19,13 @@ import numpy as np
 
 __all__ = ["InputError", "Record", "check_excitation", "check_signal", "check_time"]
 
-#: Relative jitter of the sample interval that still counts as uniform.
+#: Relative jitter of the sample interval that still counts as uniform: the one tolerance
+#: for "uniform" (the gate refuses more; the file readers resample more).
 UNIFORM_TOLERANCE = 1e-3
 #: Fewest samples an identification can work with (a few eigen-periods at 100 Hz).
 MIN_SAMPLES = 50
 #: Below these RMS levels (about the mean) a record carries no lateral excitation at all.
+#: (Not the model check's band-limited threshold, ``Policy.min_ay_band_rms``.)
 MIN_AY_RMS = 0.05         # m/s²
 MIN_ROLL_RATE_RMS = 1e-4  # rad/s
 # every optional or required signal a Record carries besides time, in one order
@@ -100,7 +102,7 @@ def check_time(t: Any, *, source: str | None = None, name: str = "time") -> np.n
                          f"({t[i]!r} -> {t[i + 1]!r})", source=source, channel=name)
     ts = float(np.median(dt))
     dev = float(np.max(np.abs(dt - ts))) / ts
-    if dev > UNIFORM_TOLERANCE * 10:
+    if dev > UNIFORM_TOLERANCE:
         raise InputError(f"time base is not uniform (sample interval varies by {dev:.1%}); "
                          "resample it first (the file readers do this)", source=source,
                          channel=name)

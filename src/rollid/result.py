@@ -15,15 +15,26 @@ from typing import Any
 import numpy as np
 
 from .model import G, RollModel
+from .policy import DEFAULT_POLICY
 from .record import Record
 
-__all__ = ["ErrorFigures", "Identification", "MethodResult", "error_figures", "settle_time"]
+__all__ = ["ErrorFigures", "Identification", "MethodResult", "error_figures",
+           "roll_settle_time", "settle_time", "settle_times"]
 
-#: Band around the final value a parameter must stay in to count as settled.
-SETTLE_BAND = 0.02
+# The settle time has one definition (``settle_times``), with the band and error of the
+# policy; these names are the default policy's values, kept for callers that quote them.
+SETTLE_BAND = DEFAULT_POLICY.settle_band
+SETTLE_ROLL_ERROR = DEFAULT_POLICY.settle_roll_error
 #: Error figures start this long after the settle time [s]: the roll-angle estimate carries
 #: the pre-settle parameters for a few roll time constants (1/(ζ·ω_n) ≈ 0.2 s for a car).
-SETTLE_MARGIN = 2.0
+SETTLE_MARGIN = DEFAULT_POLICY.settle_margin
+
+
+def _last_outside(t: np.ndarray, outside: np.ndarray) -> float:
+    if not outside.any():
+        return float(t[0])
+    last = int(np.flatnonzero(outside)[-1])
+    return float(t[last + 1]) if last + 1 < t.size else math.nan
 
 
 def settle_time(t: np.ndarray, history: np.ndarray, band: float = SETTLE_BAND) -> float:
@@ -34,11 +45,35 @@ def settle_time(t: np.ndarray, history: np.ndarray, band: float = SETTLE_BAND) -
     final = history[-1]
     if not np.isfinite(final) or final == 0:
         return math.nan
-    outside = ~(np.abs(history - final) <= band * abs(final))
-    if not outside.any():
-        return float(t[0])
-    last = int(np.flatnonzero(outside)[-1])
-    return float(t[last + 1]) if last + 1 < t.size else math.nan
+    return _last_outside(t, ~(np.abs(history - final) <= band * abs(final)))
+
+
+def roll_settle_time(t: np.ndarray, online: np.ndarray, final: np.ndarray,
+                     error: float = SETTLE_ROLL_ERROR) -> float:
+    """First time [s] after which the online roll angle stays within ``error`` · max|final|
+    of the final model's roll angle ``final`` (``nan`` without a final roll angle)."""
+    if not np.all(np.isfinite(final)):
+        return math.nan
+    # an online roll angle not yet defined (nan before the first estimate) is not settled
+    peak = float(np.max(np.abs(final)))
+    if not peak > 0:
+        return math.nan
+    return _last_outside(t, ~(np.abs(online - final) <= error * peak))
+
+
+def settle_times(t: np.ndarray, histories: dict[str, np.ndarray], online: np.ndarray,
+                 final: np.ndarray, *, band: float = SETTLE_BAND,
+                 error: float = SETTLE_ROLL_ERROR) -> dict[str, float]:
+    """The settle times of one method, the one definition every output uses.
+
+    Per parameter (``k1``, ``k2``, ``k``): the time after which its online history stays
+    within ±``band`` of its final value; ``roll_angle``: the time after which the online
+    roll angle stays within ``error`` of the peak of the final model's roll angle.  A
+    method has settled (``MethodResult.settle_time``) at the latest of these.
+    """
+    out = {name: settle_time(t, h, band) for name, h in histories.items()}
+    out["roll_angle"] = roll_settle_time(t, online, final, error)
+    return out
 
 
 @dataclass(frozen=True)
@@ -111,8 +146,11 @@ class MethodResult:
     valid : whether ``model`` may be used; ``reasons`` says why not (or notes).
     t : time [s] of the histories and series below (the record's time base).
     k1, k2, k : parameter histories [1/s², 1/s, rad/m], ``nan`` where undefined.
-    settle : per parameter, the time [s] after which it stays within ±2 % of its
-        final value (``nan`` when it never does).
+    settle : per parameter (``k1``, ``k2``, ``k``) the time [s] after which it stays
+        within ±``Policy.settle_band`` (5 %) of its final value, and ``roll_angle``: the
+        time after which the online roll angle stays within ``Policy.settle_roll_error``
+        (5 %) of the peak of the final model's roll angle (``nan`` when it never does,
+        or when there is no final model); see :func:`settle_times`.
     roll_angle, roll_rate : online, causal φ̂ [rad] and φ̂̇ [rad/s] computed
         with the parameters as they evolved.
     roll_angle_final, roll_rate_final : φ̂, φ̂̇ over the whole record from the
@@ -161,7 +199,8 @@ class MethodResult:
 
     @property
     def settle_time(self) -> float:
-        """Time [s] by which every parameter has settled (max over k1, k2, k)."""
+        """Time [s] by which the method has settled: its parameters within their band
+        and its online roll angle within its error (max over :attr:`settle`)."""
         vals = list(self.settle.values())
         return math.nan if any(math.isnan(v) for v in vals) else max(vals)
 

@@ -31,20 +31,12 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from .identifiability import (
-    BLOCK_S,
-    DYNAMIC_BAND,
-    MAX_CV_RATIO,
-    MAX_GRADIENT_SPREAD,
-    MIN_GRADIENT_R2,
-    GradientFit,
-    cross_validate,
-    gradient_fit,
-    plausible,
-)
+from .fits import GradientFit, as_record, plausible
+from .frames import model_body_to_road
+from .identifiability import best_gradient, cross_validate, gradient_ok, score_held_out
 from .model import G, RollModel
-from .preprocess import model_body_to_road
-from .record import check_signal
+from .policy import DEFAULT_POLICY, Policy
+from .record import Record, check_signal
 
 __all__ = ["ModelChoice", "RollAngleFusion", "choose_model", "fuse_reference",
            "static_roll_angle"]
@@ -205,47 +197,53 @@ class ModelChoice:
 
 
 def choose_model(
-    t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, *,
+    record: Record | np.ndarray, ay: np.ndarray | None = None,
+    roll_rate: np.ndarray | None = None, *,
     dynamic: RollModel | None = None, gradient: GradientFit | None = None,
     ay_frame: str = "body", fit_dynamic: Any = None, f_n_hint: float | None = None,
-    band: tuple[float, float] = DYNAMIC_BAND, block: float = BLOCK_S,
-    max_cv_ratio: float = MAX_CV_RATIO,
+    held_out: dict[str, Any] | None = None, reference: RollModel | None = None,
+    policy: Policy = DEFAULT_POLICY,
 ) -> ModelChoice:
     """Choose between a dynamic model and the static gradient model, honestly.
 
-    ``dynamic`` is the candidate (body frame) from an identifier run on the
-    whole record (RLS, observer); ``None`` lets the output-error fit propose one.
-    It is accepted only if
+    ``dynamic`` is the candidate (body frame), e.g. from an identifier run on the whole
+    record; ``None`` lets the output-error fit propose one.  It is accepted only if
 
-    1. it is stable and physically plausible (:func:`~rollid.identifiability.plausible`);
-    2. in two-fold interleaved cross-validation the dynamic structure, re-fitted
-       on each fold (by ``fit_dynamic(t, ay, roll_rate, train_mask)``, default the
-       output-error fit), predicts the other fold's band-passed roll rate with at
-       most ``max_cv_ratio`` times the error of the static gradient model
-       re-fitted on the same fold; and
-    3. the candidate itself also meets that ratio on the held-out samples.
+    1. it is stable and physically plausible (:func:`~rollid.fits.plausible`);
+    2. in two-fold interleaved cross-validation the dynamic structure, re-fitted on each
+       fold (by ``fit_dynamic(t, ay, roll_rate, train_mask)``, default the output-error
+       fit), predicts the other fold's band-passed roll rate with at most
+       ``policy.max_cv_ratio`` times the error of the static gradient model re-fitted on
+       the same fold; and
+    3. the candidate's own method, fitted on data that exclude the test block, meets that
+       ratio on it: ``held_out`` is :func:`~rollid.identifiability.score_held_out` of
+       the method's fold fits (what :func:`rollid.identify.identify_record` passes).
+       Without ``held_out`` the candidate counts as fitted elsewhere and is scored on
+       this whole record.  Where no block can be scored (one transient), the candidate
+       must agree with ``reference`` (the record's own output-error model) within
+       ``policy.max_method_disagreement`` in k1 and in k/k1.
 
-    Its own covariance plays no part.  Otherwise the gradient model is used if
-    it is reproducible and explains the roll (R² ≥ MIN_GRADIENT_R2, folds agree);
-    else "none".
+    Its own covariance plays no part.  Otherwise the gradient model is used if it is
+    reproducible and explains the roll; else "none".
     """
-    t = check_signal(t, "t")
-    ay = check_signal(ay, "ay", n=t.size)
-    rr = check_signal(roll_rate, "roll_rate", n=t.size)
-    gf = gradient if gradient is not None else gradient_fit(t, ay, rr, ay_frame=ay_frame,
-                                                            block=block)
+    rec = as_record(record if isinstance(record, Record) else None,
+                    None if isinstance(record, Record) else record, ay, roll_rate,
+                    ay_frame=ay_frame)
+    gf = gradient if gradient is not None else best_gradient(rec, policy)[0]
     reasons: list[str] = []
     figs: dict[str, Any] = {"gradient_deg_per_g": gf.deg_per_g, "gradient_r2": gf.r2,
                             "gradient_fold_spread": gf.spread}
-    cand_frame = None
-    if dynamic is not None:
-        cand_frame = model_body_to_road(dynamic) if ay_frame == "road" else dynamic
-    cv = cross_validate(t, ay, rr, ay_frame=ay_frame, band=band, block=block,
-                        f_n_hint=f_n_hint, fit_dynamic=fit_dynamic, candidate=cand_frame)
+    cv = cross_validate(rec, f_n_hint=f_n_hint, fit_dynamic=fit_dynamic, policy=policy)
     figs["cv_ratio"] = cv["cv_ratio"]
     figs["cv_r2_static"] = cv["cv_r2_static"]
-    if "cv_ratio_candidate" in cv:
-        figs["cv_ratio_candidate"] = cv["cv_ratio_candidate"]
+    if dynamic is not None and held_out is None:
+        cand = model_body_to_road(dynamic) if rec.ay_frame == "road" else dynamic
+        everywhere = np.ones(rec.n, bool)
+        held_out = score_held_out(rec, [(everywhere, everywhere, cand)], policy=policy)
+        held_out = {**held_out, "scored_on": "whole record (model fitted elsewhere)"}
+    if held_out is not None:
+        figs["cv_ratio_candidate"] = held_out["cv_ratio"]
+        figs["cv_candidate_n_scored"] = held_out["n_scored"]
     if dynamic is None:
         folds = [m for m in cv["fold_models"] if m is not None]
         if len(folds) == 2 and all(m.is_stable for m in folds):
@@ -253,31 +251,67 @@ def choose_model(
             dynamic = RollModel(*(0.5 * (getattr(folds[0], a) + getattr(folds[1], a))
                                   for a in ("k1", "k2", "k")))
     ok_dyn = dynamic is not None
+    lim = policy.max_cv_ratio
     if dynamic is None:
         reasons.append("no stable dynamic model to test")
     else:
-        ok, why = plausible(dynamic)
+        ok, why = plausible(dynamic, policy)
         if not ok:
             ok_dyn = False
             reasons.append("dynamic model rejected: " + "; ".join(why))
-        if not cv["cv_ratio"] <= max_cv_ratio:
+        if cv["n_scored"] and not cv["cv_ratio"] <= lim:
             ok_dyn = False
             reasons.append(f"dynamic structure does not predict held-out roll rate better "
                            f"than the static gradient model (error ratio "
-                           f"{cv['cv_ratio']:.2f} > {max_cv_ratio})")
-        if "cv_ratio_candidate" in cv and not cv["cv_ratio_candidate"] <= max_cv_ratio:
+                           f"{cv['cv_ratio']:.2f} > {lim})")
+        if ok_dyn and not gradient_ok(gf, policy) and math.isfinite(gf.value) and gf.value > 0:
+            # a reliable static gradient is an independent check of the model's k/k1
+            half = 0.5 * abs(gf.ci95[1] - gf.ci95[0]) / gf.value
+            glim = max(policy.max_gradient_disagreement, half)
+            dg = abs(dynamic.roll_gradient - gf.value) / gf.value
+            figs["candidate_vs_static_gradient"] = dg
+            if dg > glim:
+                ok_dyn = False
+                reasons.append(f"the model's gradient {dynamic.roll_gradient_deg_per_g:.2f} "
+                               f"deg/g disagrees with the record's static gradient fit "
+                               f"{gf.deg_per_g:.2f} deg/g by {dg:.0%} (> {glim:.0%})")
+        if held_out is not None and held_out["n_scored"]:
+            if not held_out.get("r2", 1.0) >= policy.min_held_out_r2:
+                ok_dyn = False
+                reasons.append(f"the method's model explains only {held_out['r2']:.0%} of "
+                               f"the held-out roll rate (< {policy.min_held_out_r2:.0%})")
+            if not held_out["cv_ratio"] <= lim:
+                ok_dyn = False
+                who = ("the candidate model (fitted elsewhere) predicts this record's"
+                       if "scored_on" in held_out else
+                       "the method, fitted without the test block, predicts its")
+                reasons.append(f"{who} roll rate no better than the static model (error "
+                               f"ratio {held_out['cv_ratio']:.2f} > {lim})")
+        elif reference is not None and ok_dyn:
+            d1 = abs(dynamic.k1 - reference.k1) / reference.k1
+            dg = abs(dynamic.roll_gradient - reference.roll_gradient) / reference.roll_gradient
+            figs["candidate_vs_reference"] = {"k1": d1, "gradient": dg}
+            if max(d1, dg) > policy.max_method_disagreement:
+                ok_dyn = False
+                reasons.append(f"no block could be held out (one transient) and the model "
+                               f"disagrees with the record's output-error fit (k1 {d1:.1%}, "
+                               f"k/k1 {dg:.1%} > {policy.max_method_disagreement:.0%})")
+        elif not cv["n_scored"]:
             ok_dyn = False
-            reasons.append(f"the candidate model predicts held-out roll rate no better than "
-                           f"the static model (error ratio {cv['cv_ratio_candidate']:.2f})")
+            reasons.append("no block could be held out and nothing to check the model "
+                           "against")
     if ok_dyn:
-        figs.update(dynamic.summary())
+        score = figs.get("cv_ratio_candidate", math.nan)
         return ModelChoice("dynamic", dynamic, gf, (
-            f"dynamic model accepted: held-out roll-rate error {cv['cv_ratio']:.2g}x the "
-            "static gradient model's",), figs)
-    if gf.r2 >= MIN_GRADIENT_R2 and gf.spread <= MAX_GRADIENT_SPREAD and gf.value > 0:
+            "dynamic model accepted: held-out roll-rate error "
+            + (f"{score:.2g}x the static gradient model's" if math.isfinite(score) else
+               "not testable (one transient); agrees with the record's output-error fit"),),
+            {**figs, **dynamic.summary()})
+    bad = gradient_ok(gf, policy)
+    if not bad and gf.value > 0:
         return ModelChoice("gradient", None, gf, (
             *reasons, f"static gradient model used for the roll angle: "
-            f"{gf.deg_per_g:.2f} deg/g (body frame)"), figs)
+            f"{gf.deg_per_g:.2f} deg/g (body frame, from the {gf.source})"), figs)
     return ModelChoice("none", None, gf, (
         *reasons, f"the gradient is not reliable either (R² {gf.r2:.2f}, fold spread "
         f"{gf.spread:.0%}): no roll model; roll angle from the roll rate alone"), figs)

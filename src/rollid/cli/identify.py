@@ -72,10 +72,9 @@ class Forgetting(StrEnum):
 
 
 def parse_skew(text: str | None) -> None | str | float:
-    """``--skew``: None, "auto" or a delay in ms -> identify_record's ``skew`` [s]."""
-    if text is None:
-        return None
-    if text.strip().lower() == "auto":
+    """``--skew``: "auto" (default), 0 (off) or a delay in ms -> identify_record's ``skew``
+    [s]."""
+    if text is None or text.strip().lower() == "auto":
         return "auto"
     try:
         ms = float(text)
@@ -215,7 +214,7 @@ def shared_options(
     speed: str | None, steer: str | None, yaw_rate: str | None, ax: str | None, bank: str,
     imu_height: float | None, reference_frame: str, unit: list[str] | None, ay_frame: str,
     imu_frame: str | None,
-    flip: list[str] | None, skew: str | None, offsets: str, check: bool,
+    flip: list[str] | None, skew: str | None, time_base: str, offsets: str, check: bool,
     windows: float | None, fs: float | None, on_gap: str, max_gap: float, longest: bool,
     method: str, config: str, forgetting: str | None, lam: float | None, rate: float | None,
     observer_k: str | None, k1_nominal: float | None, k2_nominal: float | None,
@@ -232,12 +231,15 @@ def shared_options(
     if m_s is not None and j_xs is None:
         raise InputError("--m-s needs --J-xs as well")
     if windows is not None:
-        from ..identifiability import BLOCK_S
+        from ..policy import DEFAULT_POLICY
 
-        # A verdict fits the roll gradient on blocks of BLOCK_S: a shorter window holds none.
-        if not (math.isfinite(windows) and windows >= BLOCK_S):
-            raise InputError(f"--windows {windows:g}: a window must be at least {BLOCK_S:g} s "
+        # A verdict fits the roll gradient on blocks of block_s: a shorter window holds none.
+        block = DEFAULT_POLICY.block_s
+        if not (math.isfinite(windows) and windows >= block):
+            raise InputError(f"--windows {windows:g}: a window must be at least {block:g} s "
                              "(one block of the gradient fit)")
+    if str(time_base) not in ("ay", "roll_rate"):
+        raise InputError(f"--time-base must be ay or roll_rate, got {time_base!r}")
     for role in flip or []:   # checked here too, so that batch refuses it before any work
         if role.strip().lower().replace("-", "_") not in FLIPPABLE:
             raise InputError(f"--flip wants one of {', '.join(FLIPPABLE)}, got '{role}'")
@@ -256,7 +258,8 @@ def shared_options(
         imu_frame=imu_frame, flip=list(flip) if flip else None, longest=longest,
         identify={"methods": methods, "config": str(config), "rls": rls or None,
                   "smo": smo or None, "k": k, "check": check, "windows": windows,
-                  "offsets": str(offsets), "skew": skew_s, "bank": str(bank),
+                  "offsets": str(offsets), "skew": skew_s, "time_base": str(time_base),
+                  "bank": str(bank),
                   "reference_frame": str(reference_frame), "imu_height": imu_height},
         results={"settle": settle, "J_xs": j_xs, "m_s": m_s})
 
@@ -311,9 +314,13 @@ def identify_cmd(
         "--flip", help="Negate a channel whose sign convention differs from ISO 8855 "
         "(repeatable): ay, roll_rate or roll_angle.")] = None,
     skew: Annotated[str | None, typer.Option(
-        "--skew", help="Channel timing: 'auto' estimates the delay of a_y behind the roll "
-        "rate and compensates it when the data can tell it; a number compensates that "
-        "delay [ms].")] = None,
+        "--skew", help="Channel timing: 'auto' (default) estimates the delay of a_y behind "
+        "the roll rate and compensates it when the data can tell it and it is at least "
+        "3 ms; 0 turns that off; a number compensates that delay [ms].")] = None,
+    time_base: Annotated[str, typer.Option(
+        "--time-base", help="Which channel keeps its time stamps when a skew is "
+        "compensated: ay (default; the roll rate is moved, outputs stay on a_y's and the "
+        "reference's stamps) or roll_rate.")] = "ay",
     offsets: Annotated[Offsets, typer.Option(
         "--offsets", help="standstill: take sensor offsets at standstill (from the speed "
         "channel) and a roll-rate bias otherwise; none: leave the signals as read.")]

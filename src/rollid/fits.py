@@ -1,0 +1,442 @@
+"""The fits, one floor above the signals: the static roll gradient and the output-error
+dynamic model.
+
+Both take a :class:`~rollid.record.Record` (or arrays they turn into one: the single
+gate) and a :class:`~rollid.policy.Policy` for their bands.  Above them,
+:mod:`rollid.preprocess` (the skew estimate) and :mod:`rollid.identifiability` (the
+verdict) use them and never each other.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+
+from .frames import gradient_road_to_body, model_road_to_body
+from .model import G, RollModel
+from .policy import DEFAULT_POLICY, Policy
+from .record import InputError, Record
+from .signals import bandpass, integrate, interleaved_folds, mean_frequency, shift
+
+__all__ = ["GradientFit", "OutputErrorFit", "as_record", "fit_output_error", "gradient_fit",
+           "plausible", "static_gradient_fit", "static_rate"]
+
+
+def as_record(record: Record | None = None, t: np.ndarray | None = None,
+              ay: np.ndarray | None = None, roll_rate: np.ndarray | None = None, *,
+              ay_frame: str = "body", source: str = "arrays") -> Record:
+    """The single gate for the analysis functions: a Record, or one built from arrays
+    (uniform, strictly increasing time, finite signals of equal length; else InputError)."""
+    if isinstance(record, Record):
+        return record
+    if record is not None:
+        raise InputError("expected a Record or arrays t, ay, roll_rate, got "
+                         f"{type(record).__name__}")
+    if t is None or ay is None or roll_rate is None:
+        raise InputError("give a Record or all of t, ay and roll_rate")
+    return Record(t=t, ay=ay, roll_rate=roll_rate, ay_frame=ay_frame, source=source)
+
+
+def plausible(model: RollModel, policy: Policy = DEFAULT_POLICY) -> tuple[bool, tuple[str, ...]]:
+    """Whether a body-frame model is stable and within the plausible ranges."""
+    why = []
+    if not model.is_stable:
+        why.append(f"unstable (k1 = {model.k1:.4g}, k2 = {model.k2:.4g})")
+        return False, tuple(why)
+    fn, z, k0 = model.natural_frequency_hz, model.damping_ratio, model.roll_gradient_deg_per_g
+    if not policy.plausible_fn_hz[0] <= fn <= policy.plausible_fn_hz[1]:
+        why.append(f"f_n {fn:.2f} Hz outside {policy.plausible_fn_hz} Hz")
+    if not policy.plausible_zeta[0] <= z <= policy.plausible_zeta[1]:
+        why.append(f"damping ratio {z:.3f} outside {policy.plausible_zeta}")
+    if not policy.plausible_gradient_deg_per_g[0] <= k0 <= policy.plausible_gradient_deg_per_g[1]:
+        why.append(f"roll gradient {k0:.2f} deg/g outside {policy.plausible_gradient_deg_per_g}")
+    return not why, tuple(why)
+
+
+# -- the roll gradient -----------------------------------------------------------
+
+@dataclass(frozen=True)
+class GradientFit:
+    """Roll gradient from roll rate and a_y alone (the INS roll is not used).
+
+    value : K0 = k/k1 against body-frame a_y,m [rad per m/s²] (the model's).
+    value_in_frame : the gradient against the a_y as given (= value for body;
+        K0' = k/(k1 − g·k) for road), i.e. what to multiply *that* a_y with.
+    ci95 : 95 % interval of ``value`` (regression error with the effective number
+        of independent samples, widened to the fold disagreement).
+    r2 : share of the band-passed roll-angle variance explained.
+    folds : the value on each interleaved fold; spread : |K_a − K_b|/|K| (nan where the
+        record's one transition cannot be split into two folds: not testable).
+    rate_bias : the roll-rate bias [rad/s] fitted alongside (the ramp it makes in ∫φ̇).
+    f_eff : power-weighted frequency [Hz] of a_y between the band's lower edge and 5 Hz:
+        the static reading holds only well below f_n.
+    source : what the roll angle regressed on a_y was: the band-passed integrated roll
+        rate (:func:`gradient_fit`), or, for quasi-static records
+        (:func:`static_gradient_fit`), the reference roll angle or the integrated roll
+        rate with its bias fitted where a_y is constant (straight, standstill).
+    """
+
+    value: float
+    value_in_frame: float
+    ay_frame: str
+    ci95: tuple[float, float]
+    r2: float
+    folds: tuple[float, float]
+    spread: float
+    ay_rms: float
+    band: tuple[float, float]
+    rate_bias: float = 0.0
+    f_eff: float = 0.0
+    source: str = "band-passed integrated roll rate"
+
+    @property
+    def deg_per_g(self) -> float:
+        """Body-frame roll gradient [deg/g]."""
+        return math.degrees(self.value) * G
+
+
+def _gate(record: Record | np.ndarray, ay: np.ndarray | None,
+          roll_rate: np.ndarray | None, ay_frame: str) -> Record:
+    if isinstance(record, Record):
+        return record
+    return as_record(None, record, ay, roll_rate, ay_frame=ay_frame)
+
+
+def _lstsq2(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """(coefficients, gradient, bias) of y = K·x + b·r; nan where x carries no power."""
+    if not float(X[:, 0] @ X[:, 0]) > 0:
+        return np.full(2, np.nan), math.nan, math.nan
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    return coef, float(coef[0]), float(coef[1])
+
+
+def gradient_fit(
+    record: Record | np.ndarray, ay: np.ndarray | None = None,
+    roll_rate: np.ndarray | None = None, *, ay_frame: str = "body",
+    band: tuple[float, float] | None = None, block: float | None = None,
+    policy: Policy = DEFAULT_POLICY,
+) -> GradientFit:
+    """Least-squares roll gradient from the integrated roll rate and a_y.
+
+    With θ = ∫φ̇ dt and B a zero-phase band-pass on ``band``, regress
+    B·θ = K·B·a_y (no intercept: B removes offsets, a roll-rate bias — a ramp in
+    θ — and the unknown initial angle).  In a band well below f_n the roll is
+    static, φ ≈ K·a_y, so K is the gradient against the a_y given; for road-frame
+    a_y it is converted to the body frame, K0 = K'/(1 + g·K').
+    """
+    rec = _gate(record, ay, roll_rate, ay_frame)
+    t, ay, rr, ay_frame, fs = rec.t, rec.ay, rec.roll_rate, rec.ay_frame, rec.fs
+    band = policy.gradient_band if band is None else band
+    block = policy.block_s if block is None else block
+    # Order 4 (8 after filtfilt): a steep upper edge keeps the resonance out.
+    x = bandpass(ay, fs, *band, order=4)
+    y = bandpass(integrate(rr, 1.0 / fs), fs, *band, order=4)
+    # A roll-rate bias b is a ramp b·t in θ. The band-pass removes most of it, but not on a
+    # record of a few periods of the lower edge, so b is fitted as a second regressor
+    # (SPEC §7: "a bias on the roll rate can be removed by a constant regressor").
+    r = bandpass(t - t[0], fs, *band, order=4)
+    X = np.column_stack([x, r])
+    sxx = float(x @ x)
+    coef, k, b = _lstsq2(X, y)
+    e = y - X @ coef if np.all(np.isfinite(coef)) else y
+    r2 = 1.0 - float(e @ e) / float(y @ y) if float(y @ y) > 0 else math.nan
+    fold = interleaved_folds(t.size, fs, block)
+    ks = []
+    for f in (0, 1):
+        s = fold == f
+        ks.append(_lstsq2(X[s], y[s])[1])
+    spread = abs(ks[0] - ks[1]) / abs(k) if k else math.inf
+    # Band-limited residuals are correlated: ~2·(hi − lo)·T independent samples.
+    n_eff = max(2.0, 2.0 * (band[1] - band[0]) * float(t[-1] - t[0]))
+    if sxx > 0:
+        # the gradient's share of (XᵀX)⁻¹: the bias regressor widens it where it competes
+        xtx = X.T @ X
+        det = float(xtx[0, 0] * xtx[1, 1] - xtx[0, 1] ** 2)
+        inv00 = float(xtx[1, 1]) / det if det > 0 else 1.0 / sxx
+        se = math.sqrt(float(e @ e) / max(n_eff - 2, 1.0) * inv00)
+    else:
+        se = math.inf
+    half = max(1.96 * se, 0.5 * abs(ks[0] - ks[1]))
+    conv = gradient_road_to_body if ay_frame == "road" else (lambda v: v)
+    return GradientFit(
+        value=conv(k), value_in_frame=k, ay_frame=ay_frame,
+        ci95=(conv(k - half), conv(k + half)), r2=r2,
+        folds=(conv(ks[0]), conv(ks[1])), spread=spread,
+        ay_rms=float(np.std(x)), band=tuple(band), rate_bias=b,
+        # where the lateral excitation lies overall, not only inside the gradient band,
+        # whose upper edge would hide a sine just above it
+        f_eff=mean_frequency(bandpass(ay, fs, band[0], min(5.0, 0.4 * fs), order=4), fs))
+
+
+def static_gradient_fit(record: Record, *, policy: Policy = DEFAULT_POLICY) -> GradientFit:
+    """The roll gradient of a quasi-static record (ISO 4138 circle, ramp steer).
+
+    A steady circle or a slow ramp has almost all of its a_y below any band-pass's lower
+    edge, so :func:`gradient_fit` sees little of it.  Here the signals are only low-passed
+    (at the gradient band's upper edge, to keep the resonance out) and regressed without
+    a high-pass:
+
+    - with a reference roll angle φ_ref:  φ_ref = K·a_y + c;
+    - else with θ = ∫φ̇ dt:  θ = K·a_y + c + b·(t − t0): the roll-rate bias b is told apart
+      from the gradient by the stretches where a_y stays constant (the straight lead-in,
+      standstill, the steady part of a circle); without such stretches K and b are
+      collinear and the interval below widens accordingly.
+
+    Only samples where a_y changes slowly enough for the roll to be static enter
+    (``policy.static_lag_s``, ``policy.static_error``).
+
+    ``ci95`` from the regression covariance with ~2·f_hi·T independent samples, widened to
+    the disagreement of the two contiguous halves (``folds``).
+    """
+    t, ay, fs, frame = record.t, record.ay, record.fs, record.ay_frame
+    hi = policy.gradient_band[1]
+    x = bandpass(ay, fs, None, hi, order=4)
+    tt = t - t[0]
+    if record.roll_angle is not None:
+        y = bandpass(record.roll_angle, fs, None, hi, order=4)
+        X = np.column_stack([x, np.ones_like(x)])
+        source = "reference roll angle"
+        bias_sd = 0.0
+    else:
+        # The roll-rate bias from the straight parts (a_y near zero and steady, the roll
+        # then static at zero: the roll rate there is the bias), else fitted jointly.
+        span0 = float(np.ptp(x))
+        low = float(np.median(x[np.abs(x) <= np.percentile(np.abs(x), 5)]))
+        # strictly straight: a bias error δb tilts ∫φ̇ by δb·t, which a ramp steer turns
+        # into a gradient error δb·cov(t, a_y)/var(a_y); a_y within 0.1 % of the span
+        still = np.abs(x - low) <= 0.1 * policy.static_error * span0
+        still &= np.abs(np.gradient(x, 1.0 / fs)) * policy.static_lag_s \
+            <= 0.1 * policy.static_error * span0
+        if still.sum() >= policy.min_straight_s * fs and span0 > 0:
+            bias = float(np.mean(record.roll_rate[still]))
+            bias_sd = float(np.std(record.roll_rate[still])) / math.sqrt(still.sum())
+            y = bandpass(integrate(record.roll_rate - bias, 1.0 / fs), fs, None, hi, order=4)
+            X = np.column_stack([x, np.ones_like(x)])
+            source = (f"integrated roll rate, bias {math.degrees(bias):+.3f} deg/s from "
+                      f"{still.sum() / fs:.1f} s where a_y is constant")
+        else:
+            bias, bias_sd = math.nan, 0.0
+            y = bandpass(integrate(record.roll_rate, 1.0 / fs), fs, None, hi, order=4)
+            X = np.column_stack([x, np.ones_like(x), tt])
+            source = "integrated roll rate, bias fitted jointly (no straight part)"
+    nan = math.nan
+
+    def solve(sel: np.ndarray) -> tuple[np.ndarray, float]:
+        Xs, ys = X[sel], y[sel]
+        if not float(np.ptp(Xs[:, 0])) > 0:
+            return np.full(X.shape[1], nan), nan
+        coef, *_ = np.linalg.lstsq(Xs, ys, rcond=None)
+        return coef, float(coef[0])
+
+    # Only samples where the roll is static: a lag of up to ``static_lag_s`` (k2/k1 of a
+    # car is 0.03-0.1 s) moves the roll by K·ȧ_y·lag, kept below ``static_error`` of the
+    # a_y span (a circle's turn-in is left out, its steady part and a slow ramp stay in).
+    # The static model's error on a slow input is K·(−(k2/k1)·ȧ + ((k2/k1)² − 1/k1)·ä …):
+    # both the slope and the curvature of a_y must be small (a sine's peaks are flat, but
+    # the roll there is not static).
+    span = float(np.ptp(x))
+    slope = np.gradient(x, 1.0 / fs)
+    curv = np.gradient(slope, 1.0 / fs)
+    allm = (np.abs(slope) * policy.static_lag_s <= policy.static_error * span) & \
+        (np.abs(curv) * policy.static_inertia_s2 <= policy.static_error * span)
+    enough = allm.sum() >= max(10, int(fs)) and span > 0 and \
+        float(np.ptp(x[allm])) >= 0.5 * span
+    coef, k = solve(allm) if enough else (np.full(X.shape[1], nan), nan)
+    if not math.isfinite(k):
+        return GradientFit(nan, nan, frame, (nan, nan), nan, (nan, nan), math.inf,
+                           float(np.std(x)), (0.0, hi), source=source)
+    e = (y - X @ coef)[allm]
+    yc = y[allm] - y[allm].mean()
+    r2 = 1.0 - float(e @ e) / float(yc @ yc) if float(yc @ yc) > 0 else nan
+    idx = np.flatnonzero(allm)
+    first = np.zeros(t.size, bool)
+    first[idx[: idx.size // 2]] = True
+    second = allm & ~first
+    ks = (solve(first)[1], solve(second)[1])
+    if min(float(np.ptp(x[first])), float(np.ptp(x[second]))) < 0.2 * span:
+        # one transition (a steady circle: straight, then the corner held): the halves
+        # cannot both show it, so reproducibility is not testable; the interval decides
+        spread = math.nan
+        ks = (math.nan, math.nan)
+    else:
+        spread = abs(ks[0] - ks[1]) / abs(k) if k and all(map(math.isfinite, ks)) else math.inf
+    # low-passed residuals are correlated: ~2·f_hi independent samples per second
+    n_eff = max(X.shape[1] + 1.0, 2.0 * hi * allm.sum() / fs)
+    try:
+        Xm = X[allm]
+        cov = np.linalg.inv(Xm.T @ Xm) * float(e @ e) / max(n_eff - X.shape[1], 1.0)
+        se = math.sqrt(max(float(cov[0, 0]), 0.0))
+    except np.linalg.LinAlgError:
+        se = math.inf
+    fold_half = 0.5 * abs(ks[0] - ks[1]) if math.isfinite(spread) else 0.0
+    if bias_sd > 0:
+        # the bias taken from the straight part is uncertain: propagate it (see above)
+        xm, tm = x[allm] - x[allm].mean(), tt[allm] - tt[allm].mean()
+        se = math.hypot(se, bias_sd * abs(float(xm @ tm) / float(xm @ xm)))
+    half = max(1.96 * se, fold_half)
+    conv = gradient_road_to_body if frame == "road" else (lambda v: v)
+    return GradientFit(
+        value=conv(k), value_in_frame=k, ay_frame=frame, ci95=(conv(k - half), conv(k + half)),
+        r2=r2, folds=(conv(ks[0]), conv(ks[1])), spread=spread, ay_rms=float(np.std(x)),
+        band=(0.0, hi), rate_bias=float(coef[2]) if X.shape[1] == 3 else (
+            0.0 if record.roll_angle is not None else bias),
+        f_eff=mean_frequency(x - x.mean(), fs), source=source)
+
+
+# -- the dynamic model by output error ----------------------------------------------
+
+@dataclass(frozen=True)
+class OutputErrorFit:
+    """Roll model fitted to the band-passed roll rate by output error.
+
+    model : body-frame :class:`RollModel` (converted when a_y was road frame);
+    model_in_frame : the model against the a_y as given.
+    skew : fitted delay of a_y behind the roll rate [s] (0 unless fitted).
+    at_bound : names of the parameters that ended on a bound.
+    rel_sd : Cramér–Rao standard deviations (relative for f_n, ζ, K0; in s for
+        the skew), from the Jacobian with the effective sample count.
+    cond : condition number of the column-normalised Jacobian.
+    rss, rss_static : residual sum of squares of this and of the static model
+        (φ̇ = K·d a_y/dt) on the fitted samples.
+    """
+
+    model: RollModel | None
+    model_in_frame: RollModel | None
+    skew: float
+    at_bound: tuple[str, ...]
+    rel_sd: dict[str, float]
+    cond: float
+    rss: float
+    rss_static: float
+    static_gradient_in_frame: float
+
+
+def static_rate(bu: np.ndarray, fs: float) -> np.ndarray:
+    """The static model's roll-rate regressor d(B·a_y)/dt."""
+    return np.gradient(bu, 1.0 / fs)
+
+
+def fit_output_error(
+    record: Record | np.ndarray, ay: np.ndarray | None = None,
+    roll_rate: np.ndarray | None = None, *, ay_frame: str = "body",
+    band: tuple[float, float] | None = None, mask: np.ndarray | None = None,
+    f_n_hint: float | None = None, skew: bool = False, max_skew: float = 0.1,
+    model: RollModel | None = None, edge: float = 1.0, start: RollModel | None = None,
+    policy: Policy = DEFAULT_POLICY,
+) -> OutputErrorFit:
+    """Fit (f_n, ζ, K0) [and a skew τ] so that G(s)·s·e^(−sτ) driven by B·a_y
+    reproduces B·φ̇ (B the zero-phase band-pass on ``band``).
+
+    Output error is used because it needs no derivative of the noisy roll rate
+    and is not biased by roll-rate noise (equation-error regressions are: SPEC
+    §7).  The parametrisation ln ω_n, ln ζ keeps the model stable; a fit that
+    wants instability (negative damping) ends on the ζ bound and is reported
+    as ``at_bound``.  Only samples in ``mask`` (and not within ``edge`` s of the
+    ends) enter the cost; the model is simulated over the whole record, so the
+    input before a masked stretch sets its initial state.  With ``model`` given
+    only the skew is fitted; ``start`` (in the frame of ``ay``) adds a start point.
+    """
+    rec = _gate(record, ay, roll_rate, ay_frame)
+    t, ay, rr, ay_frame, fs = rec.t, rec.ay, rec.roll_rate, rec.ay_frame, rec.fs
+    band = policy.dynamic_band if band is None else band
+    dt = 1.0 / fs
+    bu = bandpass(ay, fs, *band)
+    by = bandpass(rr, fs, *band)
+    w = np.ones(t.size, bool)
+    ne = int(edge * fs)
+    w[:ne] = False
+    w[t.size - ne:] = False
+    if mask is not None:
+        w &= np.asarray(mask, bool)
+    du = static_rate(bu, fs)
+    den = float(du[w] @ du[w])
+    ks = float(du[w] @ by[w]) / den if den > 0 else 0.0
+    rss_static = float(np.sum((by - ks * du)[w] ** 2))
+    fn_hi = min(10.0, 0.2 * fs)
+    lo = [math.log(2 * math.pi * 0.2), math.log(0.02), -np.inf]
+    hi = [math.log(2 * math.pi * fn_hi), math.log(5.0), np.inf]
+    names = ["f_n", "zeta", "K0"]
+    fixed = model is not None
+    if fixed:
+        lo, hi, names = [], [], []
+    if skew:
+        lo.append(-max_skew)
+        hi.append(max_skew)
+        names.append("skew_s")
+
+    def unpack(p: np.ndarray) -> tuple[RollModel, float]:
+        if fixed:
+            m = model
+            tau = p[0] if skew else 0.0
+        else:
+            wn, z = math.exp(p[0]), math.exp(p[1])
+            m = RollModel(wn * wn, 2 * z * wn, p[2] * wn * wn)
+            tau = p[3] if skew else 0.0
+        return m, tau
+
+    def predict(p: np.ndarray) -> np.ndarray:
+        m, tau = unpack(p)
+        u = shift(bu, dt, -tau) if tau else bu
+        x0 = (m.roll_gradient * u[0], 0.0) if m.k1 else (0.0, 0.0)
+        return m.simulate(u, dt, x0=x0)[1]
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        return (predict(p) - by)[w]
+
+    fn0 = f_n_hint or policy.f_n_default
+    starts = []
+    for f0 in ((fn0,) if fixed else (fn0, 2.5 * fn0)):
+        p0 = [] if fixed else [math.log(2 * math.pi * min(f0, 0.9 * fn_hi)), math.log(0.4),
+                               ks if ks else 1e-3]
+        for tau0 in ((0.0,) if not skew else (0.0,)):
+            starts.append(np.array(p0 + ([tau0] if skew else []), float))
+    if start is not None and not fixed and start.is_stable:
+        fz = min(max(start.natural_frequency, math.exp(lo[0]) * 1.01), math.exp(hi[0]) * 0.99)
+        zz = min(max(start.damping_ratio, 0.021), 4.9)
+        starts.insert(0, np.array([math.log(fz), math.log(zz), start.roll_gradient]
+                                  + ([0.0] if skew else []), float))
+    best = None
+    scale = ([] if fixed else [0.3, 0.3, abs(ks) or 1e-3]) + ([0.01] if skew else [])
+    for p0 in starts:
+        try:
+            r = scipy.optimize.least_squares(resid, p0, bounds=(lo, hi), x_scale=scale,
+                                             diff_step=1e-4 if skew else None)
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+        if best is None or r.cost < best.cost:
+            best = r
+    if best is None:
+        return OutputErrorFit(None, None, 0.0, ("failed",), {}, math.inf, math.nan,
+                              rss_static, ks)
+    p = best.x
+    # Within 0.01 (log units) or 0.1 ms of a bound counts as "on the bound".
+    tol = {"f_n": 1e-2, "zeta": 1e-2, "K0": 0.0, "skew_s": 1e-4}
+    at = tuple(nm for nm, v, a, b in zip(names, p, lo, hi, strict=True)
+               if v - a <= tol[nm] or b - v <= tol[nm])
+    m_frame, tau = unpack(p)
+    jac = np.asarray(best.jac, float)
+    n_fit = int(w.sum())
+    n_eff = max(len(p) + 2.0, 2.0 * (band[1] - band[0]) * n_fit / fs)
+    sigma2 = 2.0 * best.cost / max(n_eff - len(p), 1.0) * (n_eff / n_fit)
+    try:
+        cov = np.linalg.inv(jac.T @ jac) * sigma2 * (n_fit / n_eff)
+        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        norms = np.linalg.norm(jac, axis=0)
+        sv = np.linalg.svd(jac / np.where(norms > 0, norms, 1.0), compute_uv=False)
+        cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    except np.linalg.LinAlgError:
+        sd = np.full(len(p), math.inf)
+        cond = math.inf
+    rel = {}
+    for i, nm in enumerate(names):
+        # d(ln f_n) and d(ln ζ) are relative errors already; K0 is made relative.
+        rel[nm] = float(sd[i] / abs(p[i])) if nm == "K0" and p[i] else float(sd[i])
+    body = model_road_to_body(m_frame) if (ay_frame == "road" and not fixed) else m_frame
+    return OutputErrorFit(model=body, model_in_frame=m_frame, skew=float(tau), at_bound=at,
+                          rel_sd=rel, cond=cond, rss=2.0 * float(best.cost),
+                          rss_static=rss_static, static_gradient_in_frame=ks)
+
+

@@ -1,0 +1,275 @@
+"""Verdicts on known truth: skew, steps, quasi-static tests, clipping, settle time, the
+policy object, unchecked results and held-out scores (issue 8).
+
+Every plant here is simulated on a grid ten times finer than it is sampled (100 Hz), so
+the sampled signals are the continuous solution, not the discretisation under test.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from rollid import InputError, RollModel
+from rollid.identify import PAPER_WARNING, _disagreements, identify
+from rollid.policy import DEFAULT_POLICY, Policy
+from rollid.preprocess import detect_saturation, shift
+from rollid.record import Record
+from rollid.result import MethodResult
+from rollid.testing import linear_drive
+
+TRUTH = RollModel(200.0, 12.0, 1.4)   # f_n 2.25 Hz, zeta 0.42, 4.0 deg/g
+FS = 100.0
+
+
+def _fine(ay_fn, duration: float, model: RollModel = TRUTH, oversample: int = 10):
+    """t, a_y, φ, φ̇ at FS of ``model`` driven by ``ay_fn(t)``, simulated finer."""
+    n = int(round(duration * FS)) + 1
+    tf = np.linspace(0.0, duration, (n - 1) * oversample + 1)
+    ayf = ay_fn(tf)
+    phi, phid = model.simulate(ayf, tf[1] - tf[0])
+    s = slice(None, None, oversample)
+    return tf[s].copy(), ayf[s].copy(), phi[s].copy(), phid[s].copy()
+
+
+@pytest.fixture(scope="module")
+def drive():
+    return linear_drive(TRUTH, fs=FS, duration=40.0)
+
+
+# -- the policy ---------------------------------------------------------------------
+
+def test_policy_is_one_frozen_validated_object():
+    p = Policy()
+    assert p == DEFAULT_POLICY
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.max_cv_ratio = 2.0  # type: ignore[misc]
+    assert p.replace(max_cv_ratio=0.9).max_cv_ratio == 0.9
+    with pytest.raises(ValueError):
+        Policy(skew_min=-1.0)
+    with pytest.raises(ValueError):
+        Policy(gradient_band=(1.0, 0.5))
+    d = p.as_dict()
+    assert d["skew_min"] == p.skew_min and d["dynamic_band"] == list(p.dynamic_band)
+
+
+def test_policy_reaches_the_verdict(drive):
+    base = identify(drive.t, drive.ay, drive.roll_rate, methods=["rls"])
+    assert base.identifiability["identifiable"] == "dynamic"
+    assert base.identifiability["policy"] == DEFAULT_POLICY.as_dict()
+    # a policy that demands more a_y than the drive has: the same record identifies nothing
+    strict = identify(drive.t, drive.ay, drive.roll_rate, methods=["rls"],
+                      policy=Policy(min_ay_band_rms=100.0))
+    assert strict.identifiability["identifiable"] == "none"
+    assert any("100.0" in r for r in strict.identifiability["reasons"])
+
+
+# -- nothing claimed that was not checked ----------------------------------------------
+
+def test_unchecked_says_unchecked(drive):
+    res = identify(drive.t, drive.ay, drive.roll_rate, check=False)
+    assert res.identifiability["identifiable"] == "unchecked"
+    for r in res:
+        assert r.identifiable == "unchecked"
+
+
+def test_paper_recipe_goes_through_the_check_and_names_its_failure(drive):
+    res = identify(drive.t, drive.ay, drive.roll_rate, config="paper", methods=["rls"])
+    assert any(n.startswith(PAPER_WARNING) for n in res.notes)
+    assert res.identifiability["identifiable"] in ("dynamic", "gradient", "none")
+    r = res["rls"]
+    assert r.identifiable == res.identifiability["identifiable"]
+    # the paper recipe's k is off by tens of percent at 100 Hz: a model accepted as
+    # dynamic must still be near the truth, else the check has to refuse it
+    if r.valid and r.model_used == "dynamic":
+        assert abs(r.model.roll_gradient / TRUTH.roll_gradient - 1) < 0.05
+
+
+def test_bad_arguments_are_input_errors(drive):
+    for kw in ({"methods": ["x"]}, {"config": "fast"}, {"k": -1.0}, {"skew": "soon"},
+               {"time_base": "gps"}, {"windows": -2.0}):
+        with pytest.raises(InputError):
+            identify(drive.t, drive.ay, drive.roll_rate, **kw)
+
+
+# -- held out means held out -----------------------------------------------------------
+
+def test_held_out_score_is_the_printed_one(drive):
+    res = identify(drive.t, drive.ay, drive.roll_rate)
+    for r in res:
+        assert r.model_used == "dynamic", r.reasons
+        held = r.diagnostics["held_out"]
+        assert held["n_scored"] >= 1 and held["folds"] == "contiguous blocks"
+        # the fold models were fitted without the block they are scored on: they differ
+        # from the whole-record model, yet each is near the truth on this clean plant
+        fold_k1 = [m["k1_1/s2"] for m in held["fold_models"] if m]
+        assert fold_k1 and all(abs(k / TRUTH.k1 - 1) < 0.05 for k in fold_k1)
+        assert all(k != r.model.k1 for k in fold_k1)
+        assert r.diagnostics["model_choice"]["figures"]["cv_ratio_candidate"] == \
+            held["cv_ratio"]
+        assert held["cv_ratio"] < DEFAULT_POLICY.max_cv_ratio
+
+
+# -- skew is looked for by default ------------------------------------------------------
+
+@pytest.mark.parametrize("skew_s", [0.03])
+def test_skew_found_and_compensated_on_the_roll_rate(drive, skew_s):
+    # roll rate logged skew_s after a_y (CAN latency)
+    rr_late = shift(drive.roll_rate, 1 / FS, skew_s)
+    res = identify(drive.t, drive.ay, rr_late, roll_angle=drive.roll_angle)
+    sk = res.identifiability["preprocessing"]["skew"]
+    assert sk["compensated"] and abs(sk["delay_s"] + skew_s) < 0.002
+    assert any("skew" in n and "compensated" in n for n in res.notes)
+    # outputs stay on a_y's (and the reference's) time stamps
+    np.testing.assert_array_equal(res.record.ay, drive.ay)
+    np.testing.assert_array_equal(res.record.roll_angle, drive.roll_angle)
+    for r in res:
+        assert r.valid, r.reasons
+        assert abs(r.model.k1 / TRUTH.k1 - 1) < 0.02
+        err = np.abs(r.roll_angle_final - drive.roll_angle).max()
+        assert err < 0.02 * np.abs(drive.roll_angle).max()
+    # --skew 0: nothing compensated, and the damping then carries the skew (k2 + k1·τ)
+    off = identify(drive.t, drive.ay, rr_late, methods=["rls"], skew=0)
+    assert off.identifiability["preprocessing"]["skew"]["method"] == "off"
+    other = identify(drive.t, drive.ay, rr_late, methods=["rls"], time_base="roll_rate")
+    np.testing.assert_array_equal(other.record.roll_rate, rr_late)
+    moved = other.record.ay - shift(drive.ay, 1 / FS, skew_s)
+    assert np.std(moved) < 0.01 * np.std(drive.ay)
+
+
+def test_small_skew_is_left_alone(drive):
+    res = identify(drive.t, drive.ay, drive.roll_rate, methods=["rls"])
+    sk = res.identifiability["preprocessing"]["skew"]
+    assert not sk["compensated"] and abs(sk["delay_s"]) < DEFAULT_POLICY.skew_min
+
+
+# -- ISO tests: step steer, steady-state circle, ramp steer -----------------------------
+
+def _smooth_step(t, t0, rise, level):
+    x = np.clip((t - t0) / rise, 0.0, 1.0)
+    return level * x * x * (3 - 2 * x)
+
+
+def test_step_steer_with_a_consistent_fit_is_dynamic():
+    t, ay, phi, rr = _fine(lambda t: _smooth_step(t, 1.0, 0.3, 4.0), 8.0)
+    rng = np.random.default_rng(1)
+    res = identify(t, ay + 0.02 * rng.standard_normal(t.size),
+                   rr + math.radians(0.05) * rng.standard_normal(t.size), roll_angle=phi)
+    v = res.identifiability
+    assert v["identifiable"] == "dynamic", v["reasons"]
+    f = v["figures"]
+    assert abs(f["oe_k1"] / TRUTH.k1 - 1) < 0.03 and abs(f["oe_k2"] / TRUTH.k2 - 1) < 0.05
+    for r in res:
+        if r.model_used == "dynamic":
+            assert abs(r.model.k1 / TRUTH.k1 - 1) < 0.05, r.model
+
+
+@pytest.mark.parametrize("reference", [True, False])
+def test_steady_circle_gives_the_gradient(reference):
+    t, ay, phi, rr = _fine(lambda t: _smooth_step(t, 1.0, 2.0, 4.0), 20.0)
+    res = identify(t, ay, rr, roll_angle=phi if reference else None)
+    v = res.identifiability
+    assert v["identifiable"] == "gradient", v["reasons"]
+    for r in res:
+        assert r.model_used == "gradient"
+        assert abs(r.gradient / TRUTH.roll_gradient - 1) < 0.015
+        assert np.all(np.isfinite(r.roll_angle_final))
+
+
+def test_ramp_steer_gives_the_gradient_from_the_integrated_roll_rate():
+    bias = math.radians(0.2)
+    # ISO 4138 ramp steer: straight for 2 s, then a slow ramp (the gyro bias is taken there)
+    t, ay, phi, rr = _fine(lambda t: _smooth_step(t, 2.0, 27.0, 4.0), 30.0)
+    res = identify(t, ay, rr + bias)
+    v = res.identifiability
+    assert v["identifiable"] == "gradient", v["reasons"]
+    assert v["figures"]["gradient_source"].startswith("integrated roll rate")
+    for r in res:
+        assert abs(r.gradient / TRUTH.roll_gradient - 1) < 0.02
+
+
+# -- saturation -----------------------------------------------------------------------
+
+def test_clipped_ay_is_never_valid(drive):
+    ay = np.clip(drive.ay, -1.0, 1.0)
+    res = identify(drive.t, ay, drive.roll_rate)
+    assert res.identifiability["identifiable"] == "none"
+    assert any("clipped" in r for r in res.identifiability["reasons"])
+    for r in res:
+        assert not r.valid and r.model_used == "none" and math.isnan(r.gradient)
+        assert any("clipped" in x for x in r.reasons)
+
+
+def test_clipped_roll_rate_is_found_and_steady_corner_is_not():
+    t, ay, phi, rr = _fine(lambda t: _smooth_step(t, 1.0, 2.0, 4.0), 20.0)
+    rec = Record(t=t, ay=ay, roll_rate=rr)
+    assert not detect_saturation(rec).any           # a_y held by a steady corner
+    lim = 0.5 * np.abs(rr).max()
+    sat = detect_saturation(rec.replace(roll_rate=np.clip(rr, -lim, lim)))
+    assert sat.mask["roll_rate"].any() and not sat.mask["ay"].any()
+    assert sat.limits["roll_rate"][1] == pytest.approx(lim)
+
+
+# -- settle time -----------------------------------------------------------------------
+
+def test_settle_time_means_the_roll_angle_is_right_afterwards(drive):
+    rng = np.random.default_rng(3)
+    rr = drive.roll_rate + math.radians(0.1) * rng.standard_normal(drive.t.size)
+    ay = drive.ay + 0.02 * rng.standard_normal(drive.t.size)
+    res = identify(drive.t, ay, rr, roll_angle=drive.roll_angle)
+    peak = np.abs(drive.roll_angle).max()
+    for r in res:
+        assert set(r.settle) == {"k1", "k2", "k", "roll_angle"}
+        ts = r.settle_time
+        assert math.isfinite(ts) and ts < drive.t[-1]
+        late = drive.t >= ts
+        # the stated error (5 % of peak, against the final model) plus the final
+        # model's own error against the truth
+        final_err = np.abs(r.roll_angle_final - drive.roll_angle).max()
+        assert np.abs(r.roll_angle - drive.roll_angle)[late].max() <= \
+            DEFAULT_POLICY.settle_roll_error * peak + final_err + 1e-12
+        for p in ("k1", "k2", "k"):
+            h = getattr(r, p)[late]
+            fin = getattr(r, p)[-1]
+            assert np.all(np.abs(h - fin) <= DEFAULT_POLICY.settle_band * abs(fin))
+
+
+# -- disagreement is a finding --------------------------------------------------------
+
+def _fake(method: str, model: RollModel) -> MethodResult:
+    z = np.zeros(3)
+    return MethodResult(method, "default", model, True, ("ok",), z, z, z, z, {}, z, z, z, z,
+                        identifiable="dynamic", model_used="dynamic",
+                        gradient=model.roll_gradient)
+
+
+def test_disagreement_between_methods_and_with_the_static_gradient_is_named():
+    agree = {"rls": _fake("rls", TRUTH), "smo": _fake("smo", TRUTH.with_(k1=1.01 * TRUTH.k1))}
+    assert _disagreements(agree, None, DEFAULT_POLICY) == []
+    apart = {"rls": _fake("rls", TRUTH), "smo": _fake("smo", TRUTH.with_(k1=1.2 * TRUTH.k1))}
+    w = _disagreements(apart, None, DEFAULT_POLICY)
+    assert len(w) == 1 and "rls and smo disagree" in w[0] and "skew" in w[0]
+
+    class Grad:
+        value = 1.3 * TRUTH.roll_gradient
+        ci95 = (value * 0.99, value * 1.01)
+        deg_per_g = 5.0
+    w = _disagreements(agree, Grad(), DEFAULT_POLICY)
+    assert len(w) == 2 and all("static gradient" in x for x in w)
+
+
+def test_single_frequency_sine_gives_gain_and_phase_there_not_a_model():
+    f0 = 1.0
+    t, ay, phi, rr = _fine(lambda t: 3.0 * np.sin(2 * np.pi * f0 * t) * np.clip(t / 2, 0, 1),
+                           20.0)
+    res = identify(t, ay, rr, roll_angle=phi)
+    v = res.identifiability
+    assert v["identifiable"] != "dynamic"
+    tone = v["figures"]["single_tone"]
+    w = 2 * np.pi * f0
+    g = TRUTH.k / (TRUTH.k1 - w * w + 1j * w * TRUTH.k2)
+    assert tone["f_Hz"] == pytest.approx(f0, rel=0.02)
+    assert tone["gain_deg_per_g"] == pytest.approx(np.degrees(abs(g)) * 9.81, rel=0.02)
+    assert tone["phase_deg"] == pytest.approx(np.degrees(np.angle(g)), abs=2.0)
+    assert any("one frequency" in r for r in v["reasons"])
