@@ -37,6 +37,7 @@ from .estimators.oe import OEFit, OutputError
 from .identify import identify_record
 from .model import RollModel
 from .offline import uncertainty_of
+from .policy import DEFAULT_POLICY
 from .preprocess import bandpass, model_road_to_body
 from .record import Record
 from .result import Identification
@@ -88,7 +89,7 @@ def _cv_ratio(est: OutputError, data: list[tuple], start: RollModel, block: floa
     roll lives; above it both models only see sensor noise) and scored on the held-out
     samples away from the block edges.
     """
-    hi = idf.DYNAMIC_BAND[1]
+    hi = DEFAULT_POLICY.dynamic_band[1]
     sse_d = sse_s = 0.0
     for f in (0, 1):
         train, parts = [], []
@@ -212,16 +213,17 @@ def identify_records(
     rel_z = sd["damping_ratio"] / body.damping_ratio if body.k2 > 0 and body.k1 > 0 else \
         math.inf
     figs.update({"rel_sd_f_n": rel_fn, "rel_sd_zeta": rel_z})
-    if not (rel_fn <= idf.MAX_FN_SD and rel_z <= idf.MAX_ZETA_SD):
+    if not (rel_fn <= DEFAULT_POLICY.max_fn_sd and rel_z <= DEFAULT_POLICY.max_zeta_sd):
         reasons.append(f"f_n and zeta not determined: relative sd {rel_fn:.0%} and {rel_z:.0%}")
     if ok_fit and good:
-        block = min(idf.BLOCK_S, min(r.duration for r in prepared) / 3.0)
+        block = min(DEFAULT_POLICY.block_s, min(r.duration for r in prepared) / 3.0)
         cv = _cv_ratio(est, data, fit.model, block)
         figs["cv_ratio"] = cv
         figs["cv_block_s"] = block
-        if not cv <= idf.MAX_CV_RATIO:
+        if not cv <= DEFAULT_POLICY.max_cv_ratio:
             reasons.append(f"joint model does not predict held-out roll rate better than the "
-                           f"static gradient model (error ratio {cv:.2f} > {idf.MAX_CV_RATIO})")
+                           f"static gradient model (error ratio {cv:.2f} > "
+                           f"{DEFAULT_POLICY.max_cv_ratio})")
     if disagreeing:
         reasons.append("records that disagree with the others: " + ", ".join(disagreeing))
     if not reasons:
