@@ -164,3 +164,24 @@ def test_observer_k_source_is_stated(cli, drive_file, tmp_path):
     assert m["k_source"] == "Method 1's estimate as it evolved (causal)"
     assert m["valid"] and m["k1"] == pytest.approx(TRUE.k1, rel=0.02)
     assert "RLS online" in out and "not causal" not in out
+
+
+def test_observer_that_did_not_run_says_so(cli, tmp_path):
+    # no lateral excitation worth the name: Method 1 has no estimate, the observer no k
+    import numpy as np
+
+    from rollid.io import write_table
+
+    t = np.arange(0.0, 30.0, 0.01)
+    rng = np.random.default_rng(3)
+    path = tmp_path / "noise.csv"
+    write_table(path, pd.DataFrame({"t": t, "ay": 0.4 * rng.standard_normal(t.size),
+                                    "roll_rate": 0.01 * rng.standard_normal(t.size)}),
+                {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s"}, {})
+    j = tmp_path / "n.json"
+    code, out, err = cli("identify", path, "--json", j)
+    assert code == 0, err
+    m = read_one(j)["methods"]["smo"]
+    assert not m["valid"] and m["k1"] is None     # seeded noise: Method 1 has nothing
+    assert m["k_source"].startswith("none: Method 1 had no estimate")
+    assert "this observer run is not causal" not in out

@@ -338,6 +338,8 @@ def _road_dict(identification: Identification) -> dict[str, Any] | None:
 def _k_source(res: Any) -> str | None:
     """Where the observer's k came from, in words (``None`` for methods that estimate it)."""
     src = res.diagnostics.get("k_source")
+    if src == "rls" and not np.isfinite(np.asarray(res.k, dtype=float)).any():
+        return "none: Method 1 had no estimate to take k from (the observer did not run)"
     return {"rls": "Method 1's final estimate over the whole record (not causal)",
             "rls-online": "Method 1's estimate as it evolved (causal)",
             "user": "given by the user"}.get(src, src)
