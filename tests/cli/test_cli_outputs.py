@@ -221,6 +221,8 @@ def test_file_supplied_names_reach_the_terminal_escaped(cli, tmp_path):
     assert "\x1b" not in out + err
     code, out, err = cli("identify", path, "--ay", name, "--roll-rate", "nope[bold]\x1b[0m")
     _one_line_error(code, err, "nope[bold]\\x1b[0m")
+    code, out, err = cli("identify", path, "--method", "x\x1b[2J")    # click's usage error
+    assert code == 2 and "\x1b" not in err and "x\\x1b[2J" in err
 
 
 # -- signals: a real process interrupts a real rollid mid-write -----------------------------

@@ -13,6 +13,7 @@ Ctrl-C (SIGINT) and SIGTERM end it with the line "interrupted" and exit status 1
 
 from __future__ import annotations
 
+import io
 import os
 import signal
 import sys
@@ -155,7 +156,12 @@ def _run(argv: list[str] | None) -> int:
         # may carry its own copy of click, so they are recognised by what they can do.
         if callable(getattr(exc, "show", None)) and isinstance(getattr(exc, "exit_code", None),
                                                                 int):
-            exc.show()
+            # click echoes the offending argument back: a file name from a glob can hold
+            # terminal escapes, so its text goes through printable() like ours.
+            buf = io.StringIO()
+            exc.show(file=buf)
+            sys.stderr.write("".join(printable(line) + "\n"
+                                     for line in buf.getvalue().splitlines()))
             return exc.exit_code
         if os.environ.get("ROLLID_DEBUG"):
             raise
