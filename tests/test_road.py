@@ -168,3 +168,26 @@ def test_flipped_yaw_rate_is_named_a_convention_problem(high_imu):
     res = identify_record(rec, methods=("rls",))
     assert res.road is None
     assert any("disagree in sign" in n and "convention" in n for n in res.notes)
+
+
+def test_road_figures_are_one_set_of_numbers(shared_data, tmp_path, capsys):
+    """The roll to the horizontal's error figures: the JSON, the CLI line and the report
+    show the same rounded numbers (rollid.scores.road_scores, one definition)."""
+    import json
+
+    from rollid.cli import run
+    from rollid.numfmt import fmt
+
+    path = shared_data / "real" / "kitti_oxts" / "2011_09_26_drive_0019_oxts.csv.gz"
+    code = run(["identify", str(path), "--ay", "ay", "--roll-rate", "wx", "--roll-angle",
+                "roll", "--speed", "vf", "--reference-frame", "horizontal", "--method", "rls",
+                "--json", str(tmp_path / "r.json"), "--report", str(tmp_path / "rep")])
+    out = capsys.readouterr().out
+    assert code == 0
+    road = json.loads((tmp_path / "r.json").read_text())["results"][0]["road"]
+    ef = road["roll_angle_abs_vs_reference"]
+    assert road["reference_frame"] == "horizontal" and ef["rms_e_phi_deg"] < 0.25
+    rms = fmt(ef["rms_e_phi_deg"], "rms_e_phi_deg")
+    page = (tmp_path / "rep" / "index.html").read_text()
+    assert f"RMS {rms} deg" in out.replace("\n", " ")
+    assert f"RMS {rms} deg" in page and 'id="road"' in page

@@ -528,14 +528,15 @@ def road_step(record: Record, *, bank: str = "auto", reference_frame: str = "roa
     notes.append(f"road bank from speed and yaw rate ({est.body_model} body model): "
                  f"{figs['bank_deg_min']:+.2f} to {figs['bank_deg_max']:+.2f} deg, "
                  f"rate {figs['bank_rate_deg_s_rms']:.3f} deg/s RMS; {what}")
+    est = dataclasses.replace(est, reference_frame=reference_frame)
     changes: dict[str, Any] = {}
     if est.applied:
         changes["roll_rate"] = est.body_roll_rate
     if reference_frame == "horizontal" and record.roll_angle is not None:
         changes["roll_angle"] = record.roll_angle - est.bank
         notes.append("reference roll angle to the horizontal: the estimated bank taken out "
-                     "to compare with the body roll; roll_angle_abs is compared with the "
-                     "reference as given")
+                     "to compare with the body roll; the roll to the horizontal "
+                     "(roll_angle_abs) is compared with the reference as given")
     return (record.replace(**changes) if changes else record), est, notes
 
 

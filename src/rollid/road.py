@@ -404,11 +404,14 @@ class RoadEstimate:
     fit: BankFit
     body_roll_rate: np.ndarray
     roll_horizontal_source: str = "smoother"
+    #: what the record's reference roll angle is: "road" (body roll) or "horizontal"
+    reference_frame: str = "road"
 
     def as_dict(self) -> dict[str, object]:
         b = np.degrees(self.bank)
         return {
             "roll_horizontal_source": self.roll_horizontal_source,
+            "reference_frame": self.reference_frame,
             "roll_horizontal_method": "Kalman filter of the roll rate (Euler kinematics"
                                       + (", pitch from a_x" if self.pitch_from_ax else "")
                                       + ") and asin((a_y,m − v·r)/g), RTS-smoothed",

@@ -13,9 +13,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .result import SETTLE_BAND, SETTLE_MARGIN, ErrorFigures, Identification, MethodResult
+from .result import (
+    SETTLE_BAND,
+    SETTLE_MARGIN,
+    ErrorFigures,
+    Identification,
+    MethodResult,
+    error_figures,
+)
 
-__all__ = ["ERROR_WINDOW", "MethodScores", "method_scores", "scores", "used_roll_angle"]
+__all__ = ["ERROR_WINDOW", "ROAD_ERROR_WINDOW", "MethodScores", "method_scores", "road_scores",
+           "scores", "used_roll_angle"]
 
 #: The error window in words, printed beside every table of error figures.
 ERROR_WINDOW = (
@@ -24,6 +32,14 @@ ERROR_WINDOW = (
     "record when it never settles; errors of the final model's roll angle over the whole "
     "record; --settle S puts every window's start S s after the record start; % of max |φ| "
     "of the reference over the whole record")
+
+
+#: The roll to the horizontal (rollid.road) is judged from this long after the record start,
+#: or a quarter of a shorter record: its filter starts from the first kinematic roll.
+ROAD_SKIP_S = 5.0
+ROAD_ERROR_WINDOW = (f"roll to the horizontal against a reference to the horizontal, from "
+                     f"{ROAD_SKIP_S:g} s after the record start (a quarter of a shorter "
+                     "record)")
 
 
 @dataclass(frozen=True)
@@ -129,3 +145,18 @@ def settle_offset(ident: Identification, settle: float | None) -> float | None:
     if not math.isfinite(settle):
         raise ValueError(f"settle must be a finite time in s, got {settle!r}")
     return float(ident.record.t[0]) + float(settle)
+
+
+def road_scores(ident: Identification) -> ErrorFigures | None:
+    """Errors of the roll to the horizontal against a reference to the horizontal (an
+    INS), over :data:`ROAD_ERROR_WINDOW`; ``None`` without road estimate, reference, or
+    when the reference is body roll relative to the road (the methods' figures judge
+    that).  The reference is the record's (offsets removed) with the bank it was handed
+    on without put back."""
+    road = ident.road
+    rec = ident.record
+    if road is None or rec.roll_angle is None or road.reference_frame != "horizontal":
+        return None
+    ref = rec.roll_angle + road.bank       # identify took the bank out for the methods
+    t0 = float(rec.t[0]) + min(ROAD_SKIP_S, 0.25 * rec.duration)
+    return error_figures(rec.t, ref, road.roll_horizontal, None, None, t0)

@@ -248,6 +248,17 @@ def print_results(data: dict[str, Any], *, truth: dict[str, Any] | None = None,
 def print_reasons(data: dict[str, Any], console: Console = out) -> None:
     for line in data.get("preprocessing_notes") or []:
         console.print(Text(printable(f"  note     {line}"), style="dim"), soft_wrap=True)
+    road = data.get("road")
+    if road:
+        line = (f"  road     bank {fmt(road['bank_deg_min'], digits=3)} to "
+                f"{fmt(road['bank_deg_max'], digits=3)} deg; roll to the horizontal from "
+                f"{road['roll_horizontal_source']}")
+        ef = road.get("roll_angle_abs_vs_reference")
+        if ef:
+            line += (f"; against the reference: RMS {fmt(ef['rms_e_phi_deg'], 'rms_e_phi_deg')}"
+                     f" deg, max {fmt(ef['max_abs_e_phi_deg'], 'max_abs_e_phi_deg')} deg "
+                     f"(from {fmt(ef['t_from_s'], 't_from_s')} s)")
+        console.print(Text(line), soft_wrap=True)
     verdict = data.get("identifiability") or {}
     if verdict.get("identifiable"):
         console.print(Text(printable(f"  identifiable: {verdict['identifiable']}"),

@@ -311,27 +311,17 @@ def results_dict(
 
 
 def _road_dict(identification: Identification) -> dict[str, Any] | None:
-    """Roll to the horizontal and bank: what was estimated and, with a reference roll
-    angle, how roll_angle_abs compares with the reference as given (an INS's roll is to
-    the horizontal; the simulator's is relative to the road)."""
+    """Roll to the horizontal and bank, and (with a reference to the horizontal) its error
+    figures from :func:`rollid.scores.road_scores`, the one definition."""
+    from ..scores import ROAD_ERROR_WINDOW, road_scores
+
     road = identification.road
     if road is None:
         return None
     out: dict[str, Any] = dict(road.as_dict())
-    original = identification.original or identification.record
-    ref = original.roll_angle
-    if ref is not None:
-        rec = identification.record
-        e = np.degrees(road.roll_horizontal - ref)
-        late = rec.t - rec.t[0] >= min(5.0, 0.25 * rec.duration)   # after the filter's start
-        out["roll_angle_abs_vs_reference"] = {
-            "rms_deg": float(np.sqrt(np.mean(e[late] ** 2))),
-            "max_abs_deg": float(np.max(np.abs(e[late]))),
-            "from_s": float(rec.t[late][0] - rec.t[0]),
-            "reference_taken_as": "to the horizontal (compare this figure)"
-            if any("to the horizontal" in n for n in identification.notes)
-            else "relative to the road (this figure then includes the bank)",
-        }
+    ef = road_scores(identification)
+    out["roll_angle_abs_vs_reference"] = None if ef is None else {
+        **ef.as_dict(), "window": ROAD_ERROR_WINDOW}
     return out
 
 

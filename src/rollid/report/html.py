@@ -283,6 +283,34 @@ def _headline(ident: Identification, data: Mapping[str, Any]) -> str:
     return '<ul id="headline">' + "".join(items) + "</ul>"
 
 
+def _road_section(data: Mapping[str, Any]) -> str:
+    """Roll to the horizontal and road bank (rollid.road), from the JSON's ``road``."""
+    road = data.get("road")
+    if not road:
+        return ""
+    ref = {"horizontal": "to the horizontal (an INS): the bank was taken out of it for the "
+                         "methods' body roll, and the roll to the horizontal is compared "
+                         "with it as given",
+           "road": "body roll relative to the road: the methods' figures compare with it"
+           }[road["reference_frame"]]
+    rows = [f"<li>Road bank {_fmt(road['bank_deg_min'], digits=3)} to "
+            f"{_fmt(road['bank_deg_max'], digits=3)} deg (mean "
+            f"{_fmt(road['bank_deg_mean'], digits=3)} deg; {_e(road['bank_body_model'])} "
+            "body model); roll rate "
+            + ("corrected for the bank's rate" if road["roll_rate_corrected_for_bank"]
+               else "left as measured") + ".</li>",
+            f"<li>Roll to the horizontal (series <code>roll_angle_abs</code>) from "
+            f"{_e(road['roll_horizontal_source'])}.</li>",
+            f"<li>Reference roll angle taken as {_e(ref)}.</li>"]
+    ef = road.get("roll_angle_abs_vs_reference")
+    if ef:
+        rows.append(f"<li>Roll to the horizontal against the reference: max |e<sub>φ</sub>| "
+                    f"{_fmt(ef['max_abs_e_phi_deg'], 'max_abs_e_phi_deg')} deg, RMS "
+                    f"{_fmt(ef['rms_e_phi_deg'], 'rms_e_phi_deg')} deg ({_e(ef['window'])}"
+                    ").</li>")
+    return '<h2>Road</h2><ul id="road">' + "".join(rows) + "</ul>"
+
+
 def _record_section(ident: Identification) -> str:
     rec = ident.record
     rows = [("source", _e(rec.source)), ("samples", _fmt(rec.n)),
@@ -430,6 +458,7 @@ def render_html(
         _frf_note(frf),
         "<h2>Roll-angle and roll-rate errors</h2>",
         _error_table(ident, data, reference_figures),
+        _road_section(data),
         "<h2>Record</h2>",
         _record_section(ident),
         _diagnostics_section(ident),
