@@ -13,9 +13,12 @@ suite is deterministic and fast in CI (a few seconds in all).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import functools
 import gzip
 import hashlib
+import shutil
 import signal
 import tempfile
 from pathlib import Path
@@ -53,10 +56,12 @@ def _table():
 _UNITS = {"t": "s", "ay": "m/s^2", "roll_rate": "rad/s", "speed": "m/s"}
 
 
-@pytest.fixture(scope="module")
-def originals(tmp_path_factory) -> dict[str, bytes]:
-    """The valid file of each format, as bytes (ERG: the data file; its .info is fixed)."""
-    d = tmp_path_factory.mktemp("orig")
+@functools.cache
+def _originals() -> dict[str, bytes]:
+    """The valid file of each format, as bytes (ERG: the data file; its .info is fixed).
+    Not a fixture: hypothesis would print its value with every falsifying example."""
+    d = Path(tempfile.mkdtemp(prefix="fuzz-orig-"))
+    atexit.register(shutil.rmtree, d, ignore_errors=True)
     out = {}
     for suffix in ("csv", "csv.gz", "parquet", "mf4"):
         p = d / f"o.{suffix}"
@@ -158,15 +163,15 @@ def _write(tmp_path: Path, name: str, data: bytes) -> Path:
 @pytest.mark.parametrize("fmt", ["csv", "csv.gz", "parquet", "mat", "mat73", "erg"])
 @FUZZ
 @given(data=st.data())
-def test_corrupted_bytes(fmt, originals, tmp_path, data):
+def test_corrupted_bytes(fmt, tmp_path, data):
     name = "f.mat" if fmt == "mat73" else f"f.{fmt}"
-    _check_read(_write(tmp_path, name, _corrupt(originals[fmt], data)))
+    _check_read(_write(tmp_path, name, _corrupt(_originals()[fmt], data)))
 
 
 @settings(FUZZ, max_examples=8)   # asammdf opens slowly: fewer, same kinds of corruption
 @given(data=st.data())
-def test_corrupted_mdf(originals, tmp_path, data):
-    _check_read(_write(tmp_path, "f.mf4", _corrupt(originals["mf4"], data)))
+def test_corrupted_mdf(tmp_path, data):
+    _check_read(_write(tmp_path, "f.mf4", _corrupt(_originals()["mf4"], data)))
 
 
 _HUGE = st.sampled_from([1e308, -1e308, np.nan, np.inf, -np.inf, 1e30, 0.0, 5e-324])
