@@ -1,7 +1,8 @@
 """Method 2: super-twisting observer with uncertainty reconstruction.
 
-Truth is a linear plant with known (k1, k2, k), simulated exactly by RollModel.simulate
-and excited as in the paper (ramp, steps, sine sweep 0.1-4 Hz).
+Truth is a linear plant with known (k1, k2, k), simulated 16× finer than the observer's
+step by rollid.testing.truth_drive (the continuous plant between samples, not the
+discretisation the observer assumes), excited as in the paper (ramp, steps, sweep 0.1-4 Hz).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from hypothesis import strategies as st
 
 from rollid.estimators.observer import SlidingModeObserver, auto_psi
 from rollid.model import RollModel
+from rollid.testing import ramp_steps_sweep, truth_drive
 
 LIGHT = (200.0, 12.0, 1.4)  # f_n 2.25 Hz, ζ 0.42
 REAL_POLES = (40.0, 20.0, 0.5)  # poles −2.25 and −17.75 1/s
@@ -22,36 +24,18 @@ SIGMA_AY = 0.05  # m/s²
 SIGMA_RR = math.radians(0.1)  # rad/s
 
 
-def _smoothstep(t: np.ndarray, t0: float, width: float) -> np.ndarray:
-    x = np.clip((t - t0) / width, 0.0, 1.0)
-    return 0.5 - 0.5 * np.cos(np.pi * x)
-
-
-def paper_excitation(dt: float, duration: float = 100.0, amp: float = 3.0) -> np.ndarray:
-    """a_y,m [m/s²]: ramp to 4 m/s², steps of ±amp, then a linear sweep 0.1-4 Hz."""
-    t = np.arange(0.0, duration, dt)
-    s = duration / 100.0
-    ay = 4.0 * np.clip((t - 2 * s) / (10 * s), 0, 1) - 4.0 * _smoothstep(t, 15 * s, s)
-    for t0, da in ((20, amp), (25, -amp), (30, -amp), (35, amp)):
-        ay += da * _smoothstep(t, t0 * s, 0.2)
-    t1 = 40 * s
-    tau = np.clip(t - t1, 0, None)
-    phase = 2 * np.pi * (0.1 * tau + 0.5 * (4.0 - 0.1) / (duration - t1) * tau**2)
-    ay += np.where(t >= t1, amp * np.sin(phase) * _smoothstep(t, t1, 1.0), 0.0)
-    return ay
+def paper_excitation(t: np.ndarray, duration: float = 100.0, amp: float = 3.0) -> np.ndarray:
+    return ramp_steps_sweep(t, duration, amp)
 
 
 def make_plant(params, dt, *, duration=100.0, noise=False, seed=0):
-    """(a_y,m measured, roll rate measured, true roll acceleration) of the linear plant."""
-    k1, k2, k = params
-    ay = paper_excitation(dt, duration)
-    phi, phid = RollModel(k1, k2, k).simulate(ay, dt)
-    phidd = -k1 * phi - k2 * phid + k * ay
-    if noise:
-        rng = np.random.default_rng(seed)
-        return (ay + SIGMA_AY * rng.standard_normal(ay.size),
-                phid + SIGMA_RR * rng.standard_normal(ay.size), phidd)
-    return ay, phid, phidd
+    """(a_y,m measured, roll rate measured, true roll acceleration) of the linear plant,
+    simulated 16× finer than sampled (rollid.testing.truth_drive)."""
+    d = truth_drive(RollModel(*params), 1.0 / dt, duration - dt,
+                    ay=lambda t: paper_excitation(t, duration), oversample=16,
+                    noise_ay=SIGMA_AY if noise else 0.0, noise_rate=SIGMA_RR if noise else 0.0,
+                    seed=seed)
+    return d.ay, d.roll_rate, d.roll_accel
 
 
 def rel_err(est: float, true: float) -> float:
@@ -59,42 +43,59 @@ def rel_err(est: float, true: float) -> float:
 
 
 # -- accuracy ---------------------------------------------------------------------------
-@pytest.mark.parametrize("params", [LIGHT, REAL_POLES], ids=["light", "real-poles"])
+# Bounds are 3× what the code measured on this truth (2026-12-15, worst of the ±30 %
+# nominal values, k1 or k2): end of record / last 20 s, noise-free; end, noisy seeds 1-2.
+#   light 100 Hz: 0.087 % / 0.139 %, noisy 0.089 %;  light 1 kHz: 0.0009 % / 0.0014 %, 0.029 %
+#   real  100 Hz: 0.279 % / 0.279 %, noisy 0.571 %;  real  1 kHz: 0.0028 % / 0.0028 %, 0.068 %
+CLEAN_TOL = {("light", 0.01): 0.0026, ("light", 0.001): 2.6e-5,
+             ("real-poles", 0.01): 0.0083, ("real-poles", 0.001): 8.4e-5}
+TAIL_TOL = {("light", 0.01): 0.0041, ("light", 0.001): 4.1e-5,
+            ("real-poles", 0.01): 0.0083, ("real-poles", 0.001): 8.4e-5}
+NOISY_TOL = {("light", 0.01): 0.0026, ("light", 0.001): 8.8e-4,
+             ("real-poles", 0.01): 0.017, ("real-poles", 0.001): 0.002}
+PLANTS = {"light": LIGHT, "real-poles": REAL_POLES}
+
+
+@pytest.mark.parametrize("plant", ["light", "real-poles"])
 @pytest.mark.parametrize("dt", [0.01, 0.001], ids=["100Hz", "1kHz"])
 @pytest.mark.parametrize("offset", [0.7, 1.3], ids=["nominal-30%", "nominal+30%"])
-def test_default_recovers_k1_k2_noise_free(params, dt, offset):
+def test_default_recovers_k1_k2_noise_free(plant, dt, offset):
+    params = PLANTS[plant]
     k1, k2, k = params
     ay, rr, _ = make_plant(params, dt)
     obs = SlidingModeObserver(dt, k, offset * k1, offset * k2)
     out = obs.run(ay, rr)
-    assert rel_err(out["k1"][-1], k1) < 0.01
-    assert rel_err(out["k2"][-1], k2) < 0.01
+    tol = CLEAN_TOL[plant, dt]
+    assert rel_err(out["k1"][-1], k1) < tol
+    assert rel_err(out["k2"][-1], k2) < tol
     # The estimate has settled long before the end: the last 20 s agree too.
     tail = slice(-int(20 / dt), None)
-    assert np.all(np.abs(out["k1"][tail] / k1 - 1) < 0.01)
-    assert np.all(np.abs(out["k2"][tail] / k2 - 1) < 0.01)
+    assert np.all(np.abs(out["k1"][tail] / k1 - 1) < TAIL_TOL[plant, dt])
+    assert np.all(np.abs(out["k2"][tail] / k2 - 1) < TAIL_TOL[plant, dt])
 
 
 def test_default_nominal_values_far_off():
-    # The passenger-car default (k̄1 ≈ 88.8, −56 %) still identifies the light plant.
+    # The passenger-car default (k̄1 ≈ 88.8, −56 %) still identifies the light plant
+    # (measured: k1 0.099 %, k2 0.0002 %).
     k1, k2, k = LIGHT
     ay, rr, _ = make_plant(LIGHT, 0.01)
     out = SlidingModeObserver(0.01, k).run(ay, rr)
-    assert rel_err(out["k1"][-1], k1) < 0.01
-    assert rel_err(out["k2"][-1], k2) < 0.01
+    assert rel_err(out["k1"][-1], k1) < 0.003
+    assert rel_err(out["k2"][-1], k2) < 0.003
 
 
-@pytest.mark.parametrize("params", [LIGHT, REAL_POLES], ids=["light", "real-poles"])
+@pytest.mark.parametrize("plant", ["light", "real-poles"])
 @pytest.mark.parametrize("dt", [0.01, 0.001], ids=["100Hz", "1kHz"])
-def test_default_under_noise(params, dt):
-    # Measured over 20 seeds (docs/observer.md): worst |error| 0.6 % (real poles, k1,
-    # 100 Hz); the bound leaves a margin of about 3.
+def test_default_under_noise(plant, dt):
+    # Over 20 seeds the worst is 0.68 % (real poles, 100 Hz,
+    # docs/benchmarks-observer-ablation.md); here seeds 1-2, bound 3× their worst.
+    params = PLANTS[plant]
     k1, k2, k = params
     for seed in (1, 2):
         ay, rr, _ = make_plant(params, dt, noise=True, seed=seed)
         out = SlidingModeObserver(dt, k, 1.3 * k1, 1.3 * k2).run(ay, rr)
-        assert rel_err(out["k1"][-1], k1) < 0.02
-        assert rel_err(out["k2"][-1], k2) < 0.02
+        assert rel_err(out["k1"][-1], k1) < NOISY_TOL[plant, dt]
+        assert rel_err(out["k2"][-1], k2) < NOISY_TOL[plant, dt]
 
 
 def test_observer_state_tracks_roll_acceleration():
@@ -105,14 +106,15 @@ def test_observer_state_tracks_roll_acceleration():
     out = SlidingModeObserver(dt, k, 1.3 * k1, 1.3 * k2).run(ay, rr)
     mid = 0.5 * (phidd[1:] + phidd[:-1])
     err = np.abs(out["z2_hat"][1:] - mid)[int(0.5 / dt):]
-    assert err.max() < 1e-3 * np.abs(phidd).max()
+    assert err.max() < 1.4e-4 * np.abs(phidd).max()  # measured 4.7e-5
     assert out["sliding"][1:].all()
     np.testing.assert_allclose(out["z1_hat"], rr, atol=1e-12)
 
 
 def test_ingredients_matter_at_100hz():
     # Each change from the recipe earns its place: without it the error is far above
-    # the default's (and above the 1 % bound).
+    # the default's. Measured (worst of k1, k2): default 0.074 %, explicit 28 %, no
+    # alignment 22 %, unfiltered regressors 31 %, quartic alignment 0.27 %.
     k1, k2, k = LIGHT
     dt = 0.01
     ay, rr, _ = make_plant(LIGHT, dt)
@@ -122,11 +124,12 @@ def test_ingredients_matter_at_100hz():
         return max(rel_err(out["k1"][-1], k1), rel_err(out["k2"][-1], k2))
 
     best = worst()
-    assert best < 1e-3
-    assert worst(discretization="explicit") > 0.02
-    assert worst(align=False) > 0.05
-    assert worst(filter_regressors=False) > 0.02
-    assert worst(align="central") > 10 * best
+    assert best < 0.0022
+    assert worst(discretization="explicit") > 0.09
+    assert worst(align=False) > 0.07
+    assert worst(filter_regressors=False) > 0.1
+    # on a plant simulated finer than sampled the quartic rule is the worse one
+    assert 0.0009 < worst(align="quartic") < 0.0082
 
 
 def test_paper_configuration_runs_and_is_reported():
@@ -147,8 +150,8 @@ def test_delayed_solver_noise_free():
     k1, k2, k = LIGHT
     ay, rr, _ = make_plant(LIGHT, 0.01)
     out = SlidingModeObserver(0.01, k, 1.3 * k1, 1.3 * k2, solver="delayed").run(ay, rr)
-    assert rel_err(out["k1"][-1], k1) < 0.01
-    assert rel_err(out["k2"][-1], k2) < 0.01
+    assert rel_err(out["k1"][-1], k1) < 0.017  # measured 0.58 %
+    assert rel_err(out["k2"][-1], k2) < 0.017
 
 
 def test_prior_k_error_goes_into_k2():
@@ -157,18 +160,17 @@ def test_prior_k_error_goes_into_k2():
     ay, rr, _ = make_plant(LIGHT, 0.01)
     for eps in (-0.05, 0.05):
         out = SlidingModeObserver(0.01, k * (1 + eps), 1.3 * k1, 1.3 * k2).run(ay, rr)
-        assert abs((out["k2"][-1] / k2 - 1) - eps) < 0.01
+        assert abs((out["k2"][-1] / k2 - 1) - eps) < 2.3e-4  # measured 7.6e-5
 
 
 def test_gate_stops_drift_in_straight_driving():
     # 60 s of manoeuvre, then 100 s straight with sensor noise only, forgetting 0.999.
     k1, k2, k = LIGHT
     dt = 0.01
-    ay = np.concatenate([paper_excitation(dt, 60.0), np.zeros(int(100 / dt))])
-    _, phid = RollModel(k1, k2, k).simulate(ay, dt)
-    rng = np.random.default_rng(7)
-    aym = ay + SIGMA_AY * rng.standard_normal(ay.size)
-    rr = phid + SIGMA_RR * rng.standard_normal(ay.size)
+    d = truth_drive(RollModel(*LIGHT), 1 / dt, 60.0, straight=100.0 - dt,
+                    ay=lambda t: paper_excitation(t, 60.0), oversample=16,
+                    noise_ay=SIGMA_AY, noise_rate=SIGMA_RR, seed=7)
+    aym, rr = d.ay, d.roll_rate
     n0 = int(60 / dt)
     gated = SlidingModeObserver(dt, k, 1.3 * k1, 1.3 * k2, forgetting=0.999).run(aym, rr)
     open_ = SlidingModeObserver(dt, k, 1.3 * k1, 1.3 * k2, forgetting=0.999,
@@ -193,7 +195,8 @@ def test_nan_until_defined():
 
 # -- streaming invariance ---------------------------------------------------------------
 _SHORT_DT = 0.01
-_SHORT_AY = paper_excitation(_SHORT_DT, 4.0, amp=3.0) + np.sin(np.arange(400) * 0.3)
+_SHORT_AY = (paper_excitation(_SHORT_DT * np.arange(400), 4.0, amp=3.0)
+             + np.sin(np.arange(400) * 0.3))
 _SHORT_RR = RollModel(*LIGHT).simulate(_SHORT_AY, _SHORT_DT)[1]
 _CONFIGS = {
     "default": SlidingModeObserver(_SHORT_DT, LIGHT[2], 150.0, 10.0, warmup=0.05,
@@ -288,7 +291,7 @@ def test_psi_choice():
     assert imp.psi >= 4 * math.sqrt(6) * sigma / (1.1 * dt * dt)
     assert exp.psi == pytest.approx(auto_psi(200.0, 12.0))
     assert SlidingModeObserver(dt, 1.4, psi=7.0).kappa2 == pytest.approx(7.7)
-    rr = RollModel(*LIGHT).simulate(paper_excitation(0.01, 20.0), 0.01)[1]
+    rr = RollModel(*LIGHT).simulate(paper_excitation(0.01 * np.arange(2000), 20.0), 0.01)[1]
     assert SlidingModeObserver.suggest_psi(rr, 0.01, 200.0, 12.0) > 0
 
 

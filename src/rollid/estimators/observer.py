@@ -48,7 +48,7 @@ What this implementation changes, and why (measured numbers in ``docs/observer.m
 
       (s_{n+½} − s_{n−½})/T = −k1·⟨z1⟩_n − k2·⟨z2⟩_n + k·(u_{n+1} − u_{n−1})/(2T)
 
-  ``align="quartic"`` (default) evaluates every nominal term there, with Numerov's rule
+  ``align="quartic"`` evaluates every nominal term there, with Numerov's rule
   ⟨z1⟩_n ≈ (z1_{n−1} + 10·z1_n + z1_{n+1})/12 and the 5-point rule
   ⟨z2⟩_n ≈ (13·(s_{n+½} + s_{n−½}) − (s_{n+3/2} + s_{n−3/2}))/24, both O(T⁴), n = i − 2::
 
@@ -56,8 +56,12 @@ What this implementation changes, and why (measured numbers in ``docs/observer.m
           = κ2·s_{n+1} + k̄1·(⟨z1⟩_n − z1_{n+1}) + k̄2·(⟨z2⟩_n − ẑ2_{n+1}) − k·(v_n − v_{n+1})/2
 
   i.e. the equivalent injection with its nominal terms moved to t_n, regressors ⟨z1⟩_n,
-  ⟨z2⟩_n (two samples of latency).  ``align="central"`` uses z1_n and (s_{n+½} + s_{n−½})/2
-  (O(T²), one sample).
+  ⟨z2⟩_n (two samples of latency).  ``align="central"`` (default) uses z1_n and
+  (s_{n+½} + s_{n−½})/2 (O(T²), one sample). The quartic rule is O(T⁴) only when the
+  input really is linear between samples; for a car, whose a_y is smooth and not
+  piecewise linear, both are O(T²), and on plants simulated 16× finer than sampled the
+  central rule was the more accurate at 50-100 Hz on a calibration set of four plants that
+  no test or benchmark uses (``docs/observer.md``), so it is the default.
 * **Same filter on both sides.**  The low-pass (Butterworth, ``lowpass_hz``) that turns
   the injection into b also filters the regressors, so the linear identity survives
   the filter's delay exactly (``filter_regressors=True``).
@@ -165,9 +169,10 @@ class SlidingModeObserver:
         with explicit Euler the previous sample's v is used, as a literal Euler step).
     solver : "rls" (recursive least squares on the injection; default) or "delayed"
         (the paper's 2×2 solve at t and t − T_u).
-    align : evaluate the nominal terms of the injection at a common instant: "quartic"
-        (= True, default; O(T⁴), two samples of latency), "central" (O(T²), one sample)
-        or "none" (= False, the bare injection as in eq. 30).
+    align : evaluate the nominal terms of the injection at a common instant: "central"
+        (= True, default; O(T²), one sample of latency), "quartic" (O(T⁴) for an input
+        linear between samples, two samples) or "none" (= False, the bare injection as in
+        eq. 30).
     filter_regressors : pass z1 and ẑ2 through the injection's low-pass too.
     lowpass_hz : cut-off of the Butterworth low-pass making b [Hz]; default 2·f̄_n.
     lowpass_order : its order.
@@ -193,7 +198,7 @@ class SlidingModeObserver:
         discretization: str = "implicit",
         drive: str = "u",
         solver: str = "rls",
-        align: bool | str = True,
+        align: bool | str = "central",
         filter_regressors: bool = True,
         lowpass_hz: float | None = None,
         lowpass_order: int = 2,
@@ -229,7 +234,7 @@ class SlidingModeObserver:
         self.drive = _choice("drive", drive, ("u", "dudt"))
         self.solver = _choice("solver", solver, ("rls", "delayed"))
         if align is True:
-            align = "quartic"
+            align = "central"
         elif align is False:
             align = "none"
         self.align = _choice("align", align, ("none", "central", "quartic"))

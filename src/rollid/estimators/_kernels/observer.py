@@ -116,8 +116,8 @@ def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - comp
     # _run is inlined at each call: with the switches as constants the compiler drops the
     # unused branches from the loop (about 15 % faster for the default and the paper's
     # recipe); other combinations share the generic copy.
-    if implicit and not ext_v and align == 2 and filt_reg and use_rls:
-        _run(u, z1, vext, par, sos, st, out, True, False, False, True, 2, True)
+    if implicit and not ext_v and align == 1 and filt_reg and use_rls:
+        _run(u, z1, vext, par, sos, st, out, True, False, False, True, 1, True)
     elif not implicit and align == 0 and not filt_reg and not use_rls and v_lag:
         _run(u, z1, vext, par, sos, st, out, False, ext_v, True, False, 0, False)
     else:
