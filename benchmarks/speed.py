@@ -16,11 +16,11 @@ import platform
 import sys
 import time
 
+import numba as nb
 import numpy as np
 from _bench import parser, write
 
 from rollid import RollModel
-from rollid.estimators._kernels.rls import rls_update_bare
 from rollid.estimators.differentiators import LevantDifferentiator
 from rollid.estimators.observer import SlidingModeObserver
 from rollid.estimators.rls import RecursiveLeastSquares
@@ -57,6 +57,51 @@ def python_rls(psi, y, lam=0.999):
         theta = theta + g * (y[i] - x @ theta)
         P = (P - np.outer(g, px)) / lam
     return theta
+
+
+@nb.njit(cache=False)
+def rls_update_bare(psi, y, theta, P, lam):
+    """The textbook 4-parameter RLS update (eq. 18) over the rows of ``psi``.
+
+    θ and the symmetric P live in scalars for the whole loop (ten unique entries
+    of P), so each step is one dependent chain of about 60 flops. It lives here,
+    not in the package: it only measures what the recursion alone costs (the production
+    kernel, tested against weighted least squares, does more per sample). Returns (θ, P)
+    as new arrays.
+    """
+    t0, t1, t2, t3 = theta[0], theta[1], theta[2], theta[3]
+    p00, p01, p02, p03 = P[0, 0], P[0, 1], P[0, 2], P[0, 3]
+    p11, p12, p13 = P[1, 1], P[1, 2], P[1, 3]
+    p22, p23 = P[2, 2], P[2, 3]
+    p33 = P[3, 3]
+    il = 1.0 / lam
+    for i in range(y.shape[0]):
+        x0, x1, x2, x3 = psi[i, 0], psi[i, 1], psi[i, 2], psi[i, 3]
+        g0 = p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3
+        g1 = p01 * x0 + p11 * x1 + p12 * x2 + p13 * x3
+        g2 = p02 * x0 + p12 * x1 + p22 * x2 + p23 * x3
+        g3 = p03 * x0 + p13 * x1 + p23 * x2 + p33 * x3
+        inv = 1.0 / (lam + x0 * g0 + x1 * g1 + x2 * g2 + x3 * g3)
+        e = (y[i] - x0 * t0 - x1 * t1 - x2 * t2 - x3 * t3) * inv
+        t0 += g0 * e
+        t1 += g1 * e
+        t2 += g2 * e
+        t3 += g3 * e
+        h0, h1, h2, h3 = g0 * inv, g1 * inv, g2 * inv, g3 * inv
+        p00 = (p00 - g0 * h0) * il
+        p01 = (p01 - g0 * h1) * il
+        p02 = (p02 - g0 * h2) * il
+        p03 = (p03 - g0 * h3) * il
+        p11 = (p11 - g1 * h1) * il
+        p12 = (p12 - g1 * h2) * il
+        p13 = (p13 - g1 * h3) * il
+        p22 = (p22 - g2 * h2) * il
+        p23 = (p23 - g2 * h3) * il
+        p33 = (p33 - g3 * h3) * il
+    th = np.array([t0, t1, t2, t3])
+    Pn = np.array([[p00, p01, p02, p03], [p01, p11, p12, p13],
+                   [p02, p12, p22, p23], [p03, p13, p23, p33]])
+    return th, Pn
 
 
 def main(argv=None):

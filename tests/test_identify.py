@@ -63,11 +63,17 @@ def test_observer_with_user_k():
 
 
 def test_paper_configuration_runs_and_is_reported():
+    # SPEC §7: the literal recipes are not accurate at 100 Hz; the result must say "paper"
+    # and show it. Measured: RLS k1 +40.9 %, k2 −38.6 %; the observer's model is no
+    # better than the static one on held-out data, so it is not used.
     d = linear_drive(LIGHT, fs=100.0)
     res = identify(d.t, d.ay, d.roll_rate, config="paper")
-    for r in res:
-        assert r.config == "paper"
-        assert r.valid or r.reasons != ("ok",)
+    assert [r.config for r in res] == ["paper", "paper"]
+    rls = res["rls"].model
+    assert rls.k1 / LIGHT.k1 - 1 > 0.2 and rls.k2 / LIGHT.k2 - 1 < -0.2
+    smo = res["smo"]
+    assert not smo.valid and smo.model_used != "dynamic"
+    assert any("no better than the static model" in r for r in smo.reasons)
 
 
 def test_constant_lateral_acceleration_is_refused():

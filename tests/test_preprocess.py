@@ -111,7 +111,9 @@ def test_offsets_recovered_and_removed():
     assert abs(o.ay - 0.12) < 0.005
     assert abs(o.roll_rate - math.radians(0.25)) < math.radians(0.01)
     a, r, _ = remove_offsets(ay, rr, o)
-    assert abs(np.mean(a[~moving])) < 1e-12
+    # the estimated offsets, no more and no less, come off every sample (driving too)
+    np.testing.assert_allclose(a, ay - o.ay, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(r, rr - o.roll_rate, rtol=0, atol=1e-15)
     assert any("(k/k1)" in n for n in o.notes)
     pickle.loads(pickle.dumps(o))
 

@@ -6,13 +6,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rollid import RollModel
+from rollid.estimators._kernels import rls as K
 from rollid.estimators.rls import RecursiveLeastSquares, discretize, to_continuous
-from rollid.testing import linear_drive
+from rollid.testing import linear_drive, truth_drive
 
 LIGHT = RollModel(200.0, 12.0, 1.4)
 REAL = RollModel(40.0, 20.0, 0.5)
 _SHORT = linear_drive(LIGHT, fs=100.0, duration=6.0)
-_LIGHT_100 = linear_drive(LIGHT, fs=100.0)
+_LIGHT_100 = truth_drive(LIGHT, 100.0)
 
 
 def rel_err(model, truth):
@@ -46,7 +47,16 @@ def test_invalid_estimates_are_reported_not_converted(theta, reason):
 @pytest.fixture(scope="module", params=[100.0, 1000.0], ids=["100Hz", "1kHz"])
 def drives(request):
     fs = request.param
-    return {name: linear_drive(m, fs=fs) for name, m in (("light", LIGHT), ("real", REAL))}
+    # the plant simulated 16× finer than sampled: the truth between samples
+    return {name: truth_drive(m, fs) for name, m in (("light", LIGHT), ("real", REAL))}
+
+
+# 3× what the code measured on this truth (2026-12-15): worst |error| of k1, k2, k
+# (light 0.017 %, real poles 0.079 %, both rates) and max online |e_φ| after 30 s in
+# parts of max |φ| (100 Hz: 1.7e-3 light, 2.9e-4 real; 1 kHz: 1.2e-4, 8.9e-5).
+PARAM_TOL = {"light": 5e-4, "real": 2.3e-3}
+PHI_TOL = {("light", 100.0): 5e-3, ("real", 100.0): 8.7e-4,
+           ("light", 1000.0): 3.6e-4, ("real", 1000.0): 2.6e-4}
 
 
 @pytest.mark.parametrize("name", ["light", "real"])
@@ -56,11 +66,11 @@ def test_recovers_linear_plant_noise_free(drives, name):
     out, state = est.run(d.ay, d.roll_rate)
     model, why = est.model(state)
     assert why == "ok"
-    assert np.all(np.abs(rel_err(model, d.model)) < 0.01), rel_err(model, d.model)
+    assert np.all(np.abs(rel_err(model, d.model)) < PARAM_TOL[name]), rel_err(model, d.model)
     # online roll angle after the estimate has settled (first 30 s: ramp and steps)
     late = d.t > 30
     err = np.abs(d.roll_angle[late] - out.roll_angle[late]).max()
-    assert err < 0.01 * np.abs(d.roll_angle).max()
+    assert err < PHI_TOL[name, d.fs] * np.abs(d.roll_angle).max()
 
 
 def test_paper_taps_are_biased_at_100hz_and_the_extra_tap_is_not():
@@ -69,7 +79,9 @@ def test_paper_taps_are_biased_at_100hz_and_the_extra_tap_is_not():
     three = RecursiveLeastSquares(0.01, input_taps=3)
     e2 = rel_err(two.model(two.run(d.ay, d.roll_rate)[1])[0], LIGHT)
     e3 = rel_err(three.model(three.run(d.ay, d.roll_rate)[1])[0], LIGHT)
-    assert np.abs(e3).max() < 0.3 * np.abs(e2).max()
+    # measured: worst 0.69 % with the paper's 2 taps, 0.017 % with 3
+    assert np.abs(e2).max() > 0.0023
+    assert np.abs(e3).max() < 5e-4
 
 
 def _noisy(d, seed):
@@ -78,13 +90,15 @@ def _noisy(d, seed):
             d.roll_rate + math.radians(0.1) * rng.standard_normal(d.ay.size))
 
 
-def test_with_noise_stays_within_two_percent(drives):
+def test_with_noise_within_three_times_measured(drives):
+    # measured worst of seeds 0-1: 0.57 % at 100 Hz, 0.097 % at 1 kHz
     d = drives["light"]
     est = RecursiveLeastSquares(1 / d.fs)
+    tol = {100.0: 0.017, 1000.0: 0.0029}[d.fs]
     for seed in range(2):
-        ay, p = _noisy(d, seed)
-        model, why = est.model(est.run(ay, p)[1])
-        assert np.all(np.abs(rel_err(model, LIGHT)) < 0.02), rel_err(model, LIGHT)
+        n = truth_drive(LIGHT, d.fs, noise_ay=0.05, noise_rate=math.radians(0.1), seed=seed)
+        model, why = est.model(est.run(n.ay, n.roll_rate)[1])
+        assert np.all(np.abs(rel_err(model, LIGHT)) < tol), rel_err(model, LIGHT)
 
 
 @pytest.fixture(scope="module")
@@ -197,18 +211,34 @@ def test_bad_input_chunk():
         est.run(_SHORT.ay, _SHORT.roll_rate[:-1])
 
 
-def test_bare_kernel_equals_textbook_rls():
-    from rollid.estimators._kernels.rls import rls_update_bare
-
-    rng = np.random.default_rng(0)
-    psi = rng.standard_normal((500, 4))
-    y = psi @ np.array([0.5, -1.0, 2.0, 0.1]) + 0.01 * rng.standard_normal(500)
-    theta, P = np.zeros(4), 100.0 * np.eye(4)
-    for i in range(y.size):  # eq. 18 written out with numpy
-        x = psi[i]
-        gamma = P @ x / (0.99 + x @ P @ x)
-        theta = theta + gamma * (y[i] - x @ theta)
-        P = (np.eye(4) - np.outer(gamma, x)) @ P / 0.99
-    th_k, P_k = rls_update_bare(psi, y, np.zeros(4), 100.0 * np.eye(4), 0.99)
-    np.testing.assert_allclose(th_k, theta, rtol=1e-10)
-    np.testing.assert_allclose(P_k, P, rtol=1e-8, atol=1e-12)
+@pytest.mark.parametrize("lam", [1.0, 0.995])
+def test_production_kernel_is_weighted_least_squares(lam):
+    # The production kernel (K.rls_identifier through RecursiveLeastSquares.process) with
+    # constant forgetting, no gate, filter or decimation is exponentially weighted least
+    # squares with the prior as a regulariser, in closed form:
+    #   θ_n = (λⁿ·P0⁻¹ + Σ λ^(n−j)·ψ_j ψ_jᵀ)⁻¹ (λⁿ·P0⁻¹·θ0 + Σ λ^(n−j)·ψ_j y_j)
+    # with ψ_j = [−y_{j−1}, −y_{j−2}, v_{j−1}, v_{j−2}] (scaled) and v the forward
+    # difference of u — an independent statement of eq. 18, not a copy of the loop.
+    dt, p0 = 0.01, 1e2
+    est = RecursiveLeastSquares(dt, forgetting="constant", lam=lam, gate=False,
+                                prefilter_hz=None, identify_fs=None, input_taps=2, p0=p0)
+    d = _SHORT
+    u, y = d.ay, d.roll_rate
+    st0 = est.initial_state()
+    _, st = est.process(u, y, st0)
+    ys, vs = est.Y_SCALE, est.V_SCALE
+    v = np.diff(u) / dt                                   # v[j-1] = (u_j − u_{j−1})/T
+    rows = [[-y[j - 1] / ys, -y[j - 2] / ys, v[j - 1] / vs, v[j - 2] / vs]
+            for j in range(2, u.size)]
+    psi = np.array(rows)
+    tgt = y[2:] / ys
+    n = tgt.size
+    w = lam ** (n - 1 - np.arange(n))
+    th0 = st0[K.S_TH:K.S_TH + 4]
+    info = lam ** n * np.eye(4) / p0 + (psi * w[:, None]).T @ psi
+    rhs = lam ** n * th0 / p0 + (psi * w[:, None]).T @ tgt
+    theta = np.linalg.solve(info, rhs)
+    np.testing.assert_allclose(st[K.S_TH:K.S_TH + 4], theta, rtol=1e-7)
+    assert est.n_updates(st) == n
+    P = est.covariance(st)[:4, :4]
+    np.testing.assert_allclose(P, np.linalg.inv(info), rtol=1e-6, atol=1e-12)
