@@ -325,3 +325,11 @@ def test_streaming_invariance_other_settings(kwargs):
         parts.append(out)
     for key, arr in whole.items():
         np.testing.assert_array_equal(np.concatenate([p[key] for p in parts]), arr)
+
+
+def test_settings_are_frozen():
+    # obs.k = ... used to be accepted and ignored (the packed settings were built once)
+    obs = SlidingModeObserver(0.01, 1.4)
+    with pytest.raises(AttributeError, match="fixed at construction"):
+        obs.k = 2.0
+    assert obs.k == 1.4

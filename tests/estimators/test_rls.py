@@ -242,3 +242,66 @@ def test_production_kernel_is_weighted_least_squares(lam):
     assert est.n_updates(st) == n
     P = est.covariance(st)[:4, :4]
     np.testing.assert_allclose(P, np.linalg.inv(info), rtol=1e-6, atol=1e-12)
+
+
+# -- numerics and the estimator contract -------------------------------------------------
+def test_joseph_form_agrees_and_keeps_p_positive_definite(straight):
+    d = _LIGHT_100
+    std = RecursiveLeastSquares(0.01)
+    jos = RecursiveLeastSquares(0.01, covariance_update="joseph")
+    s1, s2 = std.run(d.ay, d.roll_rate)[1], jos.run(d.ay, d.roll_rate)[1]
+    np.testing.assert_allclose(jos.theta(s2), std.theta(s1), rtol=1e-6)
+    # constant forgetting without the gate on 100 s of straight driving: P grows by
+    # orders of magnitude (the blow-up the default forgetting avoids); Joseph keeps it PD
+    _, ay, p, _ = straight
+    est = RecursiveLeastSquares(0.01, forgetting="constant", lam=0.995, gate=False,
+                                covariance_update="joseph")
+    st = est.initial_state()
+    for chunk in np.array_split(np.arange(ay.size), 20):
+        _, st = est.process(ay[chunk], p[chunk], st)
+        P = est.covariance(st)
+        assert np.array_equal(P, P.T)
+        assert np.linalg.eigvalsh(P).min() > 0
+
+
+def test_filter_designed_once(monkeypatch):
+    import scipy.signal
+
+    est = RecursiveLeastSquares(0.01)
+
+    def no_design(*a, **k):
+        raise AssertionError("the pre-filter was designed again in process()")
+
+    monkeypatch.setattr(scipy.signal, "butter", no_design)
+    st = est.initial_state()
+    for i in range(5):
+        _, st = est.process(_SHORT.ay[i:i + 1], _SHORT.roll_rate[i:i + 1], st)
+
+
+def test_settings_are_frozen():
+    est = RecursiveLeastSquares(0.01)
+    with pytest.raises(AttributeError, match="fixed at construction"):
+        est.prefilter_hz = 1.0
+    assert est.prefilter_hz == 2.0
+
+
+def test_state_checked_by_shape_and_tag():
+    est = RecursiveLeastSquares(0.01)
+    st = est.initial_state()
+    with pytest.raises(ValueError, match="does not come from initial_state"):
+        est.process(_SHORT.ay, _SHORT.roll_rate, np.r_[st, 0.0])
+    bad = st.copy()
+    bad[K.S_TAG] = 1.0
+    with pytest.raises(ValueError, match="layout tag"):
+        est.process(_SHORT.ay, _SHORT.roll_rate, bad)
+
+
+def test_decimation_without_prefilter_warns():
+    with pytest.warns(RuntimeWarning, match="aliases"):
+        RecursiveLeastSquares(0.001, prefilter_hz=None)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        RecursiveLeastSquares(0.001, prefilter_hz=None, identify_fs=None)
+        RecursiveLeastSquares(0.01, prefilter_hz=None)  # 100 Hz: nothing decimated

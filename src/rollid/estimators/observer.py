@@ -270,6 +270,15 @@ class SlidingModeObserver:
         # DF-II-T in the kernel assumes a0 = 1 per section, which butter guarantees.
         self._sos = np.ascontiguousarray(sos, dtype=np.float64)
         self._par = self._pack()
+        # Ψ, the filter and the packed settings are derived here once: a setting changed
+        # later would be silently ignored, so it is refused instead
+        self._frozen = True
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if getattr(self, "_frozen", False):
+            raise AttributeError(f"SlidingModeObserver: settings are fixed at construction, "
+                                 f"cannot set {name!r}; build a new observer")
+        object.__setattr__(self, name, value)
 
     # -- presets ------------------------------------------------------------------------
     @classmethod

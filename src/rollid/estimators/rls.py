@@ -40,6 +40,7 @@ What the default adds to the paper (measured in ``docs/method.md``):
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -75,7 +76,6 @@ STATUS_REASON = {
     K.ST_A0: "a0 <= 0: the discrete poles have no continuous equivalent",
     K.ST_NEGREAL: "a discrete pole on the negative real axis has no continuous equivalent",
     K.ST_UNSTABLE: "unstable estimate (a discrete pole on or outside the unit circle)",
-    K.ST_DCGAIN: "1 + a1 + a0 = 0: the DC gain is undefined",
 }
 
 
@@ -134,6 +134,16 @@ class RecursiveLeastSquares:
     differentiator : None (forward difference, ZOH-consistent) or an object with
         ``initial_state()``/``process(u, state)`` whose output is used as v (the
         paper's recipe).
+    input_taps : taps on v, 2 (the paper's model) or 3 (default). The third tap also
+        lets the model represent a roll rate up to about one regression sample late
+        (10 ms at 100 Hz): such a channel skew then leaves k1, k2, k unchanged instead of
+        biasing them (measured, ``tests/estimators/test_mutations.py``); a_y late is not
+        absorbed.
+    covariance_update : "standard" (eq. 18, computed symmetric; default) or "joseph" (the
+        Joseph form, positive definite under round-off, about twice the work per update).
+
+    Settings are fixed at construction (the pre-filter is designed there once): setting
+    one afterwards raises AttributeError; build a new estimator instead.
     """
 
     #: Scaling of the regressors: typical roll rate [rad/s] and d a_y/dt [m/s³], so that
@@ -159,6 +169,7 @@ class RecursiveLeastSquares:
         prior: RollModel = DEFAULT_PRIOR,
         differentiator: Any = None,
         input_taps: int = 3,
+        covariance_update: str = "standard",
     ) -> None:
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"RecursiveLeastSquares: dt must be a positive time in s, got {dt!r}")
@@ -182,6 +193,9 @@ class RecursiveLeastSquares:
                              f"or 3, got {input_taps!r}")
         if not prior.is_stable:
             raise ValueError("RecursiveLeastSquares: the prior model must be stable")
+        if covariance_update not in ("standard", "joseph"):
+            raise ValueError(f"RecursiveLeastSquares: covariance_update must be 'standard' "
+                             f"or 'joseph', got {covariance_update!r}")
         self.dt = float(dt)
         self.forgetting = forgetting
         self.lam = float(lam)
@@ -197,6 +211,23 @@ class RecursiveLeastSquares:
         self.prior = prior
         self.differentiator = differentiator
         self.input_taps = int(input_taps)
+        self.covariance_update = covariance_update
+        if prefilter_hz is None and self.decimation > 1:
+            # decimating without a low-pass folds everything above identify_fs/2 onto
+            # the band the regression fits
+            warnings.warn(f"RecursiveLeastSquares: decimating by {self.decimation} "
+                          f"(to {identify_fs:g} Hz) with prefilter_hz=None aliases "
+                          "content above the regression's Nyquist rate into the fit; set "
+                          "prefilter_hz or identify_fs=None", RuntimeWarning, stacklevel=2)
+        # designed once, here: process() is called per chunk, down to one sample
+        self._cfg_array = self._build_cfg()
+        self._frozen = True
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if getattr(self, "_frozen", False):
+            raise AttributeError(f"RecursiveLeastSquares: settings are fixed at "
+                                 f"construction, cannot set {name!r}; build a new estimator")
+        object.__setattr__(self, name, value)
 
     @classmethod
     def paper(cls, dt: float, differentiator: Any = None, lam: float = 0.999,
@@ -224,7 +255,7 @@ class RecursiveLeastSquares:
         """Regression sample interval T [s]."""
         return self.decimation * self.dt
 
-    def _cfg(self) -> np.ndarray:
+    def _build_cfg(self) -> np.ndarray:
         cfg = np.zeros(K.N_CFG)
         if self.prefilter_hz is None:
             cfg[[K.C_FB0, K.C_FB1, K.C_FB2, K.C_FA1, K.C_FA2]] = [1.0, 0.0, 0.0, 0.0, 0.0]
@@ -248,7 +279,11 @@ class RecursiveLeastSquares:
         cfg[K.C_VEXT] = 0.0 if self.differentiator is None else 1.0
         cfg[K.C_PK1], cfg[K.C_PK2], cfg[K.C_PK] = self.prior.k1, self.prior.k2, self.prior.k
         cfg[K.C_NB] = self.input_taps
+        cfg[K.C_JOSEPH] = 1.0 if self.covariance_update == "joseph" else 0.0
         return cfg
+
+    def _cfg(self) -> np.ndarray:
+        return self._cfg_array
 
     # -- the estimator convention ----------------------------------------------
     def initial_state(self) -> np.ndarray:
@@ -259,6 +294,7 @@ class RecursiveLeastSquares:
         st[K.S_TH:K.S_TH + 4] = th
         st[K.S_P:K.S_P + K.NPMAX**2] = (self.p0 * np.eye(K.NPMAX)).ravel()
         st[K.S_LAMBDA] = 1.0
+        st[K.S_TAG] = K.STATE_TAG
         if self.differentiator is not None:
             st = np.concatenate([st, np.asarray(self.differentiator.initial_state(), float)])
         return st
@@ -270,9 +306,10 @@ class RecursiveLeastSquares:
         u = np.ascontiguousarray(check_signal(ay, "ay"))
         y = np.ascontiguousarray(check_signal(roll_rate, "roll_rate", n=u.size))
         st = np.array(state, dtype=np.float64, copy=True)
-        if st.ndim != 1 or st.size < K.N_STATE:
-            raise ValueError("RecursiveLeastSquares.process: state does not come from "
-                             "initial_state() of this estimator")
+        if st.shape != (self._state_size(),) or st[K.S_TAG] != K.STATE_TAG:
+            raise ValueError(f"RecursiveLeastSquares.process: state of shape {st.shape} does "
+                             f"not come from initial_state() of this estimator (expected "
+                             f"shape ({self._state_size()},), layout tag {K.STATE_TAG:g})")
         if self.differentiator is not None:
             v, dstate = self.differentiator.process(u, st[K.N_STATE:])
             v = np.ascontiguousarray(v, dtype=np.float64)
@@ -290,6 +327,12 @@ class RecursiveLeastSquares:
             forgetting=out[:, K.O_LAMBDA],
         )
         return res, st
+
+    def _state_size(self) -> int:
+        extra = 0
+        if self.differentiator is not None:
+            extra = np.asarray(self.differentiator.initial_state()).size
+        return K.N_STATE + extra
 
     def run(self, ay: np.ndarray, roll_rate: np.ndarray) -> tuple[RLSOutput, np.ndarray]:
         """Whole record from a fresh state."""

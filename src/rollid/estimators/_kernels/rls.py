@@ -30,7 +30,8 @@ C_DT = 17            # input sample interval [s]
 C_VEXT = 18          # 1: v supplied by the caller (paper mode), 0: forward difference of u
 C_PK1, C_PK2, C_PK = 19, 20, 21  # prior model for the online roll angle before the first estimate
 C_NB = 22            # taps on v: 2 (the paper's model) or 3 (one more, see rls.py)
-N_CFG = 23
+C_JOSEPH = 23        # 1: covariance by the Joseph form, 0: the standard update (symmetrised)
+N_CFG = 24
 
 # -- state layout -------------------------------------------------------------
 S_FU = 0             # 2 values: pre-filter state of u
@@ -49,14 +50,17 @@ S_M = 55             # 4 values: Φ of the online roll-angle model (first-order 
 S_N = 59             # 4 values: its Γ0 and Γ1
 S_LAMBDA = 63        # last forgetting factor used
 S_MK1, S_MK2, S_MK = 64, 65, 66  # model currently loaded into S_M/S_N
-N_STATE = 67
+S_TAG = 67           # layout tag: STATE_TAG, so a state of another layout is refused
+N_STATE = 68
+#: changes whenever the state layout does (the number is the layout's version)
+STATE_TAG = 2.0
 
 # -- output columns -----------------------------------------------------------
 O_K1, O_K2, O_K, O_STATUS, O_GATE, O_PHI, O_PHID, O_LAMBDA = 0, 1, 2, 3, 4, 5, 6, 7
 N_OUT = 8
 
 # conversion status codes
-ST_OK, ST_NODATA, ST_A0, ST_NEGREAL, ST_UNSTABLE, ST_DCGAIN = 0, 1, 2, 3, 4, 5
+ST_OK, ST_NODATA, ST_A0, ST_NEGREAL, ST_UNSTABLE = 0, 1, 2, 3, 4
 
 
 @nb.njit(cache=True)
@@ -89,10 +93,9 @@ def theta_to_continuous(a1, a0, b1, b0, T):  # pragma: no cover - compiled
         s2 = math.log(z2) / T
         k1 = s1 * s2
         k2 = -(s1 + s2)
-    den = 1.0 + a1 + a0
-    if den == 0.0:
-        return nan, nan, nan, ST_DCGAIN
-    k0 = (b1 + b0) / den
+    # 1 + a1 + a0 = (1 − z1)(1 − z2) = |1 − z|² is > 0 here: both poles are inside the
+    # unit circle, so the DC gain is always defined (no status for it)
+    k0 = (b1 + b0) / (1.0 + a1 + a0)
     return k1, k2, k0 * k1, ST_OK
 
 
@@ -103,6 +106,52 @@ def _dc_gain_model(th, ys, vs, npar, T):  # pragma: no cover - compiled
         bsum += th[j]
     # the b-taps only enter through their sum (the DC gain), so fold them into one b1
     return theta_to_continuous(th[0], th[1], bsum * ys / vs, 0.0, T)
+
+
+@nb.njit(inline="always")
+def _standard_update(P, pp, npar, inv_den, inv_lam):  # pragma: no cover - compiled
+    """P ← (P − P·ψ·ψᵀ·P/(λ + ψᵀPψ))/λ (eq. 18), written symmetric.
+
+    Only the upper triangle is computed and mirrored, so round-off cannot make P drift
+    away from symmetry; it can still lose positive definiteness when P is badly
+    conditioned, which the Joseph form keeps.
+    """
+    for r in range(npar):
+        for c in range(r, npar):
+            m = (P[r, c] - pp[r] * pp[c] * inv_den) * inv_lam
+            P[r, c] = m
+            P[c, r] = m
+
+
+@nb.njit(inline="always")
+def _joseph_update(P, pp, psi, npar, lam, inv_den, inv_lam):  # pragma: no cover - compiled
+    """P ← ((I − g·ψᵀ)·P·(I − g·ψᵀ)ᵀ + λ·g·gᵀ)/λ with g = Pψ/(λ + ψᵀPψ).
+
+    Algebraically the standard update; as a sum of a congruence of P and a positive
+    semi-definite term it stays positive (semi-)definite under round-off.
+    """
+    a = np.empty((NPMAX, NPMAX))
+    ap = np.empty((NPMAX, NPMAX))
+    g = np.empty(NPMAX)
+    for r in range(npar):
+        g[r] = pp[r] * inv_den
+    for r in range(npar):
+        for c in range(npar):
+            a[r, c] = (1.0 if r == c else 0.0) - g[r] * psi[c]
+    for r in range(npar):
+        for c in range(npar):
+            acc = 0.0
+            for q in range(npar):
+                acc += a[r, q] * P[q, c]
+            ap[r, c] = acc
+    for r in range(npar):
+        for c in range(r, npar):
+            acc = 0.0
+            for q in range(npar):
+                acc += ap[r, q] * a[c, q]
+            m = (acc + lam * g[r] * g[c]) * inv_lam
+            P[r, c] = m
+            P[c, r] = m
 
 
 @nb.njit(cache=True)
@@ -137,6 +186,7 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
     gy2 = cfg[C_GATE_Y] ** 2
     gv2 = cfg[C_GATE_V] ** 2
     ga = cfg[C_GATE_A]
+    joseph = cfg[C_JOSEPH] == 1.0
     fb0, fb1, fb2, fa1, fa2 = cfg[C_FB0], cfg[C_FB1], cfg[C_FB2], cfg[C_FA1], cfg[C_FA2]
     # --- unpack ---
     fu0, fu1, fy0, fy1 = st[S_FU], st[S_FU + 1], st[S_FY], st[S_FY + 1]
@@ -248,11 +298,10 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
                     inv_lam = 1.0 / lam
                     for r in range(npar):
                         th[r] += pp[r] * inv_den * e
-                        for c in range(r, npar):
-                            # symmetric by construction, so round-off cannot make it drift
-                            m = (P[r, c] - pp[r] * pp[c] * inv_den) * inv_lam
-                            P[r, c] = m
-                            P[c, r] = m
+                    if joseph:
+                        _joseph_update(P, pp, psi, npar, lam, inv_den, inv_lam)
+                    else:
+                        _standard_update(P, pp, npar, inv_den, inv_lam)
                     nupd += 1.0
                     ok1, ok2, okk, ostat = _dc_gain_model(th, ys, vs, npar, T)
                     if ostat == ST_OK and ok1 > 0.0 and ok2 > 0.0:
