@@ -125,6 +125,114 @@ def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - comp
 
 
 @nb.njit(inline="always")
+def _implicit_step(zh1, zh2, zi, vi, c, T, k1n, k, thr, a, ctk, ka2):  # pragma: no cover
+    """One super-twisting step of eq. 23 discretised implicitly (backward Euler with the
+    set-valued sign, Acary & Brogliato 2010).
+
+    Returns (ẑ1⁺, ẑ2⁺, e1⁺, κ2·s, sliding): the predictor ẑ2ᵖ, the sliding test
+    |q| ≤ c·T²·κ2, and outside it the one square root of the closed-form solution.
+    """
+    zp = c * (zh2 + T * (-k1n * zi + k * vi))
+    q = zi - zh1 - T * zp
+    if abs(q) <= thr:
+        e1 = 0.0
+        s = q / thr
+        sliding = 1.0
+    else:
+        sg = 1.0 if q > 0.0 else -1.0
+        r = abs(q) - thr
+        x = 0.5 * (-a + math.sqrt(a * a + 4.0 * r))
+        e1 = sg * x * x
+        s = sg
+        sliding = 0.0
+    zh2_new = zp + ctk * s
+    zh1_new = zi - e1
+    return zh1_new, zh2_new, e1, ka2 * s, sliding
+
+
+@nb.njit(inline="always")
+def _explicit_step(zh1, zh2, z1_prev, zi, vv, T, ka1, ka2, k1n, k2n, k):  # pragma: no cover
+    """One explicit-Euler super-twisting step as printed (eq. 23), and its injection."""
+    e1p = z1_prev - zh1
+    sg = 0.0
+    if e1p > 0.0:
+        sg = 1.0
+    elif e1p < 0.0:
+        sg = -1.0
+    zh1_new = zh1 + T * (zh2 + ka1 * math.sqrt(abs(e1p)) * sg)
+    zh2_new = zh2 + T * (-k1n * z1_prev - k2n * zh2 + k * vv + ka2 * sg)
+    e1 = zi - zh1_new
+    if e1 > 0.0:
+        inj = ka2
+    elif e1 < 0.0:
+        inj = -ka2
+    else:
+        inj = 0.0
+    sliding = 1.0 if e1 == 0.0 else 0.0
+    return zh1_new, zh2_new, e1, inj, sliding
+
+
+@nb.njit(inline="always")
+def _injection(align, off, inj, zi, zh2_new, h1s, h2s, h3s, h4s, v_prev, vi, v2s, z1_prev,
+               z1b, z1c, T, k, k1n, k2n):  # pragma: no cover - compiled
+    """The equivalent injection b and its regressors (r1, r2) (eq. 30; aligned or bare)."""
+    if align > 0:
+        # s_{m+½}: the ẑ2 that equals (z1_{m+1} − z1_m)/T on the sliding set, i.e. z2
+        # at the half step; implicit: ẑ2_{m+1}, explicit: ẑ2_m.
+        if off == 0:
+            h0, h1, h2, h3 = zh2_new, h1s, h2s, h3s
+        else:
+            h0, h1, h2, h3 = h1s, h2s, h3s, h4s
+        if align == 1:
+            # Common instant t_{i−1}: ż2 by the central second difference, z2 and v
+            # by half-step means.  Error O(T²·ω²).
+            sp = h0
+            sm = h1
+            vbar = 0.5 * (v_prev + vi)
+            r2 = 0.5 * (sp + sm)
+            r1 = z1_prev
+        else:
+            # Common instant t_{i−2}.  The model integrated against the hat function
+            # of width 2T is exact for a first-order-hold input:
+            #   z1_{n+1} − 2z1_n + z1_{n−1} = −k1·∫hat·z1 − k2·(∫₀ᵀz1 − ∫₋ᵀ⁰z1)
+            #                                 + k·T·(u_{n+1} − u_{n−1})/2,
+            # with ∫hat·z1 by Numerov's 1-10-1 weights and the odd integral by the
+            # 5-point rule (7/12, −1/24): both O(T⁴).
+            sp = h1
+            sm = h2
+            vbar = 0.5 * (v2s + v_prev)
+            r2 = (13.0 * (h1 + h2) - (h0 + h3)) / 24.0
+            r1 = (z1c + 10.0 * z1b + z1_prev) / 12.0
+        b = (sp - sm) / T - k * vbar + k1n * r1 + k2n * r2
+    else:
+        b = inj
+        r1 = zi
+        r2 = zh2_new
+    return b, r1, r2
+
+
+@nb.njit(inline="always")
+def _rls_update(ph0, ph1, y, th0, th1, p00, p01, p11, lam, lam_one):  # pragma: no cover
+    """Two-parameter RLS step for Δ = (Δ1, Δ2·ω̄) on the regressors (ph0, ph1): the least
+    squares that replaces the paper's delayed 2×2 solve of eq. 33."""
+    g0 = p00 * ph0 + p01 * ph1
+    g1 = p01 * ph0 + p11 * ph1
+    den = lam + ph0 * g0 + ph1 * g1
+    g0n = g0 / den
+    g1n = g1 / den
+    err = y - (ph0 * th0 + ph1 * th1)
+    th0 += g0n * err
+    th1 += g1n * err
+    # (p·φ) is g0, g1 before the division, as in the textbook form.
+    q00 = p00 - g0n * g0
+    q01 = p01 - g0n * g1
+    q11 = p11 - g1n * g1
+    if lam_one:
+        return th0, th1, q00, q01, q11
+    return th0, th1, q00 / lam, q01 / lam, q11 / lam
+
+
+@nb.njit(inline="always")
 def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
          filt_reg):  # pragma: no cover - compiled
     """The loop of :func:`observer_process`, with its switches as arguments.
@@ -255,73 +363,15 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
         vi = vext[i] if ext_v else (ui - u_prev) / T
 
         if implicit:
-            zp = c * (zh2 + T * (-k1n * zi + k * vi))
-            q = zi - zh1 - T * zp
-            if abs(q) <= thr:
-                e1 = 0.0
-                s = q / thr
-                sliding = 1.0
-            else:
-                sg = 1.0 if q > 0.0 else -1.0
-                r = abs(q) - thr
-                x = 0.5 * (-a + math.sqrt(a * a + 4.0 * r))
-                e1 = sg * x * x
-                s = sg
-                sliding = 0.0
-            zh2_new = zp + ctk * s
-            zh1_new = zi - e1
-            inj = ka2 * s
+            zh1_new, zh2_new, e1, inj, sliding = _implicit_step(
+                zh1, zh2, zi, vi, c, T, k1n, k, thr, a, ctk, ka2)
         else:
-            e1p = z1_prev - zh1
-            sg = 0.0
-            if e1p > 0.0:
-                sg = 1.0
-            elif e1p < 0.0:
-                sg = -1.0
             vv = v_prev if v_lag else vi
-            zh1_new = zh1 + T * (zh2 + ka1 * math.sqrt(abs(e1p)) * sg)
-            zh2_new = zh2 + T * (-k1n * z1_prev - k2n * zh2 + k * vv + ka2 * sg)
-            e1 = zi - zh1_new
-            if e1 > 0.0:
-                inj = ka2
-            elif e1 < 0.0:
-                inj = -ka2
-            else:
-                inj = 0.0
-            sliding = 1.0 if e1 == 0.0 else 0.0
+            zh1_new, zh2_new, e1, inj, sliding = _explicit_step(
+                zh1, zh2, z1_prev, zi, vv, T, ka1, ka2, k1n, k2n, k)
 
-        if align > 0:
-            # s_{m+½}: the ẑ2 that equals (z1_{m+1} − z1_m)/T on the sliding set, i.e. z2
-            # at the half step; implicit: ẑ2_{m+1}, explicit: ẑ2_m.
-            if off == 0:
-                h0, h1, h2, h3 = zh2_new, h1s, h2s, h3s
-            else:
-                h0, h1, h2, h3 = h1s, h2s, h3s, h4s
-            if align == 1:
-                # Common instant t_{i−1}: ż2 by the central second difference, z2 and v
-                # by half-step means.  Error O(T²·ω²).
-                sp = h0
-                sm = h1
-                vbar = 0.5 * (v_prev + vi)
-                r2 = 0.5 * (sp + sm)
-                r1 = z1_prev
-            else:
-                # Common instant t_{i−2}.  The model integrated against the hat function
-                # of width 2T is exact for a first-order-hold input:
-                #   z1_{n+1} − 2z1_n + z1_{n−1} = −k1·∫hat·z1 − k2·(∫₀ᵀz1 − ∫₋ᵀ⁰z1)
-                #                                 + k·T·(u_{n+1} − u_{n−1})/2,
-                # with ∫hat·z1 by Numerov's 1-10-1 weights and the odd integral by the
-                # 5-point rule (7/12, −1/24): both O(T⁴).
-                sp = h1
-                sm = h2
-                vbar = 0.5 * (v2s + v_prev)
-                r2 = (13.0 * (h1 + h2) - (h0 + h3)) / 24.0
-                r1 = (z1c + 10.0 * z1b + z1_prev) / 12.0
-            b = (sp - sm) / T - k * vbar + k1n * r1 + k2n * r2
-        else:
-            b = inj
-            r1 = zi
-            r2 = zh2_new
+        b, r1, r2 = _injection(align, off, inj, zi, zh2_new, h1s, h2s, h3s, h4s, v_prev, vi,
+                               v2s, z1_prev, z1b, z1c, T, k, k1n, k2n)
 
         bf, sb = _cascade(nsec, cf, sb, b)
         if filt_reg:
@@ -345,22 +395,8 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
 
         if use_rls:
             if excited > 0.0:
-                g0 = p00 * ph0 + p01 * ph1
-                g1 = p01 * ph0 + p11 * ph1
-                den = lam + ph0 * g0 + ph1 * g1
-                g0n = g0 / den
-                g1n = g1 / den
-                err = y - (ph0 * th0 + ph1 * th1)
-                th0 += g0n * err
-                th1 += g1n * err
-                # (p·φ) is g0, g1 before the division, as in the textbook form.
-                q00 = p00 - g0n * g0
-                q01 = p01 - g0n * g1
-                q11 = p11 - g1n * g1
-                if lam_one:
-                    p00, p01, p11 = q00, q01, q11
-                else:
-                    p00, p01, p11 = q00 / lam, q01 / lam, q11 / lam
+                th0, th1, p00, p01, p11 = _rls_update(ph0, ph1, y, th0, th1, p00, p01, p11,
+                                                      lam, lam_one)
                 nupd += 1.0
                 ok1 = k1n + th0
                 ok2 = k2n + th1 / om

@@ -109,6 +109,47 @@ def _dc_gain_model(th, ys, vs, npar, T):  # pragma: no cover - compiled
 
 
 @nb.njit(inline="always")
+def _biquad(b0, b1, b2, a1, a2, s0, s1, x):  # pragma: no cover - compiled
+    """One direct-form-II-transposed biquad step (a0 = 1): (y, new s0, new s1)."""
+    y = b0 * x + s0
+    return y, b1 * x - a1 * y + s1, b2 * x - a2 * y
+
+
+@nb.njit(inline="always")
+def _innovation(P, psi, th, pp, npar, target):  # pragma: no cover - compiled
+    """e = y − ψᵀθ and s = ψᵀPψ of eq. 18, with P·ψ left in ``pp``."""
+    s = 0.0
+    e = target
+    for r in range(npar):
+        acc = 0.0
+        for c in range(npar):
+            acc += P[r, c] * psi[c]
+        pp[r] = acc
+        s += psi[r] * acc
+        e -= psi[r] * th[r]
+    return e, s
+
+
+@nb.njit(inline="always")
+def _forgetting(mode, lam0, k0, sigma0, P, npar, e, s):  # pragma: no cover - compiled
+    """The forgetting factor λ of this update: constant, bounded-gain or variable."""
+    if mode == 0:
+        return lam0
+    if mode == 1:
+        # Bounded-gain forgetting in discrete form: forget only while the trace of P is
+        # below k0, so P can never grow past it.
+        trp = 0.0
+        for r in range(npar):
+            trp += P[r, r]
+        lam = 1.0 - (1.0 - lam0) * (1.0 - trp / k0)
+        return min(max(lam, lam0), 1.0)
+    # Fortescue et al. (1981): keep the a-posteriori information constant; clamped so
+    # that a large residual cannot wipe the memory at once.
+    lam = 1.0 - e * e / (sigma0 * (1.0 + s))
+    return min(max(lam, lam0), 1.0)
+
+
+@nb.njit(inline="always")
 def _standard_update(P, pp, npar, inv_den, inv_lam):  # pragma: no cover - compiled
     """P ← (P − P·ψ·ψᵀ·P/(λ + ψᵀPψ))/λ (eq. 18), written symmetric.
 
@@ -239,12 +280,8 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
             phi, phid = foh_step(fo, phi, phid, uprev, ui - uprev)
             uprev = ui
         # --- identical pre-filter on both sides of the regression (DF2T biquads) ---
-        uf = fb0 * ui + fu0
-        fu0 = fb1 * ui - fa1 * uf + fu1
-        fu1 = fb2 * ui - fa2 * uf
-        yf = fb0 * yi + fy0
-        fy0 = fb1 * yi - fa1 * yf + fy1
-        fy1 = fb2 * yi - fa2 * yf
+        uf, fu0, fu1 = _biquad(fb0, fb1, fb2, fa1, fa2, fu0, fu1, ui)
+        yf, fy0, fy1 = _biquad(fb0, fb1, fb2, fa1, fa2, fy0, fy1, yi)
         gate_open = 0.0
         cnt += 1.0
         if cnt >= decim or nreg == 0.0:
@@ -270,30 +307,8 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
                 msv += ga * (v1 * v1 - msv)
                 if (not gate_on) or (msy > gy2 and msv > gv2):
                     gate_open = 1.0
-                    s = 0.0
-                    e = yf * inv_ys
-                    for r in range(npar):
-                        acc = 0.0
-                        for c in range(npar):
-                            acc += P[r, c] * psi[c]
-                        pp[r] = acc
-                        s += psi[r] * acc
-                        e -= psi[r] * th[r]
-                    if mode == 0:
-                        lam = lam0
-                    elif mode == 1:
-                        # Bounded-gain forgetting in discrete form: forget only while the
-                        # trace of P is below k0, so P can never grow past it.
-                        trp = 0.0
-                        for r in range(npar):
-                            trp += P[r, r]
-                        lam = 1.0 - (1.0 - lam0) * (1.0 - trp / k0)
-                        lam = min(max(lam, lam0), 1.0)
-                    else:
-                        # Fortescue et al. (1981): keep the a-posteriori information constant;
-                        # clamped so that a large residual cannot wipe the memory at once.
-                        lam = 1.0 - e * e / (sigma0 * (1.0 + s))
-                        lam = min(max(lam, lam0), 1.0)
+                    e, s = _innovation(P, psi, th, pp, npar, yf * inv_ys)
+                    lam = _forgetting(mode, lam0, k0, sigma0, P, npar, e, s)
                     inv_den = 1.0 / (lam + s)
                     inv_lam = 1.0 / lam
                     for r in range(npar):
