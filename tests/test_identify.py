@@ -68,7 +68,8 @@ def test_paper_configuration_runs_and_is_reported():
     # better than the static one on held-out data, so it is not used.
     d = linear_drive(LIGHT, fs=100.0)
     res = identify(d.t, d.ay, d.roll_rate, config="paper")
-    assert [r.config for r in res] == ["paper", "paper"]
+    assert list(res.methods)[:2] == ["rls", "smo"]
+    assert all(r.config == "paper" for r in res)
     rls = res["rls"].model
     assert rls.k1 / LIGHT.k1 - 1 > 0.2 and rls.k2 / LIGHT.k2 - 1 < -0.2
     smo = res["smo"]
