@@ -64,18 +64,19 @@ def test_observer_with_user_k():
 
 def test_paper_configuration_runs_and_is_reported():
     # SPEC §7: the literal recipes are not accurate at 100 Hz; the result must say "paper"
-    # and show it. Measured: RLS k1 +40.9 %, k2 −38.6 %; the observer's model is no
-    # better than the static one on held-out data, so it is not used.
+    # and show it. Measured: RLS k1 +40.9 %, k2 −38.6 %; both paper models are rejected by
+    # the check with the reason named, the roll angle falls back to the gradient.
     d = linear_drive(LIGHT, fs=100.0)
     res = identify(d.t, d.ay, d.roll_rate, config="paper")
     assert list(res.methods)[:2] == ["rls", "smo"]
     assert all(r.config == "paper" for r in res)
-    rls = res["rls"].model
-    assert rls.k1 / LIGHT.k1 - 1 > 0.2 and rls.k2 / LIGHT.k2 - 1 < -0.2
-    smo = res["smo"]
-    assert not smo.valid and smo.model_used != "dynamic"
-    assert any("no better than the static model" in r for r in smo.reasons)
-
+    rls = res["rls"]
+    m = rls.diagnostics["rejected_model"]
+    assert m.k1 / LIGHT.k1 - 1 > 0.2 and m.k2 / LIGHT.k2 - 1 < -0.2
+    for name in ("rls", "smo"):
+        r = res[name]
+        assert not r.valid and r.model_used != "dynamic"
+        assert any("dynamic model not used" in x for x in r.reasons)
 
 def test_constant_lateral_acceleration_is_refused():
     t = np.arange(2000) * 0.01
