@@ -206,3 +206,20 @@ def test_ctrl_c_ends_cleanly_with_summary(drive_dir, tmp_path, cli):
     lines = [json.loads(x) for x in text.splitlines()]
     assert lines[-1]["final"] and lines[-1]["t"] < 20.0
     assert (tmp_path / "st.npz").is_file()
+
+
+def test_bank_online_on_a_banked_road(tmp_path, cli):
+    """Speed and yaw rate on the bus: the roll to the horizontal and the road bank online.
+    A 3° banked road (simulator truth), the bank read at the end of a 60 s drive."""
+    from rollid.io.can import write_can_log
+
+    run = simulate("midsize_sedan", "paper", speed_kmh=80, fs=100, sensor="mems", seed=2,
+                   duration=60.0, bank_angle=np.radians(3.0))
+    write_can_log(run, tmp_path / "b.blf")
+    out = tmp_path / "o.jsonl"
+    code, _, err = cli("live", "--replay", tmp_path / "b.blf", "--dbc", tmp_path / "drive.dbc",
+                       "--jsonl", out, "--fast", "--method", "rls", "--output-rate", "1")
+    assert code == 0, err
+    lines = _lines(out)
+    bank = np.degrees([x["bank_rad"] for x in lines if x["t"] > 30.0])
+    assert np.all(np.abs(bank - 3.0) < 0.5), bank

@@ -73,3 +73,26 @@ def test_roll_angle_and_fusion_streams(rec):
     assert [s3.step(rec.ay[i], k1[i], k2[i], k[i]) for i in range(500, 600)] == \
         pytest.approx(phi[500:600], abs=1e-12)
     assert isinstance(rec, Record)
+
+
+def test_horizon_stream_equals_the_filter(run_mems):
+    """The online roll to the horizontal is HorizonFilter.process, sample by sample; the
+    bank low-pass starts in steady state and is causal."""
+    from rollid.live.streams import HorizonStream
+    from rollid.road import HorizonFilter, kinematic_roll
+
+    tab = run_mems.table.iloc[:1500]
+    ay, rr = tab["ay"].to_numpy(), tab["roll_rate"].to_numpy()
+    v, r = tab["speed"].to_numpy(), tab["yaw_rate"].to_numpy()
+    dt = run_mems.record.dt
+    hf = HorizonFilter(dt)
+    ref, _ = hf.process(kinematic_roll(ay, v, r), rr, hf.initial_state())
+    hs = HorizonStream(dt)
+    got = np.array([hs.step(a, p, s, y, 0.0) for a, p, s, y in zip(ay, rr, v, r,
+                                                                      strict=True)])
+    np.testing.assert_allclose(got[:, 0], ref.roll_angle, rtol=0, atol=1e-12)
+    # bank = low-passed φ_h − body roll (0 here): the first value is φ_h itself
+    assert got[0, 1] == pytest.approx(got[0, 0], abs=1e-12)
+    hs2 = HorizonStream(dt)
+    assert all(np.isnan(hs2.step(0.1, 0.0, float("nan"), 0.0, 0.0)))   # no speed yet
+    assert not hs2.started and np.isfinite(hs2.step(0.1, 0.0, 20.0, 0.0, 0.0)[0])

@@ -24,7 +24,7 @@ from ..model import RollModel
 from ..observer_k import BLOCK_S as K_BLOCK_S
 from ..roll_angle import TAU_DYNAMIC
 from .align import FAST, Held, OnlineAligner
-from .streams import FusionStream, RLSStream, RollAngleStream, SMOStream
+from .streams import FusionStream, HorizonStream, RLSStream, RollAngleStream, SMOStream
 
 __all__ = ["CHECKPOINT_VERSION", "LiveEstimator", "LiveSettings"]
 
@@ -138,6 +138,9 @@ class LiveEstimator:
         if "smo" in settings.methods and settings.observer_k is not None:
             self._start_smo(settings.observer_k)
         cycle = cycle or {}
+        # roll to the horizontal and bank when speed and yaw rate are on the bus
+        self.horizon = (HorizonStream(dt) if "speed" in cycle and "yaw_rate" in cycle
+                        else None)
         self.timeout = {r: max(settings.timeout, 3.0 * (cycle.get(r) or 0.0))
                         for r in (*FAST, *SLOW)}
         self.mapped = set(cycle) if cycle else set(FAST)
@@ -207,6 +210,10 @@ class LiveEstimator:
         o = self.rls.step(ay, rr)
         self.rls_phi = o[_kr.O_PHI]
         self.rls_fused_phi = self.rls_fused.step(self.rls_phi, rr)
+        if self.horizon is not None:
+            sl = self.slow
+            self.horizon.step(ay, rr, sl["speed"].at(tk), sl["yaw_rate"].at(tk),
+                              self.rls_fused_phi)
         if "smo" in self.s.methods:
             k_rls = o[_kr.O_K]
             if k_rls > 0 and math.isfinite(k_rls):
@@ -298,6 +305,8 @@ class LiveEstimator:
             "verdict": self.verdict, "verdict_t": _f(self.verdict_t),
             **{m: v for m, v in self.methods_snapshot().items()},
             "reference_roll_angle_rad": _f(ref),
+            "roll_horizontal_rad": _f(self.horizon.roll_h) if self.horizon else None,
+            "bank_rad": _f(self.horizon.bank) if self.horizon else None,
             "speed_mps": _f(self.slow["speed"].at(self.t_grid) if self.n_grid else math.nan),
             "yaw_rate_rad_s": _f(self.slow["yaw_rate"].at(self.t_grid)
                                  if self.n_grid else math.nan),
@@ -324,6 +333,8 @@ class LiveEstimator:
         }
         if self.smo is not None:
             st["smo_state"] = self.smo.state.copy()
+        if self.horizon is not None:
+            st["horizon"] = self.horizon.get_state()
         return st
 
     def set_state(self, st: dict[str, np.ndarray]) -> None:
@@ -353,6 +364,8 @@ class LiveEstimator:
         for h, row in zip(self.slow.values(), st["slow"], strict=True):
             h.t1, h.x1, h.t2, h.x2 = (float(x) for x in row)
         self.align.set_state(st)
+        if self.horizon is not None and "horizon" in st:
+            self.horizon.set_state(st["horizon"])
 
 
 def _f(x: float) -> float | None:

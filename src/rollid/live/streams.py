@@ -21,7 +21,7 @@ from ..estimators.rls import RecursiveLeastSquares
 from ..lti import REBUILD_REL, foh_coefficients
 from ..model import RollModel
 
-__all__ = ["FusionStream", "RLSStream", "RollAngleStream", "SMOStream"]
+__all__ = ["FusionStream", "HorizonStream", "RLSStream", "RollAngleStream", "SMOStream"]
 
 
 class RLSStream:
@@ -186,3 +186,76 @@ class FusionStream:
         self.up = reference
         self.rp = roll_rate
         return self.p
+
+
+class HorizonStream:
+    """Roll to the horizontal and road bank online, when speed and yaw rate are on the bus.
+
+    φ_h: :class:`rollid.road.HorizonFilter`'s causal Kalman filter of the roll rate and the
+    kinematic roll asin((a_y,m − v·r)/g) (its kernel, one sample per call; the same as
+    ``HorizonFilter.process`` — tested).  Bank: φ_h minus the body roll (Method 1's fused
+    roll angle), through a causal 2nd-order Butterworth low-pass at
+    ``rollid.road.BANK_CUTOFF_HZ`` (a road's bank changes slowly).  Offline,
+    ``rollid.road.estimate_road`` fits the bank jointly with the roll model over the whole
+    record; this is the causal counterpart, not the same number.
+    """
+
+    def __init__(self, dt: float) -> None:
+        import scipy.signal
+
+        from .. import road
+
+        self._road = road
+        self.filt = road.HorizonFilter(dt)
+        self.state = self.filt.initial_state()
+        self._kin = np.zeros(1)
+        self._rate = np.zeros(1)
+        self._xf = np.zeros((1, 2))
+        self._pf = np.zeros((1, 3))
+        self._xp = np.zeros((1, 2))
+        self._pp = np.zeros((1, 3))
+        b, a = scipy.signal.butter(2, road.BANK_CUTOFF_HZ, fs=1.0 / dt)
+        self._b = [float(x) for x in b]
+        self._a = [float(x) for x in a]
+        self.z = [0.0, 0.0]        # DF-II-T state of the bank low-pass
+        self.started = False
+        self.roll_h = math.nan
+        self.bank = math.nan
+
+    def step(self, ay: float, roll_rate: float, speed: float, yaw_rate: float,
+             body_roll: float) -> tuple[float, float]:
+        """(φ_h, bank) [rad]; nan while speed or yaw rate has not been seen."""
+        if not (math.isfinite(speed) and math.isfinite(yaw_rate)):
+            return math.nan, math.nan
+        s = (ay - speed * yaw_rate) / self._road.G
+        self._kin[0] = math.asin(min(1.0, max(-1.0, s)))
+        self._rate[0] = roll_rate
+        f = self.filt
+        self._road._forward(self._kin, self._rate, self.state, f.dt, f.rate_noise,
+                            f.kin_noise, f.bias_walk, self._xf, self._pf, self._xp, self._pp)
+        self.roll_h = float(self._xf[0, 0])
+        d = self.roll_h - body_roll
+        if not math.isfinite(d):
+            return self.roll_h, self.bank
+        b, a, z = self._b, self._a, self.z
+        if not self.started:
+            # start in steady state at the first difference (no 0 → d transient)
+            z[0] = d - b[0] * d
+            z[1] = d * (b[2] - a[2])
+            self.started = True
+        y = b[0] * d + z[0]
+        z[0] = b[1] * d - a[1] * y + z[1]
+        z[1] = b[2] * d - a[2] * y
+        self.bank = y
+        return self.roll_h, self.bank
+
+    def get_state(self) -> np.ndarray:
+        return np.concatenate([self.state, [self.z[0], self.z[1], float(self.started),
+                                            self.roll_h, self.bank]])
+
+    def set_state(self, st: np.ndarray) -> None:
+        n = self.state.size
+        self.state = np.array(st[:n], dtype=np.float64)
+        self.z = [float(st[n]), float(st[n + 1])]
+        self.started = float(st[n + 2]) != 0.0
+        self.roll_h, self.bank = float(st[n + 3]), float(st[n + 4])
