@@ -52,6 +52,10 @@ def test_smoother_beats_filter_and_baseline_on_known_truth():
     rms = lambda x: float(np.degrees(np.sqrt(np.mean((x - phi_h)[late] ** 2))))  # noqa: E731
     smooth = hf.smooth(kin, rate)
     online, _ = hf.process(kin, rate, hf.initial_state())
+    # one forward pass gives both: the causal part is exactly what process() gives
+    both = hf.filter_and_smooth(kin, rate)
+    np.testing.assert_array_equal(both[0].roll_angle, online.roll_angle)
+    np.testing.assert_array_equal(both[1].roll_angle, smooth.roll_angle)
     base = complementary_baseline(np.sin(kin) * G, rate, np.zeros_like(t),
                                   np.zeros_like(t), 0.01)
     # measured today: smoothed 0.23°, online 0.42°, baseline 0.43°

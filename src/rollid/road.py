@@ -37,21 +37,21 @@ bank changes over tens of metres, not within a roll period.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numba
 import numpy as np
 import scipy.linalg
 import scipy.signal
 
-G = 9.80665
+from .model import G, RollModel
 
 # Defaults chosen on the calibration half of the KITTI drives (odd positions in name order,
 # `benchmarks/real_roads.py --tune`) and reported on both halves in docs/real-roads.md.
 RATE_NOISE = 1e-6        # q: variance growth of the integrated roll rate [rad²/s]
 KIN_NOISE = 1e-4         # r: variance of the kinematic roll φ_kin [rad²] (0.57°)²
 BIAS_WALK = 1e-10        # q_b: random walk of the roll-rate bias [rad²/s³]
-BANK_CUTOFF_HZ = 0.1     # a road's bank changes slowly: zero-phase low-pass of φ_h − φ
+BANK_CUTOFF_HZ = 0.1     # a road's bank changes slowly: the live bank's low-pass [Hz]
 
 
 def kinematic_roll(ay: np.ndarray, speed: np.ndarray, yaw_rate: np.ndarray) -> np.ndarray:
@@ -178,7 +178,6 @@ class HorizonFilter:
     rate_noise: float = RATE_NOISE
     kin_noise: float = KIN_NOISE
     bias_walk: float = BIAS_WALK
-    _checked: bool = field(default=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("dt", "rate_noise", "kin_noise"):
@@ -217,22 +216,18 @@ class HorizonFilter:
 
     def smooth(self, kin: np.ndarray, rate: np.ndarray) -> HorizonOutput:
         """Offline estimate from the whole record (forward filter + RTS smoother)."""
+        return self.filter_and_smooth(kin, rate)[1]
+
+    def filter_and_smooth(self, kin: np.ndarray, rate: np.ndarray
+                          ) -> tuple[HorizonOutput, HorizonOutput]:
+        """The causal estimate (as :meth:`process` from the initial state) and the
+        smoothed one, from one forward pass."""
         xf, pf, xp, pp, _ = self._run(kin, rate, self.initial_state())
         xs, ps = np.empty_like(xf), np.empty_like(pf)
         if xf.shape[0]:
             _smooth(xf, pf, xp, pp, self.dt, xs, ps)
-        return HorizonOutput(xs[:, 0], np.sqrt(np.maximum(ps[:, 0], 0.0)), xs[:, 1])
-
-
-def bank_from_body_roll(roll_horizontal: np.ndarray, body_roll: np.ndarray, fs: float,
-                        cutoff_hz: float = BANK_CUTOFF_HZ) -> np.ndarray:
-    """Road bank β = φ_h − φ, zero-phase low-passed (a road's bank varies slowly)."""
-    d = np.asarray(roll_horizontal, float) - np.asarray(body_roll, float)
-    if cutoff_hz is None or d.size < 16 or cutoff_hz >= 0.45 * fs:
-        return d
-    sos = scipy.signal.butter(2, cutoff_hz, fs=fs, output="sos")
-    pad = min(d.size - 1, int(3 * fs / cutoff_hz))
-    return scipy.signal.sosfiltfilt(sos, d, padlen=pad)
+        return (HorizonOutput(xf[:, 0], np.sqrt(pf[:, 0]), xf[:, 1]),
+                HorizonOutput(xs[:, 0], np.sqrt(np.maximum(ps[:, 0], 0.0)), xs[:, 1]))
 
 
 def complementary_baseline(ay: np.ndarray, roll_rate: np.ndarray, speed: np.ndarray,
@@ -276,7 +271,7 @@ class BankFit:
     bank: np.ndarray
     bank_rate: np.ndarray
     gyro_bias: float
-    model: object | None
+    model: RollModel | None
     gradient: float | None
     rms_rate: float
     rms_kin: float
@@ -297,7 +292,7 @@ def _spline_bases(t: np.ndarray, spacing: float):
 
 
 def fit_bank(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, kin: np.ndarray,
-             start: object | None = None, *, knot_spacing: float = BANK_KNOT_SPACING,
+             start: RollModel | None = None, *, knot_spacing: float = BANK_KNOT_SPACING,
              kin_weight: float = KIN_WEIGHT, fs_fit: float = BANK_FIT_FS) -> BankFit:
     """Fit the road bank β(t) (a B-spline) with the body roll model.
 
@@ -313,8 +308,6 @@ def fit_bank(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, kin: np.ndarr
     problem is linear in (G, c, b).
     """
     from scipy.optimize import least_squares
-
-    from .model import RollModel
 
     t = np.asarray(t, float)
     dt = float((t[-1] - t[0]) / (t.size - 1))
@@ -432,7 +425,7 @@ class RoadEstimate:
 
 def estimate_road(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, speed: np.ndarray,
                   yaw_rate: np.ndarray, ax: np.ndarray | None = None,
-                  start: object | None = None, *, filt: HorizonFilter | None = None,
+                  start: RollModel | None = None, *, filt: HorizonFilter | None = None,
                   bank_rate_min: float = BANK_RATE_MIN) -> RoadEstimate:
     """Roll to the horizontal and bank from a body-frame a_y,m, roll rate, speed and yaw
     rate (and, if given, a_x,m for the pitch).  ``start`` is a roll model to fit the bank
@@ -443,8 +436,7 @@ def estimate_road(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, speed: n
     rate = euler_roll_rate(roll_rate, yaw_rate, pitch)
     kin = kinematic_roll(ay, speed, yaw_rate)
     hf = filt or HorizonFilter(dt)
-    smooth = hf.smooth(kin, rate)
-    online, _ = hf.process(kin, rate, hf.initial_state())
+    online, smooth = hf.filter_and_smooth(kin, rate)
     fit = fit_bank(t, ay, rate, kin, start)
     rms_rate = float(np.sqrt(np.mean(fit.bank_rate ** 2)))
     applied = fit.model is not None and rms_rate > bank_rate_min
