@@ -45,3 +45,15 @@ def pytest_runtest_makereport(item, call):
     if REQUIRE_SHARED and rep.skipped and "measured drives not found" in str(rep.longrepr):
         rep.outcome = "failed"
         rep.longrepr = f"skipped under ROLLID_REQUIRE_SHARED=1: {SKIP_REASON}"
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run ``rollid ARGS`` in-process; return (exit status, stdout, stderr)."""
+    from rollid.cli import run
+
+    def call(*args):
+        code = run([str(a) for a in args])
+        captured = capsys.readouterr()
+        return code, captured.out, captured.err
+    return call

@@ -6,7 +6,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rollid.cli import run
 from rollid.io import write_table
 from rollid.model import RollModel
 from rollid.testing import linear_drive
@@ -29,13 +28,3 @@ def drive_file(tmp_path_factory, drive):
     write_table(path, table, {"t": "s", "ay": "g", "roll_rate": "deg/s", "roll_angle": "deg"},
                 {"what": "linear plant k1=200, k2=12, k=1.4"})
     return path
-
-
-@pytest.fixture
-def cli(capsys):
-    """Run ``rollid ARGS`` in-process; return (exit status, stdout, stderr)."""
-    def call(*args):
-        code = run([str(a) for a in args])
-        captured = capsys.readouterr()
-        return code, captured.out, captured.err
-    return call

@@ -16,7 +16,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rollid.cli import run
 from rollid.io import formats as fmts
 from rollid.io import read_record, write_table
 from rollid.record import InputError, Record, check_excitation
@@ -37,15 +36,6 @@ def _refused(path, match=None, **kw) -> str:
     if match:
         assert match in msg, msg
     return msg
-
-
-@pytest.fixture
-def cli(capsys):
-    def call(*args):
-        code = run([str(a) for a in args])
-        cap = capsys.readouterr()
-        return code, cap.out, cap.err
-    return call
 
 
 # -- MATLAB v7.3 (HDF5) must not reach outside the file -----------------------------------

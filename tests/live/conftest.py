@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import pytest
 
-from rollid.cli import run
 from rollid.sim import simulate
 
 
@@ -25,13 +24,3 @@ def drive_dir(tmp_path_factory, run_mems):
     write_can_log(run_mems, d / "drive.asc")
     run_mems.write(d / "drive.csv")
     return d
-
-
-@pytest.fixture
-def cli(capsys):
-    """Run ``rollid ARGS`` in-process; return (exit status, stdout, stderr)."""
-    def call(*args):
-        code = run([str(a) for a in args])
-        captured = capsys.readouterr()
-        return code, captured.out, captured.err
-    return call
