@@ -13,6 +13,9 @@ import tempfile
 from pathlib import Path
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
+#: The team's measured drives, read in place: $ROLLID_SHARED_DATA/real or ../shared/data/real.
+REAL_DATA = Path(os.environ.get("ROLLID_SHARED_DATA",
+                                Path(__file__).resolve().parents[2] / "shared" / "data")) / "real"
 
 
 def parser(doc: str | None, default_out: str | None) -> argparse.ArgumentParser:

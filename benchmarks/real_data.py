@@ -14,13 +14,11 @@ resampled) and offsets removed as identify does (rollid.identify.preprocess_reco
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
-from _bench import parser, write
+from _bench import REAL_DATA, parser, write
 
 from rollid.identifiability import assess, gradient_fit
 from rollid.identify import preprocess_record
@@ -34,8 +32,7 @@ from rollid.preprocess import (
 )
 from rollid.roll_angle import RollAngleFusion, choose_model, static_roll_angle
 
-ROOT = Path(__file__).resolve().parents[1]
-DATA = Path(os.environ.get("ROLLID_SHARED_DATA", ROOT.parent / "shared" / "data")) / "real"
+DATA = REAL_DATA
 FS = 100.0
 
 INS_UNITS = {"roll_rate": "deg314/s", "roll_angle": "deg314"}  # degrees·3.14/180

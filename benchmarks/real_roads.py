@@ -19,13 +19,12 @@ cars, with the road step on and off.
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from _bench import parser, write
+from _bench import REAL_DATA, parser, write
 
 from rollid.identify import identify_record
 from rollid.io import read_record
@@ -39,8 +38,7 @@ from rollid.road import (
 )
 from rollid.sim import simulate
 
-ROOT = Path(__file__).resolve().parents[1]
-DATA = Path(os.environ.get("ROLLID_SHARED_DATA", ROOT.parent / "shared" / "data")) / "real"
+DATA = REAL_DATA
 KITTI = DATA / "kitti_oxts"
 SKIP_S = 5.0
 
