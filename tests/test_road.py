@@ -195,3 +195,17 @@ def test_road_figures_are_one_set_of_numbers(shared_data, tmp_path, capsys):
     page = (tmp_path / "rep" / "index.html").read_text()
     assert f"RMS {rms} deg" in out.replace("\n", " ")
     assert f"RMS {rms} deg" in page and 'id="road"' in page
+
+
+def test_bad_road_options_are_one_line_naming_the_file(tmp_path, cli, high_imu):
+    prof = tmp_path / "prof.csv"
+    prof.write_text("distance,bank\n0,1\n0,2\n")
+    code, _, err = cli("simulate", "--bank-profile", prof, "--duration", "5", "--out",
+                       tmp_path / "x.csv")
+    assert code == 2 and err.strip().count("\n") == 0
+    assert "prof.csv" in err and "distances must increase" in err
+    drive = tmp_path / "d.csv"
+    high_imu.write(drive)
+    code, _, err = cli("identify", drive, "--imu-height", "5", "--method", "rls")
+    assert code == 2 and "d.csv" in err and "--imu-height" in err
+    assert not (tmp_path / "x.csv").exists()

@@ -674,6 +674,9 @@ def identify_record(
     """
     methods = tuple(methods)
     k_user = _check_arguments(methods, config, k, windows)
+    if imu_height is not None and not (math.isfinite(imu_height) and abs(imu_height) < 3.0):
+        raise InputError(f"--imu-height must be a height in m within ±3, got {imu_height!r}",
+                         source=record.source)
     original = record
     check_excitation(record)
     if progress:
@@ -695,8 +698,6 @@ def identify_record(
     notes.extend(road_notes)
     notes.extend(convention_notes(record))   # sign conventions, a_y in g: named, not fixed
     if imu_height is not None:
-        if not (math.isfinite(imu_height) and abs(imu_height) < 3.0):
-            raise InputError(f"imu_height must be a height in m within ±3, got {imu_height!r}")
         record = record.replace(ay=rd.lever_arm_correction(record.ay, record.roll_rate,
                                                            record.dt, imu_height))
         notes.append(f"a_y,m moved to the roll axis from a sensor {imu_height:+.3f} m above "

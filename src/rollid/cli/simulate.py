@@ -49,6 +49,8 @@ def read_bank_profile(path: Path) -> tuple[Any, Any]:
     import numpy as np
     import pandas as pd
 
+    from ..sim.run import check_bank_profile
+
     try:
         table = pd.read_csv(path)
     except (OSError, ValueError) as exc:
@@ -67,7 +69,7 @@ def read_bank_profile(path: Path) -> tuple[Any, Any]:
     except ValueError:
         raise InputError("bank profile: distance and bank must be numbers",
                          source=str(path), channel=str(bank)) from None
-    return d, b
+    return check_bank_profile((d, b), source=str(path))
 
 
 @app.command("simulate")

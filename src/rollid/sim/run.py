@@ -168,6 +168,28 @@ def _run_kernel(p: np.ndarray, x0: np.ndarray, sw_half: np.ndarray, v: float, h:
 BANK_SMOOTHING_M = 5.0
 
 
+def check_bank_profile(profile: Any, source: str = "bank profile"
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """(distance [m], bank [rad]) of a bank profile: a pair of arrays or an (n, 2) array,
+    at least two points, finite, distances increasing, banks within ±0.35 rad. Raises
+    :class:`InputError` naming ``source`` (the file it came from)."""
+    arr = np.asarray(profile, dtype=float)
+    if arr.ndim == 2 and arr.shape[1] == 2 and arr.shape[0] != 2:
+        arr = arr.T
+    if arr.ndim != 2 or arr.shape[0] != 2 or arr.shape[1] < 2:
+        raise InputError("bank profile: give (distance [m], bank [rad]) arrays of the same "
+                         "length, at least two points", source=source)
+    dist, beta = arr
+    if not (np.all(np.isfinite(dist)) and np.all(np.isfinite(beta))):
+        raise InputError("bank profile: distances and banks must be finite", source=source)
+    if np.any(np.diff(dist) <= 0):
+        raise InputError("bank profile: distances must increase", source=source)
+    if np.any(np.abs(beta) > 0.35):
+        raise InputError("bank profile: a bank beyond ±0.35 rad (20 deg) is not a road",
+                         source=source)
+    return dist, beta
+
+
 def bank_on_grid(profile: Any, speed: float, t: np.ndarray, bank0: float = 0.0
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Road bank β(t), β̇ and β̈ on the time grid ``t`` [s] of a drive at ``speed`` [m/s].
@@ -179,19 +201,7 @@ def bank_on_grid(profile: Any, speed: float, t: np.ndarray, bank0: float = 0.0
     if profile is None:
         z = np.zeros(t.size)
         return np.full(t.size, bank0), z, z
-    arr = np.asarray(profile, dtype=float)
-    if arr.ndim == 2 and arr.shape[1] == 2 and arr.shape[0] != 2:
-        arr = arr.T
-    if arr.ndim != 2 or arr.shape[0] != 2 or arr.shape[1] < 2:
-        raise InputError("bank profile: give (distance [m], bank [rad]) arrays of the same "
-                         "length, at least two points")
-    dist, beta = arr
-    if not (np.all(np.isfinite(dist)) and np.all(np.isfinite(beta))):
-        raise InputError("bank profile: distances and banks must be finite")
-    if np.any(np.diff(dist) <= 0):
-        raise InputError("bank profile: distances must increase")
-    if np.any(np.abs(beta) > 0.35):
-        raise InputError("bank profile: a bank beyond ±0.35 rad (20 deg) is not a road")
+    dist, beta = check_bank_profile(profile)
     b = np.interp(speed * t, dist, beta) + bank0
     dt = float(t[1] - t[0])
     fc = speed / (2.0 * BANK_SMOOTHING_M)          # Hz: a wavelength of twice the smoothing
