@@ -44,3 +44,16 @@ def test_write_flag_is_needed(tmp_path: Path, monkeypatch, capsys) -> None:
     _bench.write(args, "table\n")
     assert out.read_text() == "table\n"
     assert list(tmp_path.iterdir()) == [out]  # no temporary file left behind
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
+def test_script_shadows_no_module(script: Path) -> None:
+    # `python benchmarks/x.py` puts benchmarks/ first on sys.path: a script named like an
+    # installed module (coverage.py did) replaces it for every library that imports it
+    import importlib.util
+
+    spec = importlib.util.find_spec(script.stem)
+    origin = Path(spec.origin or "") if spec else None
+    # the test folders (tests/batch, tests/live) are on pytest's path, not on a user's
+    assert origin is None or BENCH.parent in origin.parents, (
+        f"benchmarks/{script.name} hides the installed module {script.stem!r}")

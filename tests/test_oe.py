@@ -125,7 +125,7 @@ def test_hac_covariance_is_the_bartlett_sum():
 
 def test_intervals_cover_the_truth_with_white_noise(drive):
     # 20 noise realisations: a nominal 95 % interval must cover the truth in most
-    # (binomial: P(≤ 15 of 20) < 0.3 % at 95 %); the fuller run is benchmarks/coverage.py
+    # (binomial: P(≤ 15 of 20) < 0.3 % at 95 %); the fuller run is benchmarks/interval_coverage.py
     est = OutputError()
     covered = {name: 0 for name in ("k1", "k2", "k")}
     for seed in range(20):
