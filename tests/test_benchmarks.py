@@ -53,7 +53,9 @@ def test_script_shadows_no_module(script: Path) -> None:
     import importlib.util
 
     spec = importlib.util.find_spec(script.stem)
-    origin = Path(spec.origin or "") if spec else None
+    if spec is None:
+        return
+    places = [spec.origin] if spec.origin else list(spec.submodule_search_locations or [])
     # the test folders (tests/batch, tests/live) are on pytest's path, not on a user's
-    assert origin is None or BENCH.parent in origin.parents, (
+    assert all(BENCH.parent in Path(p).resolve().parents for p in places), (
         f"benchmarks/{script.name} hides the installed module {script.stem!r}")
