@@ -46,16 +46,15 @@ def test_write_flag_is_needed(tmp_path: Path, monkeypatch, capsys) -> None:
     assert list(tmp_path.iterdir()) == [out]  # no temporary file left behind
 
 
-@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
-def test_script_shadows_no_module(script: Path) -> None:
-    # `python benchmarks/x.py` puts benchmarks/ first on sys.path: a script named like an
-    # installed module (coverage.py did) replaces it for every library that imports it
-    import importlib.util
+def test_scripts_shadow_no_module() -> None:
+    # `python benchmarks/x.py` puts benchmarks/ first on sys.path: a script named like a
+    # module that a library tries to import (coverage.py did, for numba) replaces it; import
+    # what the benchmarks use, as a script would, in a fresh interpreter
+    import subprocess
 
-    spec = importlib.util.find_spec(script.stem)
-    if spec is None:
-        return
-    places = [spec.origin] if spec.origin else list(spec.submodule_search_locations or [])
-    # the test folders (tests/batch, tests/live) are on pytest's path, not on a user's
-    assert all(BENCH.parent in Path(p).resolve().parents for p in places), (
-        f"benchmarks/{script.name} hides the installed module {script.stem!r}")
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import numba, scipy.signal, "
+            "scipy.optimize, pandas, pyarrow.parquet, matplotlib.pyplot, dask.distributed, "
+            "rollid, rollid.identify, rollid.sim, rollid.batch")
+    run = subprocess.run([sys.executable, "-c", code, str(BENCH)], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
