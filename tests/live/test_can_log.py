@@ -78,3 +78,21 @@ def test_simulate_cli_writes_blf_and_dbc(tmp_path, cli):
     n_imu = sum(f.arbitration_id == 0x130 for f in frames)
     assert 400 < n_imu < 500        # 5 % of the logger rows lost
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_can_log_is_marked_and_a_rerun_replaces_it(tmp_path, run_mems, cli) -> None:
+    # the sidecar marks the log as rollid's: a rerun over it needs no --force, a foreign
+    # log of the same name is still refused
+    from rollid.io.safe_write import is_rollid_file, sidecar
+
+    files = write_can_log(run_mems, tmp_path / "x.blf")
+    assert files[:2] == [tmp_path / "x.blf", sidecar(tmp_path / "x.blf")]
+    assert is_rollid_file(tmp_path / "x.blf")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["drive.dbc", "x.blf",
+                                                           "x.blf.meta.json"]
+    code, out, err = cli("simulate", "--out", tmp_path / "x.blf", "--duration", "5")
+    assert code == 0, err
+    (tmp_path / "y.blf").write_bytes(b"not rollid's")
+    code, out, err = cli("simulate", "--out", tmp_path / "y.blf", "--duration", "5")
+    assert code == 2 and "y.blf" in err and len(err.strip().splitlines()) == 1, err
+    assert (tmp_path / "y.blf").read_bytes() == b"not rollid's"

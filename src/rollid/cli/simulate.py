@@ -130,11 +130,11 @@ def simulate_cmd(
     # in a format rollid writes.
     inputs = [Path(x) for x in (vehicle, manoeuvre) if Path(x).is_file()]
     if out_path.suffix.lower() in CAN_LOG_SUFFIXES:
-        # A CAN log carries no rollid mark (a rerun over one needs --force); the DBC beside
-        # it counts only when it is not already the shipped one.
+        # A CAN log is marked as rollid's by its sidecar, like a table; the DBC beside it
+        # counts only when it is not already the shipped one.
         dbc = out_path.parent / "drive.dbc"
         same = dbc.is_file() and dbc.read_bytes() == DRIVE_DBC.read_bytes()
-        check_outputs(inputs, [out_path] + ([] if same else [dbc]), force=force)
+        check_outputs(inputs, table_outputs(out_path) + ([] if same else [dbc]), force=force)
     else:
         check_outputs(inputs, table_outputs(out_path), force=force)
         table_format(out_path)

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
@@ -133,12 +132,6 @@ def drive_frames(table: Any, db: Any, fs: float,
     yield from per_msg
 
 
-def _umask_mode() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
 def _writer(path: Path, fileobj: Any) -> Any:
     import can
 
@@ -161,10 +154,17 @@ def write_can_log(run: Any, path: str | Path, *, dbc: str | Path | None = None,
 
     The DBC (default the shipped ``drive.dbc``) is copied beside the log as ``drive.dbc``
     unless it already is there.  ``jitter`` [s RMS] and ``dropout`` (fraction of logger
-    rows lost) as for :meth:`~rollid.sim.SimulationRun.raw_table`.  Both files are
-    written to a temporary name first and renamed: a failed run leaves nothing half written.
+    rows lost) as for :meth:`~rollid.sim.SimulationRun.raw_table`.  The log gets the sidecar
+    ``<log>.meta.json`` that marks it as rollid's (:mod:`rollid.io.safe_write`), so a rerun
+    may replace it without ``--force``.  Every file is written to a temporary beside it and
+    moved into place when all are complete: a failed run leaves nothing half written.
     """
+    import json
+
     import can
+
+    from .. import __version__
+    from .safe_write import AtomicWrite, sidecar
 
     path = Path(path)
     if path.suffix.lower() not in CAN_LOG_SUFFIXES:
@@ -175,11 +175,12 @@ def write_can_log(run: Any, path: str | Path, *, dbc: str | Path | None = None,
     raw = {k: v for k, v in (("jitter", jitter), ("dropout", dropout)) if v}
     table = run.raw_table(**raw) if raw else run.table
     frames = list(drive_frames(table, db, float(run.meta["fs"])))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        w = _writer(path, tmp)
+    dbc_out = path.parent / "drive.dbc"
+    copy_dbc = not (dbc_out.exists() and os.path.samefile(dbc_out, src_dbc))
+    out = [path, sidecar(path)] + ([dbc_out] if copy_dbc else [])
+    with AtomicWrite() as tx:
+        tmp = tx.file(path)
+        w = _writer(path, str(tmp))
         try:
             for ts, fid, data in frames:
                 w.on_message_received(can.Message(timestamp=ts, arbitration_id=fid,
@@ -187,22 +188,11 @@ def write_can_log(run: Any, path: str | Path, *, dbc: str | Path | None = None,
                                                   dlc=len(data), channel=0))
         finally:
             w.stop()
-        os.chmod(tmp, _umask_mode())   # mkstemp makes 0600; a log is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    out = [path]
-    dbc_out = path.parent / "drive.dbc"
-    if not (dbc_out.exists() and os.path.samefile(dbc_out, src_dbc)):
-        fd, tmp = tempfile.mkstemp(prefix=".drive.", suffix=".dbc", dir=path.parent)
-        os.close(fd)
-        try:
-            shutil.copyfile(src_dbc, tmp)
-            os.chmod(tmp, _umask_mode())
-            os.replace(tmp, dbc_out)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        out.append(dbc_out)
+        tx.file(sidecar(path)).write_text(json.dumps({
+            "written_by": f"rollid {__version__}", "file": path.name,
+            "bytes": os.stat(tmp).st_size, "format": path.suffix.lower().lstrip("."),
+            "dbc": dbc_out.name, "frames": len(frames)}, indent=2) + "\n", encoding="utf-8")
+        if copy_dbc:
+            shutil.copyfile(src_dbc, tx.file(dbc_out))
     return out
+
