@@ -674,9 +674,7 @@ def identify_record(
     """
     methods = tuple(methods)
     k_user = _check_arguments(methods, config, k, windows)
-    if imu_height is not None and not (math.isfinite(imu_height) and abs(imu_height) < 3.0):
-        raise InputError(f"--imu-height must be a height in m within ±3, got {imu_height!r}",
-                         source=record.source)
+    rd.check_imu_height(imu_height, record.source)
     original = record
     check_excitation(record)
     if progress:

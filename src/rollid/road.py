@@ -45,6 +45,7 @@ import scipy.linalg
 import scipy.signal
 
 from .model import G, RollModel
+from .record import InputError
 
 # Defaults chosen on the calibration half of the KITTI drives (odd positions in name order,
 # `benchmarks/real_roads.py --tune`) and reported on both halves in docs/real-roads.md.
@@ -458,6 +459,18 @@ def estimate_road(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, speed: n
 
 
 # -- sensor lever arm and sign conventions ---------------------------------------------------
+
+#: |h| [m] above which a sensor "above the roll axis" is not on a road vehicle's body.
+MAX_IMU_HEIGHT = 3.0
+
+
+def check_imu_height(height: float | None, source: str | None = None) -> float | None:
+    """``--imu-height`` checked once for ``identify`` and ``batch`` (InputError when absurd)."""
+    if height is not None and not (math.isfinite(height) and abs(height) < MAX_IMU_HEIGHT):
+        raise InputError(f"--imu-height must be a height in m within ±{MAX_IMU_HEIGHT:g}, "
+                         f"got {height!r}", source=source)
+    return height
+
 
 def lever_arm_correction(ay: np.ndarray, roll_rate: np.ndarray, dt: float,
                          height: float) -> np.ndarray:

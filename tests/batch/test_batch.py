@@ -173,7 +173,10 @@ def test_cli_bad_input_is_one_line_and_exit_2(drives, tmp_path, capsys):
             (["batch", str(tmp_path), "--out", str(tmp_path / "r.parquet"), "--workers", "0"],
              "--workers"),
             (["batch", str(given), "--out", str(given)], "outputs never replace inputs"),
-            (["batch", str(given), "--out", str(foreign)], "not written by rollid")):
+            (["batch", str(given), "--out", str(foreign)], "not written by rollid"),
+            # an absurd option is the command's mistake, not one error row per file
+            (["batch", str(given), "--out", str(tmp_path / "r.parquet"), "--imu-height",
+              "50"], "--imu-height")):
         assert run(args) == 2
         cap = capsys.readouterr()
         assert words in cap.err and len(cap.err.strip().splitlines()) == 1, cap.err

@@ -15,6 +15,7 @@ from rich.text import Text
 
 from ..io.safe_write import check_outputs, table_outputs, write_text
 from ..record import InputError
+from ..road import check_imu_height
 from . import EXIT_INPUT, _common, app, error_message, printable
 from ._common import (
     err,
@@ -224,6 +225,7 @@ def shared_options(
     the keywords of read_records, identify_record and results_dict; raises InputError."""
     units = parse_units(unit)
     skew_s = parse_skew(skew)
+    check_imu_height(imu_height)   # here too, so that batch refuses it before any work
     rls, k = method_settings(None if forgetting is None else str(forgetting), lam, rate,
                              observer_k)
     if j_xs is not None and not j_xs > 0:
