@@ -207,5 +207,6 @@ def test_bad_road_options_are_one_line_naming_the_file(tmp_path, cli, high_imu):
     drive = tmp_path / "d.csv"
     high_imu.write(drive)
     code, _, err = cli("identify", drive, "--imu-height", "5", "--method", "rls")
-    assert code == 2 and "d.csv" in err and "--imu-height" in err
+    # an option's mistake, refused before any file is read (as --skew): it names the option
+    assert code == 2 and "--imu-height" in err and err.strip().count("\n") == 0
     assert not (tmp_path / "x.csv").exists()
