@@ -15,8 +15,119 @@ import scipy.signal
 
 from .record import check_signal
 
-__all__ = ["apparent_delay", "bandpass", "blocked_folds", "coherent_shares", "dominant_tone",
-           "integrate", "interleaved_folds", "mean_frequency", "sample_rate", "shift"]
+__all__ = ["ANTIALIAS_PASS", "ANTIALIAS_STOP_DB", "antialias_taps", "apparent_delay",
+           "bandpass", "blocked_folds", "coherent_shares", "decimate", "decimation_factor",
+           "dominant_tone", "integrate", "interleaved_folds", "mean_frequency", "sample_rate",
+           "shift"]
+
+
+# -- decimation: the one anti-alias filter of the analysis view --------------------------
+
+#: Passband edge of the anti-alias filter as a share of the *output* rate: flat (ripple
+#: < 1e-4) up to 0.2·fs_out (20 Hz at 100 Hz), ANTIALIAS_STOP_DB down from the output
+#: Nyquist frequency 0.5·fs_out on, so nothing aliases into the output's band.
+ANTIALIAS_PASS = 0.2
+ANTIALIAS_STOP_DB = 80.0
+
+
+def decimation_factor(fs: float, max_fs: float) -> int:
+    """``max(1, floor(fs / max_fs))``: the integer factor that brings ``fs`` to at most
+    ``max_fs`` (e.g. 1 kHz → q = 10 for 100 Hz; 250 Hz → q = 2, 125 Hz); the output rate
+    fs/q lies in [max_fs, 2·max_fs) when fs ≥ max_fs, and a record at or below ``max_fs``
+    is left as it is (q = 1)."""
+    if not (fs > 0 and max_fs > 0):
+        raise ValueError(f"decimation_factor: rates must be positive, got {fs!r}, {max_fs!r}")
+    return max(1, int(fs // max_fs))
+
+
+def antialias_taps(q: int) -> np.ndarray:
+    """The symmetric low-pass FIR (2·L + 1 taps, L = half-length) of :func:`decimate` by ``q``.
+
+    Kaiser-windowed sinc with its −6 dB point midway between the passband edge
+    ``ANTIALIAS_PASS``·fs_out and the output Nyquist frequency, β and length from Kaiser's
+    formulas for ``ANTIALIAS_STOP_DB`` (about 17·q taps: 181 for q = 10).  Normalised to a
+    DC gain of exactly 1.  Pure numpy (no scipy.signal at import time).
+    """
+    q = int(q)
+    if q < 1:
+        raise ValueError(f"decimate: q must be an integer >= 1, got {q!r}")
+    if q == 1:
+        return np.ones(1)
+    a = ANTIALIAS_STOP_DB
+    # transition width in rad/sample of the input rate: from ANTIALIAS_PASS·fs_out to 0.5·fs_out
+    width = 2.0 * math.pi * (0.5 - ANTIALIAS_PASS) / q
+    n = int(math.ceil((a - 7.95) / (2.285 * width))) + 1
+    half = (n + 1) // 2
+    beta = 0.1102 * (a - 8.7) if a > 50 else 0.5842 * (a - 21) ** 0.4 + 0.07886 * (a - 21)
+    fc = 0.5 * (ANTIALIAS_PASS + 0.5) / q           # cut-off in cycles per input sample
+    k = np.arange(-half, half + 1, dtype=float)
+    h = 2.0 * fc * np.sinc(2.0 * fc * k) * np.kaiser(2 * half + 1, beta)
+    return h / h.sum()
+
+
+_STATE_HEADER = 3   # zf = [q, L, started (0/1), buffered input, left padding included ...]
+
+
+def decimate(x: np.ndarray | None, q: int, zi: np.ndarray | None = None, *,
+             final: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Anti-alias filter and keep every ``q``-th sample: ``y, zf = decimate(x, q, zi)``.
+
+    The single decimation of rollid's analysis view: apply it equally to a_y, the roll
+    rate and the reference roll angle, and the LTI relation between them is kept (the
+    same linear filter on input and output of a linear system commutes with it).
+    Zero phase: output ``y[j]`` is the filtered signal at input sample ``j·q`` (the view's
+    time base is ``t[0] + j·q·dt``); ``ceil(n/q)`` outputs for ``n`` inputs.  The filter is
+    :func:`antialias_taps` (symmetric FIR, flat to 0.2·fs_out, 80 dB from 0.5·fs_out);
+    beyond the record's ends its first and last samples are held.  ``q == 1`` returns
+    the input unchanged (no filter).
+
+    Streaming like ``scipy.signal.lfilter``: ``zi=None`` starts a record; pass the
+    returned ``zf`` with the next chunk and ``final=False`` on every chunk but the last
+    (``x`` may be ``None`` or empty).  A zero-phase filter needs L = len(taps)//2 input
+    samples after an output's centre, so a chunk's last outputs come with the next chunk
+    (or the final call); the concatenated outputs of any chunking are bit-identical to
+    one call on the whole record.  The state is a small float64 array (it pickles; at
+    most 2·L + q + 3 values).
+    """
+    q = int(q)
+    h = antialias_taps(q)
+    half = h.size // 2
+    x = np.zeros(0) if x is None else np.asarray(x, dtype=float)
+    if x.ndim != 1:
+        raise ValueError(f"decimate: x must be one-dimensional, got shape {x.shape}")
+    if zi is None:
+        started, buf = False, np.zeros(0)
+    else:
+        zi = np.asarray(zi, dtype=float)
+        if zi.size < _STATE_HEADER or int(zi[0]) != q or int(zi[1]) != half:
+            raise ValueError(f"decimate: zi is not a state of decimate(..., q={q})")
+        started, buf = bool(zi[2]), zi[_STATE_HEADER:]
+    if q == 1:
+        return x.copy(), np.array([1.0, 0.0, 1.0 if started or x.size else 0.0])
+    if x.size:
+        parts = [buf, x] if started else [np.full(half, x[0]), x]
+        buf = np.concatenate(parts)
+        started = True
+    if final and started:
+        buf = np.concatenate([buf, np.full(half, buf[-1])])
+    m = (buf.size - h.size) // q + 1 if buf.size >= h.size else 0
+    y = np.zeros(m)
+    if m:
+        # polyphase as matrix-vector products: the buffer seen as rows of q samples (no
+        # copy), the taps zero-padded to R whole rows; y = Σ_r rows[r:r+m] @ taps[r]
+        rows_h = -(-h.size // q)
+        taps = np.zeros(rows_h * q)
+        taps[:h.size] = h
+        taps = taps.reshape(rows_h, q)
+        need = (m - 1 + rows_h) * q
+        src = buf[:need] if buf.size >= need else np.concatenate([buf, np.zeros(need - buf.size)])
+        rows = src.reshape(-1, q)
+        for r in range(rows_h):
+            y += rows[r:r + m] @ taps[r]
+    rest = np.zeros(0) if final else buf[m * q:]
+    zf = np.concatenate([[float(q), float(half), 1.0 if started and not final else 0.0],
+                         rest])
+    return y, zf
 
 
 def sample_rate(t: np.ndarray) -> float:

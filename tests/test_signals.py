@@ -1,0 +1,99 @@
+"""The analysis view's decimation (rollid.signals.decimate): filter, alignment, streaming."""
+
+from __future__ import annotations
+
+import math
+import pickle
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from rollid.model import RollModel
+from rollid.signals import antialias_taps, decimate, decimation_factor
+
+
+@pytest.mark.parametrize("q", [2, 5, 10, 16])
+def test_antialias_filter_is_flat_in_the_pass_band_and_80_db_down_from_nyquist(q):
+    h = antialias_taps(q)
+    assert h.size % 2 == 1 and np.allclose(h, h[::-1]) and math.isclose(h.sum(), 1.0)
+    f, resp = scipy.signal.freqz(h, worN=16384, fs=1.0)
+    mag = np.abs(resp)
+    assert np.max(np.abs(mag[f <= 0.2 / q] - 1.0)) < 3e-4
+    assert 20 * np.log10(mag[f >= 0.5 / q].max()) < -78.0
+
+
+def test_decimation_factor():
+    assert decimation_factor(1000.0, 100.0) == 10
+    assert decimation_factor(250.0, 100.0) == 2
+    assert decimation_factor(100.0, 100.0) == 1
+    assert decimation_factor(50.0, 100.0) == 1
+
+
+@pytest.mark.parametrize("q", [1, 3, 10])
+def test_decimate_is_zero_phase_and_keeps_every_qth_sample(q):
+    fs = 1000.0
+    t = np.arange(20001) / fs
+    x = np.sin(2 * math.pi * 2.0 * t) + 0.3 * np.cos(2 * math.pi * 7.0 * t)
+    y, _ = decimate(x, q)
+    assert y.size == math.ceil(t.size / q)
+    inner = slice(50, -50)
+    # a 2 Hz and 7 Hz signal passes unchanged and undelayed (pass band, zero phase)
+    assert np.max(np.abs(y - x[::q])[inner]) < 5e-4
+
+
+def test_decimate_removes_what_would_alias():
+    fs, q = 1000.0, 10
+    t = np.arange(50001) / fs
+    # 93 Hz would alias to 7 Hz at 100 Hz
+    y, _ = decimate(np.sin(2 * math.pi * 93.0 * t), q)
+    assert np.max(np.abs(y[100:-100])) < 2e-4
+
+
+def test_same_filter_on_input_and_output_keeps_the_lti_relation():
+    # a roll model's output decimated is the model driven by the decimated input
+    fs, q = 1000.0, 10
+    rng = np.random.default_rng(3)
+    b, a = scipy.signal.butter(2, [0.2, 3.0], "bandpass", fs=fs)
+    u = scipy.signal.lfilter(b, a, rng.standard_normal(60001))
+    m = RollModel(120.0, 9.0, 1.2)
+    _, rate = m.simulate(u, 1.0 / fs)
+    ud, _ = decimate(u, q)
+    yd, _ = decimate(rate, q)
+    _, rate_d = m.simulate(ud, q / fs)
+    s = slice(200, -200)
+    # what is left is the first-order hold's interpolation error at 100 Hz (~0.2 %), not
+    # the filter: the decimation itself commutes with the model
+    assert np.sqrt(np.mean((rate_d - yd)[s] ** 2)) < 5e-3 * np.std(yd)
+
+
+@pytest.mark.parametrize("q", [1, 2, 7, 10])
+def test_streaming_chunks_equal_one_call(q):
+    rng = np.random.default_rng(q)
+    for _ in range(8):
+        x = rng.standard_normal(int(rng.integers(1, 5000)))
+        whole, _ = decimate(x, q)
+        cuts = np.r_[0, np.sort(rng.integers(0, x.size + 1, size=int(rng.integers(0, 9)))),
+                     x.size]
+        zi, out = None, []
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            y, zi = decimate(x[a:b], q, zi, final=False)
+            out.append(y)
+            zi = pickle.loads(pickle.dumps(zi))       # a state survives a process boundary
+        y, _ = decimate(None, q, zi, final=True)
+        out.append(y)
+        got = np.concatenate(out)
+        assert got.size == whole.size
+        # the same products summed in the same order; BLAS may round the last bit apart
+        np.testing.assert_allclose(got, whole, rtol=0, atol=1e-14 * max(1.0, np.abs(x).max()))
+
+
+def test_state_of_another_factor_is_refused():
+    _, zf = decimate(np.ones(100), 5, final=False)
+    with pytest.raises(ValueError, match="not a state"):
+        decimate(np.ones(10), 10, zf)
+
+
+def test_a_short_record_gives_its_held_value():
+    y, _ = decimate(np.array([3.0, 3.0]), 10)
+    np.testing.assert_allclose(y, [3.0])
