@@ -320,16 +320,52 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     diag = {"updates": est.n_updates(state), "regression_dt": est.regression_dt,
             "theta": est.theta(state).tolist(),
             "trace_P": float(np.trace(est.covariance(state)))}
+    cov = None
+    if model is not None:
+        cov, cdiag = est.estimate_covariance(record.ay, record.roll_rate, out, state)
+        diag["covariance"] = cdiag
+        diag["k_covariance"] = float(cov[2, 2])
     held = None
     if check is not None and check.verdict.verdict == "dynamic" and model is not None:
         held = _held_out(record, check, lambda r: _rls_model(r, config, options), policy)
-    return _finish("rls", config, record, model, reasons, out.k1, out.k2, out.k,
-                   out.roll_angle, out.roll_rate, diag, check, held, policy)
+    res = _finish("rls", config, record, model, reasons, out.k1, out.k2, out.k,
+                  out.roll_angle, out.roll_rate, diag, check, held, policy)
+    return _with_uncertainty(res, record, cov, RLS_BASIS)
+
+
+#: How the online methods' intervals are formed (``uncertainty["basis"]``).
+RLS_BASIS = ("recursive least squares: final P (the weighted least squares of its "
+             "forgetting) scaled by the equation-error residual's smoothed spectrum; delta "
+             "method through the pole mapping")
+SMO_BASIS = ("observer: its injection regression's covariance scaled by the residual's "
+             "smoothed spectrum, plus the prior k's variance through d(k1, k2)/dk")
+
+
+def _with_uncertainty(res: MethodResult, record: Record, cov: np.ndarray | None,
+                      basis: str) -> MethodResult:
+    """The method's intervals (body frame) from the covariance of its record-frame
+    (k1, k2, k), when its model is the valid answer."""
+    if cov is None or not res.valid or res.model is None:
+        return res
+    from .uncertainty import intervals, road_to_body_covariance
+
+    body_cov = road_to_body_covariance(cov) if record.ay_frame == "road" else cov
+    return dataclasses.replace(res, uncertainty=intervals(res.model, body_cov, basis=basis))
+
+
+def _k_variance(rls_result: MethodResult | None, record: Record) -> float:
+    """Variance of Method 1's k (the observer's prior), nan when it has none."""
+    if rls_result is None:
+        return math.nan
+    cov = rls_result.diagnostics.get("k_covariance")
+    return float(cov) if cov is not None else math.nan
 
 
 def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
              k_source: str, check: _Check | None = None, policy: Policy = DEFAULT_POLICY,
-             rls_options: dict[str, Any] | None = None) -> MethodResult:
+             rls_options: dict[str, Any] | None = None, k_var: float = 0.0) -> MethodResult:
+    """Method 2 with a fixed prior k; ``k_var`` its variance (Method 1's, or 0 for a k
+    the user gives, which is taken as exact) for the intervals."""
     from .estimators.observer import SlidingModeObserver
 
     if config == "paper":
@@ -355,8 +391,15 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
         k_fold = None if k_source == "rls" else float(k)
         held = _held_out(record, check, lambda r: _smo_model(r, config, options, k_fold,
                                                              dict(rls_options or {})), policy)
-    return _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag, check,
-                   held, policy)
+    res = _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag, check,
+                  held, policy)
+    if not res.valid:
+        return res
+    cov, cdiag = obs.estimate_covariance(record.ay, record.roll_rate, out, k_var=k_var)
+    res = dataclasses.replace(res, diagnostics={**res.diagnostics, "covariance": cdiag})
+    basis = SMO_BASIS + (" (k given: taken as exact)" if k_source == "user" else
+                         " (k and its variance from Method 1)")
+    return _with_uncertainty(res, record, cov, basis)
 
 
 # -- preprocessing ------------------------------------------------------------------------
@@ -789,7 +832,7 @@ def _run_methods(record: Record, methods: tuple[str, ...], config: str,
                 # k is the same in both a_y frames; the candidate is used even where the
                 # dynamic model is not identifiable, so the observer's answer is judged too
                 results["smo"] = _run_smo(record, config, cand.k, smo, "rls", chk, policy,
-                                          rls)
+                                          rls, k_var=_k_variance(rls_result, record))
         else:
             results["smo"] = _run_smo(record, config, k_user, smo, "user", chk, policy, rls)
     if "oe" in methods:

@@ -201,7 +201,7 @@ def identify_records(
             disagreeing.append(rec["source"])
     # -- the verdict for the combination --------------------------------------------------
     reasons: list[str] = []
-    figs: dict[str, Any] = {"n_records": n_rec, "hac_lag_s": fit.hac_lag / fit.fs_view}
+    figs: dict[str, Any] = {"n_records": n_rec, "spectrum_smooth_hz": fit.smooth_hz}
     ok_fit = fit.success and not fit.at_bound
     if not ok_fit:
         reasons.append("joint fit did not converge or ends on a bound")

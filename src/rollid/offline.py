@@ -52,8 +52,9 @@ def uncertainty_of(fit: OEFit, ay_frame: str = "body") -> tuple[RollModel, np.nd
     road = ay_frame == "road"
     body = model_road_to_body(fit.model) if road else fit.model
     cov = road_to_body_covariance(fit.cov) if road else fit.cov
-    basis = (f"output-error fit: sandwich covariance with a Bartlett (Newey-West) kernel, "
-             f"lag {fit.hac_lag / fit.fs_view:.2f} s; delta method for derived figures")
+    basis = (f"output-error fit: sandwich covariance with the residual's spectrum "
+             f"(periodogram smoothed over +-{fit.smooth_hz:g} Hz); delta method for derived "
+             "figures")
     return body, cov, intervals(body, cov, basis=basis)
 
 
@@ -88,7 +89,7 @@ def fit_record(
         "fs_view_Hz": fit.fs_view, "nfev": fit.nfev, "njev": fit.njev,
         "rate_bias_rad_s": seg.rate_bias, "skew_s": seg.skew,
         "x0": list(seg.x0) if seg.x0 is not None else None,
-        "residual_rms_rad_s": seg.sigma, "hac_lag_s": fit.hac_lag / fit.fs_view,
+        "residual_rms_rad_s": seg.sigma, "spectrum_smooth_hz": fit.smooth_hz,
         "sd_sandwich": _sd(cov),
         "sd_white": _sd(road_to_body_covariance(fit.cov_white) if ay_frame == "road"
                         else fit.cov_white),

@@ -7,9 +7,22 @@ interval f(θ̂) ± z·sd, z = 1.959964 (two-sided 95 % of the normal distributi
 ∇f is taken by central differences of the closed-form figure (its own
 derivative is not worth a hand formula; the step is 10⁻⁶ relative).
 
-Where C comes from is the method's business: the output-error fit's robust
-(sandwich, Newey–West) covariance (:mod:`rollid.estimators.oe`), or an online
-estimator's covariance scaled by its residual variance.  ``basis`` says which.
+Where C comes from is the method's business: the output-error fit's robust covariance
+(:mod:`rollid.estimators.oe`), or an online estimator's covariance scaled by its
+residual variance (:mod:`rollid.estimators.rls`, :mod:`rollid.estimators.observer`).
+``basis`` says which.
+
+Coloured residuals.  Every estimator here is a (weighted) least-squares fit
+θ̂ = argmin Σ r_i², linearised r ≈ r₀ + X·δθ, so cov(θ̂) = H⁻¹·Xᵀ·Σ·X·H⁻¹ with
+H = XᵀX and Σ the residual's covariance matrix.  :func:`spectral_meat` estimates
+Xᵀ·Σ·X with Σ the Toeplitz covariance of a stationary residual whose spectrum is the
+residual's periodogram smoothed over ±``SMOOTH_HZ``: in the frequency domain,
+Σ_f X̂(f)ᴴ·Ŝ(f)·X̂(f) (Ljung 1999, §9.3, the output-error covariance with coloured
+noise; Brillinger 1981, §5.6, the smoothed periodogram).  For white noise it is the
+Cramér–Rao form σ²·H.  The time-domain alternative, a Newey–West (Bartlett) kernel on
+the scores X_i·r_i, was measured too narrow by 15–25 % here (``docs/oe.md``): the
+scores of a fit sum to zero exactly and the information of a manoeuvre sits in a few
+seconds of the record, so the kernel's lags cut into the very correlation it must sum.
 """
 
 from __future__ import annotations
@@ -22,10 +35,18 @@ import numpy as np
 
 from .model import G, RollModel
 
-__all__ = ["CI_KEYS", "Z95", "figure_values", "intervals", "road_to_body_covariance"]
+__all__ = ["CI_KEYS", "SMOOTH_HZ", "Z95", "figure_values", "intervals", "road_to_body_covariance",
+           "sandwich", "spectral_meat"]
 
 #: Two-sided 95 % quantile of the standard normal distribution.
 Z95 = 1.959963984540054
+
+#: Half-width [Hz] of the (Daniell) window that smooths the residual periodogram in
+#: :func:`spectral_meat`.  Chosen on calibration seeds that the coverage benchmark does
+#: not report (``benchmarks/interval_coverage.py --calibrate``); the residual spectra
+#: seen here (sensor noise low-passed at 5 Hz, a_y noise through the roll resonance)
+#: are smooth on that scale.
+SMOOTH_HZ = 0.2
 
 #: The figures that carry an interval, by their JSON key (the interval is key + "_ci95").
 CI_KEYS = ("k1", "k2", "k", "f_n_Hz", "damping_ratio", "roll_gradient_deg_per_g",
@@ -92,7 +113,65 @@ def intervals(model: RollModel, cov: np.ndarray, *, basis: str = "") -> dict[str
         val = f(*theta)
         sd = math.sqrt(max(float(grad @ cov @ grad), 0.0))
         sds[key] = sd
-        out[f"{key}_ci95"] = [val - Z95 * sd, val + Z95 * sd]
+        out[f"{key}_ci95"] = [float(val - Z95 * sd), float(val + Z95 * sd)]
     out["sd"] = sds
     out["basis"] = basis
     return out
+
+
+def spectral_meat(x: np.ndarray, r: np.ndarray, dt: float, *, weights: np.ndarray | None = None,
+                  smooth_hz: float = SMOOTH_HZ) -> np.ndarray:
+    """Xᵀ·Σ·X for regressors/sensitivities ``x`` (n, p) and residual ``r`` (n,) on a
+    uniform time base ``dt`` [s], Σ the Toeplitz covariance of a stationary residual
+    with the smoothed periodogram of ``r`` as its spectrum (see the module doc).
+
+    ``weights`` (n,) ≥ 0 selects the samples that entered the fit (0: left out; they
+    must be zero in ``x`` and ``r`` too, or are zeroed here); the periodogram is
+    normalised by their number.  Zero-padded to ≥ 2n so the circular correlation is the
+    linear one.
+    """
+    x = np.asarray(x, float)
+    r = np.asarray(r, float)
+    if x.ndim == 1:
+        x = x[:, None]
+    n, p = x.shape
+    if weights is not None:
+        keep = np.asarray(weights, float) > 0
+        x = np.where(keep[:, None], x, 0.0)
+        r = np.where(keep, r, 0.0)
+        n_eff = int(keep.sum())
+    else:
+        n_eff = n
+    if n_eff < 2:
+        return np.full((p, p), np.nan)
+    import scipy.fft
+
+    nf = scipy.fft.next_fast_len(2 * n, real=True)
+    rf = scipy.fft.rfft(r, nf)
+    xf = scipy.fft.rfft(x, nf, axis=0)
+    per = (rf.real ** 2 + rf.imag ** 2) / n_eff
+    m = max(2, int(round(smooth_hz * nf * dt)))
+    # Daniell window; the periodogram is even in f, so reflect it at 0 and at Nyquist
+    ext = np.concatenate([per[1:m + 1][::-1], per, per[-m - 1:-1][::-1]])
+    c = np.cumsum(np.concatenate([[0.0], ext]))
+    spec = (c[2 * m + 1:] - c[:-2 * m - 1]) / (2 * m + 1)
+    # full-spectrum sum from the half spectrum: inner bins count twice
+    mult = np.full(spec.size, 2.0)
+    mult[0] = 1.0
+    if nf % 2 == 0:
+        mult[-1] = 1.0
+    w = spec * mult / nf
+    meat = (xf.conj().T * w) @ xf
+    return np.ascontiguousarray(meat.real)
+
+
+def sandwich(x: np.ndarray, r: np.ndarray, dt: float, *, weights: np.ndarray | None = None,
+             smooth_hz: float = SMOOTH_HZ) -> np.ndarray:
+    """H⁻¹·(Xᵀ·Σ·X)·H⁻¹, H = XᵀX: the least-squares covariance with a coloured residual."""
+    x = np.asarray(x, float)
+    if x.ndim == 1:
+        x = x[:, None]
+    if weights is not None:
+        x = np.where((np.asarray(weights, float) > 0)[:, None], x, 0.0)
+    hinv = np.linalg.inv(x.T @ x)
+    return hinv @ spectral_meat(x, r, dt, weights=weights, smooth_hz=smooth_hz) @ hinv

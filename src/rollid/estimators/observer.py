@@ -89,6 +89,7 @@ import numpy as np
 import scipy.signal
 
 from ..record import check_signal
+from ..uncertainty import SMOOTH_HZ, spectral_meat
 from ._kernels import observer as _k
 
 __all__ = [
@@ -382,6 +383,81 @@ class SlidingModeObserver:
         """:meth:`process` over a whole record from a fresh state."""
         out, _ = self.process(ay, roll_rate, self.initial_state(), dudt=dudt)
         return out
+
+    def estimate_covariance(self, ay: Any, roll_rate: Any, out: dict[str, np.ndarray], *,
+                            k_var: float = 0.0, smooth_hz: float = SMOOTH_HZ
+                            ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Covariance of the final (k1, k2, k) of a whole-record :meth:`run` (``out``),
+        and diagnostics.  Only for ``solver="rls"`` (the delayed 2×2 solve is no least
+        squares); otherwise nan.
+
+        Two parts.  (1) The injection regression: the final Δ = (Δ1, Δ2·ω̄) is the
+        weighted least-squares solution of b_i + Δ1·z1f_i + Δ2·z2f_i = residual over the
+        excited samples (weights λ^(updates after i)); its covariance is
+        H⁻¹·(Σ_f Φ̂_wᴴ·S_e·Φ̂_w)·H⁻¹ with S_e the smoothed spectrum of that residual
+        (:func:`rollid.uncertainty.spectral_meat`: the injection is low-passed, so the
+        residual is coloured) — the observer's own covariance scaled by its residual.
+        (2) The prior k: its variance ``k_var`` (e.g. from Method 1's interval) enters
+        k1 and k2 through ∂(k1, k2)/∂k, taken by re-running the observer at k·(1 ± 10⁻³);
+        k's row is k's own.  The two parts are added as independent (they are not quite:
+        Method 1 saw the same noise).
+        """
+        nan3 = np.full((3, 3), np.nan)
+        k1f = np.asarray(out["k1"], float)
+        k2f = np.asarray(out["k2"], float)
+        diag: dict[str, Any] = {}
+        if self.solver != "rls" or not (math.isfinite(k1f[-1]) and math.isfinite(k2f[-1])):
+            return nan3, diag
+        om = self._omega
+        exc = np.asarray(out["excited"], float) > 0.5
+        phi = np.column_stack([np.asarray(out["z1_reg"], float),
+                               np.asarray(out["z2_reg"], float) / om])
+        y = -np.asarray(out["injection"], float)
+        ok = exc & np.all(np.isfinite(phi), axis=1) & np.isfinite(y)
+        th = np.array([k1f[-1] - self.k1_nominal, (k2f[-1] - self.k2_nominal) * om])
+        # weights: forgetting applies once per update, to every earlier update
+        n_after = np.concatenate([np.cumsum(ok[::-1])[::-1][1:], [0]])
+        w = np.where(ok, self.forgetting ** n_after, 0.0)
+        ph = np.where(ok[:, None], phi, 0.0)
+        e = np.where(ok, y - ph @ th, 0.0)
+        xw = ph * w[:, None]
+        diag["n_updates"] = int(ok.sum())
+        diag["residual_rms"] = float(np.sqrt(np.mean(e[ok] ** 2))) if ok.any() else math.nan
+        if ok.sum() < 4:
+            return nan3, diag
+        try:
+            hinv = np.linalg.inv(xw.T @ ph)
+        except np.linalg.LinAlgError:
+            return nan3, diag
+        cov_th = hinv @ spectral_meat(xw, e, self.dt, weights=ok.astype(float),
+                                      smooth_hz=smooth_hz) @ hinv
+        d = np.diag([1.0, 1.0 / om])
+        cov = np.zeros((3, 3))
+        cov[:2, :2] = d @ cov_th @ d
+        diag["sd_regression"] = {"k1": float(math.sqrt(max(cov[0, 0], 0.0))),
+                                 "k2": float(math.sqrt(max(cov[1, 1], 0.0)))}
+        if k_var > 0 and math.isfinite(k_var):
+            grad = self.k_sensitivity(ay, roll_rate)
+            diag["dk1k2_dk"] = grad.tolist()
+            cov[:2, :2] += np.outer(grad, grad) * k_var
+            cov[:2, 2] = cov[2, :2] = grad * k_var
+            cov[2, 2] = k_var
+        elif not math.isfinite(k_var):
+            return nan3, diag
+        return cov, diag
+
+    def k_sensitivity(self, ay: Any, roll_rate: Any, rel: float = 1e-3) -> np.ndarray:
+        """∂(k1, k2)/∂k of the final estimate, by central differences (two more runs)."""
+        settings = {name: getattr(self, name) for name in (
+            "k1_nominal", "k2_nominal", "psi", "discretization", "drive", "solver", "align",
+            "filter_regressors", "lowpass_hz", "lowpass_order", "T_u", "det_min",
+            "forgetting", "gate", "warmup", "min_excited", "p0")}
+        ends = []
+        for sgn in (1.0, -1.0):
+            o = SlidingModeObserver(self.dt, self.k * (1.0 + sgn * rel), **settings).run(
+                ay, roll_rate)
+            ends.append(np.array([o["k1"][-1], o["k2"][-1]], float))
+        return (ends[0] - ends[1]) / (2.0 * rel * self.k)
 
     def __repr__(self) -> str:
         return (f"SlidingModeObserver(dt={self.dt!r}, k={self.k!r}, "

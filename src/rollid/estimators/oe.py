@@ -44,14 +44,18 @@ grid over f_n and ζ with those solved by linear least squares picks the start, 
 ``scipy.optimize.least_squares`` (Levenberg–Marquardt, ``jac=`` the sensitivities)
 refines; a start model (e.g. Method 1's) joins the grid.
 
-Uncertainty.  With J the residual Jacobian at p̂ and g_i = J_iᵀ·r_i the per-sample
-scores, the robust (sandwich) covariance is (Newey & West 1987; Andrews 1991)::
+Uncertainty.  With J the residual Jacobian at p̂ (weighted), the covariance of the
+least-squares estimate with a coloured residual of covariance matrix Σ is::
 
-    cov(p̂) = (JᵀJ)⁻¹ · Σ_{|l|≤L} (1 − |l|/(L+1))·Σ_i g_i·g_{i−l}ᵀ · (JᵀJ)⁻¹
+    cov(p̂) = (JᵀJ)⁻¹ · Jᵀ·Σ·J · (JᵀJ)⁻¹,   Jᵀ·Σ·J = Σ_f Ĵ(f)ᴴ·S_r(f)·Ĵ(f)
 
-which stays right when the residual is coloured (sensor filters, unmodelled roll
-dynamics); the Bartlett lag L is Andrews' AR(1) plug-in.  ``cov_white`` is the
-classical Cramér–Rao form σ²·(JᵀJ)⁻¹, valid for white residuals only.
+(Ljung 1999, §9.3: the output-error covariance when the noise is not white), with S_r
+the residual's periodogram smoothed over ±``smooth_hz``
+(:func:`rollid.uncertainty.spectral_meat`), which stays right when the residual is
+coloured (the 5 Hz low-pass, sensor filters, a_y noise through the roll resonance).
+``cov_white`` is the classical Cramér–Rao form σ²·(JᵀJ)⁻¹, valid for white residuals
+only.  :func:`hac_covariance` (Newey–West on the scores) is kept for comparison; it was
+measured 15–25 % too narrow here (``docs/oe.md``).
 
 Several records (:meth:`OutputError.fit_segments`) share (k1, k2, k); each keeps its
 own bias, initial state (and skew), and is weighted by its own residual level.
@@ -72,6 +76,7 @@ import scipy.signal
 from ..lti import foh_coefficients, foh_simulate
 from ..model import RollModel
 from ..record import check_signal
+from ..uncertainty import SMOOTH_HZ, spectral_meat
 from ._kernels.oe import foh_derivatives as _foh_derivatives
 from ._kernels.oe import free_forced, oe_simulate
 
@@ -97,12 +102,6 @@ START_FS = 40.0
 #: the model — correlates with the sensitivities and biases the fit (errors in variables:
 #: −0.3 % on k1 from 0.02 m/s² a_y noise on three slow sines, −0.02 % with it).
 LOWPASS_HZ = 5.0
-#: Shortest Bartlett lag [s] of the robust covariance: the scores are correlated over the
-#: roll response (a period and its decay); Andrews' plug-in alone, on a residual that is
-#: mostly white sensor noise, picks a few samples and misses that.
-MIN_HAC_S = 1.0
-
-
 def decimated_view(
     ay: np.ndarray, roll_rate: np.ndarray, dt: float, fit_fs: float = FIT_FS,
 ) -> tuple[np.ndarray, np.ndarray, float, int]:
@@ -149,26 +148,6 @@ def _correct(u: np.ndarray) -> np.ndarray:
     out = u.copy()
     out[1:-1] = u[1:-1] - (u[2:] - 2.0 * u[1:-1] + u[:-2]) / 12.0
     return out
-
-
-def _andrews_lag(g: np.ndarray) -> int:
-    """Bartlett bandwidth by Andrews' (1991) AR(1) plug-in on the score columns."""
-    n = g.shape[0]
-    num = den = 0.0
-    for a in range(g.shape[1]):
-        x = g[:, a]
-        x0, x1 = x[:-1], x[1:]
-        s00 = _dot(x0, x0)
-        if s00 <= 0:
-            continue
-        rho = float(np.clip(_dot(x0, x1) / s00, -0.97, 0.97))
-        sig2 = float(np.mean((x1 - rho * x0) ** 2))
-        num += 4.0 * rho * rho * sig2 * sig2 / ((1 - rho) ** 6 * (1 + rho) ** 2)
-        den += sig2 * sig2 / (1 - rho) ** 4
-    if not (den > 0 and math.isfinite(num) and math.isfinite(den)):
-        return 0
-    lag = 1.1447 * (num / den * n) ** (1.0 / 3.0)
-    return int(min(max(lag, 0.0), n // 4))
 
 
 def hac_covariance(g: np.ndarray, lag: int) -> np.ndarray:
@@ -461,10 +440,12 @@ class OEFit:
     """The output-error estimate and its uncertainty.
 
     model : the fitted :class:`RollModel` against the a_y as given (record frame).
-    cov : robust (sandwich, Bartlett/Newey–West) covariance of (k1, k2, k), 3×3.
+    cov : robust covariance of (k1, k2, k), 3×3: the sandwich with the residual's smoothed
+        spectrum (:func:`rollid.uncertainty.spectral_meat`).
     cov_white : the white-residual Cramér–Rao form σ²·(JᵀJ)⁻¹ of (k1, k2, k).
     p, names : the whole parameter vector (see :class:`OEProblem`) and its names.
-    segments : per-record nuisance values.  hac_lag : Bartlett lag [samples of the view].
+    segments : per-record nuisance values.  smooth_hz : half-width of the window that
+        smoothed the residual periodogram [Hz].
     fs_view : the rate the fit ran at [Hz].  cost : ½·Σ(weighted residual²).
     success / message / nfev / njev : from ``least_squares``.
     """
@@ -475,7 +456,7 @@ class OEFit:
     p: np.ndarray
     names: tuple[str, ...]
     segments: tuple[SegmentFit, ...]
-    hac_lag: int
+    smooth_hz: float
     fs_view: float
     cost: float
     success: bool
@@ -505,12 +486,14 @@ class OutputError:
         for a band-limited a_y.
     lowpass_hz : zero-phase low-pass applied to both signals first (None: off).
     max_nfev : most residual evaluations of ``least_squares``.
+    smooth_hz : half-width [Hz] of the window smoothing the residual periodogram for the
+        covariance (:data:`rollid.uncertainty.SMOOTH_HZ`).
     """
 
     def __init__(self, *, fit_fs: float = FIT_FS, rate_bias: bool = True,
                  initial_state: bool = True, skew: bool = False, max_skew: float = 0.1,
                  input_correction: bool = True, lowpass_hz: float | None = LOWPASS_HZ,
-                 max_nfev: int = 60) -> None:
+                 max_nfev: int = 60, smooth_hz: float = SMOOTH_HZ) -> None:
         if not (fit_fs > 0 and math.isfinite(fit_fs)):
             raise ValueError(f"fit_fs must be a positive rate in Hz, got {fit_fs!r}")
         self.fit_fs, self.rate_bias, self.initial_state = float(fit_fs), rate_bias, initial_state
@@ -520,6 +503,9 @@ class OutputError:
             raise ValueError(f"lowpass_hz must be a positive frequency in Hz or None, got "
                              f"{lowpass_hz!r}")
         self.lowpass_hz = lowpass_hz
+        if not (smooth_hz > 0 and math.isfinite(smooth_hz)):
+            raise ValueError(f"smooth_hz must be a positive frequency in Hz, got {smooth_hz!r}")
+        self.smooth_hz = float(smooth_hz)
 
     def problem(self, data: Sequence[tuple]) -> OEProblem:
         """The least-squares problem for records given as (ay, roll_rate, dt, mask[, edge]).
@@ -645,22 +631,18 @@ class OutputError:
             hinv = np.linalg.inv(h)
         except np.linalg.LinAlgError:
             hinv = np.full((n_p, n_p), np.inf)
-        # Scores of the three shared parameters, (JᵀJ)⁻¹-projected: the sandwich of p[:3]
-        # is then the long-run variance of h_i = (JᵀJ)⁻¹[:3]·J_iᵀ·r_i, whatever the number
-        # of nuisance parameters.  Segments are independent; within one, time order counts.
+        # The covariance of the three shared parameters: sensitivities (JᵀJ)⁻¹-projected
+        # (the nuisances are then accounted for, whatever their number), and per segment
+        # (independent records) the residual's own smoothed spectrum as its covariance.
         proj = hinv[:3, :].T
         meat = np.zeros((3, 3))
-        lags = []
         i = 0
         for seg in prob.segments:
             n = seg.u.size
-            hs = (j[i:i + n] * r[i:i + n, None]) @ proj
+            xs = j[i:i + n] @ proj
+            meat += spectral_meat(xs, r[i:i + n], seg.dt, weights=seg.w,
+                                  smooth_hz=self.smooth_hz)
             i += n
-            m = seg.w > 0
-            lag = _andrews_lag(hs[m]) if m.sum() > 10 else 0
-            lag = min(max(lag, int(round(MIN_HAC_S / seg.dt))), n // 4)
-            lags.append(lag)
-            meat += hac_covariance(hs, lag)
         n_fit = int(sum((seg.w > 0).sum() for seg in prob.segments))
         sigma2 = 2.0 * float(res.cost) / max(n_fit - n_p, 1)
         k1, k2 = _k12(p)
@@ -681,7 +663,7 @@ class OutputError:
                 n=int(m.sum()), residual=rs))
         return OEFit(model=prob.model(p), cov=cov, cov_white=cov_white, p=p,
                      names=tuple(prob.names()), segments=tuple(segs),
-                     hac_lag=int(max(lags) if lags else 0),
+                     smooth_hz=self.smooth_hz,
                      fs_view=1.0 / prob.segments[0].dt, cost=float(res.cost),
                      success=bool(res.success), message=str(res.message),
                      nfev=int(res.nfev), njev=int(res.njev or 0), start=start,

@@ -50,6 +50,7 @@ import scipy.signal
 from ..lti import zoh_transfer
 from ..model import G, RollModel
 from ..record import check_signal
+from ..uncertainty import SMOOTH_HZ, spectral_meat
 from ._kernels import rls as K
 
 __all__ = [
@@ -359,6 +360,114 @@ class RecursiveLeastSquares:
     def n_updates(self, state: np.ndarray) -> int:
         """How many regression samples were learnt from (gate open)."""
         return int(state[K.S_NUPD])
+
+    def regression(self, ay: np.ndarray, roll_rate: np.ndarray,
+                   dudt: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(idx, Ψ, y): the regression of a whole record as the kernel forms it from a
+        fresh state — input-sample index of every regression sample, regressors
+        ψ = [−y_{k−1}, −y_{k−2}, v_{k−1}, v_{k−2}(, v_{k−3})] and targets y_k, in the
+        kernel's scaled units (rows of the first few samples, before the regressors
+        exist, are nan).  Offline, for :meth:`estimate_covariance`; ``dudt`` is the
+        differentiator's output (computed here when None) for the paper's recipe.
+        """
+        u = check_signal(ay, "ay")
+        y = check_signal(roll_rate, "roll_rate", n=u.size)
+        cfg = self._cfg()
+        b = cfg[[K.C_FB0, K.C_FB1, K.C_FB2]]
+        a = np.r_[1.0, cfg[[K.C_FA1, K.C_FA2]]]
+        # the kernel starts both filters at rest on the first sample
+        zi = scipy.signal.lfilter_zi(b, a)
+        uf = scipy.signal.lfilter(b, a, u, zi=zi * u[0])[0]
+        yf = scipy.signal.lfilter(b, a, y, zi=zi * y[0])[0]
+        idx = np.arange(0, u.size, self.decimation)
+        ur, yr = uf[idx], yf[idx]
+        T = self.regression_dt
+        if self.differentiator is not None:
+            if dudt is None:
+                dudt, _ = self.differentiator.process(u, self.differentiator.initial_state())
+            vr = np.asarray(dudt, float)[idx]
+            # v_{k−j} is the differentiator's output j regression samples back
+            v = np.full(idx.size, np.nan)
+            v[1:] = vr[:-1]
+        else:
+            v = np.full(idx.size, np.nan)
+            v[1:] = np.diff(ur) / T          # v_{k−1}: the slope over [t_{k−1}, t_k]
+        nb_ = self.input_taps
+        psi = np.full((idx.size, 2 + nb_), np.nan)
+        k0 = nb_
+        psi[k0:, 0] = -yr[k0 - 1:-1]
+        psi[k0:, 1] = -yr[k0 - 2:-2]
+        for j in range(nb_):
+            psi[k0:, 2 + j] = v[k0 - j:idx.size - j]
+        psi[:, :2] /= self.Y_SCALE
+        psi[:, 2:] /= self.V_SCALE
+        return idx, psi, yr / self.Y_SCALE
+
+    def estimate_covariance(self, ay: np.ndarray, roll_rate: np.ndarray, out: RLSOutput,
+                            state: np.ndarray, *, smooth_hz: float = SMOOTH_HZ,
+                            dudt: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+        """Covariance of the final (k1, k2, k) of a whole-record run (``out, state`` from
+        :meth:`run` on these signals), and diagnostics.
+
+        The final θ is the weighted least-squares estimate with weights
+        w_k = Π_{j>k} λ_j over the updated samples (P_N⁻¹ = Σ w_k·ψ_k·ψ_kᵀ, up to the
+        prior); its covariance is P_N·(Σ_f Ψ̂_wᴴ·S_e·Ψ̂_w)·P_N with S_e the smoothed
+        spectrum of the equation-error residual e_k = y_k − ψ_kᵀθ_N — "P scaled by the
+        residual variance", with the residual's colour (the pre-filter and the
+        equation error's own filter A(q) colour it) accounted for
+        (:func:`rollid.uncertainty.spectral_meat`).  Then the delta method through the
+        pole mapping to (k1, k2, k).  It knows nothing of the equation error's bias when
+        the roll rate in ψ is noisy (errors in variables): that shows in the coverage
+        benchmark, not here.
+        """
+        idx, psi, yk = self.regression(ay, roll_rate, dudt)
+        npar = self.n_parameters
+        upd = np.asarray(out.updated, bool)[idx] & np.all(np.isfinite(psi), axis=1)
+        lam = np.where(upd, np.asarray(out.forgetting, float)[idx], 1.0)
+        # w_k = product of the forgetting factors of the updates after k
+        logl = np.log(np.clip(lam, 1e-300, 1.0))
+        after = np.concatenate([np.cumsum(logl[::-1])[::-1][1:], [0.0]])
+        w = np.where(upd, np.exp(after), 0.0)
+        th = np.array(state[K.S_TH:K.S_TH + npar], float)
+        ps = np.where(upd[:, None], psi, 0.0)
+        e = np.where(upd, yk - ps @ th, 0.0)
+        xw = ps * w[:, None]
+        h = xw.T @ ps
+        nan3 = np.full((3, 3), np.nan)
+        diag: dict[str, Any] = {"n_updates": int(upd.sum()),
+                                "effective_samples": float(w.sum() ** 2 / max((w * w).sum(),
+                                                                              1e-300)),
+                                "residual_rms": float(np.sqrt(np.mean(e[upd] ** 2)))
+                                if upd.any() else math.nan}
+        if upd.sum() < npar + 2:
+            return nan3, diag
+        try:
+            hinv = np.linalg.inv(h)
+        except np.linalg.LinAlgError:
+            return nan3, diag
+        cov_th = hinv @ spectral_meat(xw, e, self.regression_dt, weights=upd.astype(float),
+                                      smooth_hz=smooth_hz) @ hinv
+        white = diag["residual_rms"] ** 2 * hinv @ (xw.T @ xw) @ hinv
+        T = self.regression_dt
+        sc = self.Y_SCALE / self.V_SCALE
+
+        def cont(t: np.ndarray) -> np.ndarray:
+            k1, k2, kk, st = K.theta_to_continuous(float(t[0]), float(t[1]),
+                                                   float(t[2:].sum() * sc), 0.0, T)
+            return np.array([k1, k2, kk]) if st == K.ST_OK else np.full(3, np.nan)
+
+        grad = np.empty((3, npar))
+        sd = np.sqrt(np.maximum(np.diag(cov_th), 0.0))
+        for j in range(npar):
+            step = 1e-3 * sd[j] if sd[j] > 0 else 1e-9 * max(abs(th[j]), 1.0)
+            tp, tm = th.copy(), th.copy()
+            tp[j] += step
+            tm[j] -= step
+            grad[:, j] = (cont(tp) - cont(tm)) / (2 * step)
+        diag["sd_white"] = dict(zip(("k1", "k2", "k"),
+                                    np.sqrt(np.maximum(np.diag(grad @ white @ grad.T), 0))
+                                    .tolist(), strict=True))
+        return grad @ cov_th @ grad.T, diag
 
     def model(self, state: np.ndarray) -> tuple[RollModel | None, str]:
         """The current estimate as a continuous model, or (None, reason)."""

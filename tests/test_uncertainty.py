@@ -1,0 +1,152 @@
+"""Intervals of every method on known truth: the coloured-noise covariance, the online
+methods' regressions rebuilt exactly, and a short coverage run (the full one is
+``benchmarks/interval_coverage.py``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.signal
+import scipy.stats
+
+from rollid.estimators.observer import SlidingModeObserver
+from rollid.estimators.oe import OutputError
+from rollid.estimators.rls import RecursiveLeastSquares
+from rollid.identify import identify_record
+from rollid.model import RollModel
+from rollid.record import Record
+from rollid.testing import linear_drive
+from rollid.uncertainty import intervals, spectral_meat
+
+TRUE = RollModel(k1=120.0, k2=7.5, k=0.95)
+
+
+def _noisy(d, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    rr = d.roll_rate + math.radians(0.1) * rng.standard_normal(d.t.size)
+    ay = d.ay + 0.02 * rng.standard_normal(d.t.size)
+    return ay, rr
+
+
+@pytest.fixture(scope="module")
+def drive():
+    # simulated 10× finer than sampled: the samples are the continuous solution
+    return linear_drive(TRUE, fs=100.0, duration=40.0)
+
+
+def test_spectral_meat_is_the_toeplitz_covariance_on_average():
+    rng = np.random.default_rng(11)
+    n, dt = 1500, 0.01
+    t = np.arange(n) * dt
+    x = np.column_stack([np.sin(2 * np.pi * 1.3 * t) * np.exp(-((t - 7) / 3) ** 2),
+                         np.cos(2 * np.pi * 0.7 * t)])
+    # white: σ²·XᵀX
+    white = np.mean([spectral_meat(x, 2.0 * rng.standard_normal(n), dt) for _ in range(300)],
+                    axis=0)
+    np.testing.assert_allclose(np.diag(white), 4.0 * np.diag(x.T @ x), rtol=0.06)
+    # AR(1), ρ = 0.9: Xᵀ·Σ·X with the exact Toeplitz Σ (the white bound is 19× smaller)
+    a = 0.9
+    sig = scipy.linalg.toeplitz(a ** np.arange(n) / (1 - a * a))
+    ar = np.mean([spectral_meat(x, scipy.signal.lfilter(
+        [1.0], [1.0, -a], rng.standard_normal(n + 200))[200:], dt) for _ in range(300)], axis=0)
+    np.testing.assert_allclose(np.diag(ar), np.diag(x.T @ sig @ x), rtol=0.08)
+
+
+@pytest.mark.parametrize("paper", [False, True])
+def test_rls_regression_rebuilt_reproduces_the_kernels_theta_and_p(drive, paper):
+    ay, rr = _noisy(drive, 1)
+    est = RecursiveLeastSquares.paper(0.01) if paper else RecursiveLeastSquares(0.01)
+    out, st = est.run(ay, rr)
+    idx, psi, y = est.regression(ay, rr)
+    upd = out.updated[idx] & np.all(np.isfinite(psi), axis=1)
+    assert upd.sum() > 0.5 * idx.size
+    lam = np.where(upd, out.forgetting[idx], 1.0)
+    w = np.where(upd, np.exp(np.concatenate([np.cumsum(np.log(lam)[::-1])[::-1][1:], [0]])),
+                 0.0)
+    ps = np.where(upd[:, None], psi, 0.0)
+    h = (ps * w[:, None]).T @ ps
+    theta = np.linalg.solve(h, (ps * w[:, None]).T @ np.where(upd, y, 0.0))
+    # the prior P0 = 1e6·I is all that separates them
+    np.testing.assert_allclose(theta, est.theta(st) * np.r_[1, 1, [est.V_SCALE / est.Y_SCALE]
+                                                            * (est.n_parameters - 2)],
+                               rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(np.linalg.inv(h), est.covariance(st), rtol=1e-3,
+                               atol=1e-4 * np.abs(est.covariance(st)).max())
+
+
+@pytest.mark.parametrize("forgetting", [1.0, 0.999])
+def test_observer_regression_rebuilt_reproduces_its_estimate(drive, forgetting):
+    ay, rr = _noisy(drive, 2)
+    obs = SlidingModeObserver(0.01, TRUE.k, forgetting=forgetting)
+    out = obs.run(ay, rr)
+    om = math.sqrt(obs.k1_nominal)
+    ok = out["excited"] > 0.5
+    phi = np.column_stack([out["z1_reg"], out["z2_reg"] / om])[ok]
+    n_after = np.concatenate([np.cumsum(ok[::-1])[::-1][1:], [0]])[ok]
+    w = forgetting ** n_after
+    theta = np.linalg.solve((phi * w[:, None]).T @ phi,
+                            (phi * w[:, None]).T @ -out["injection"][ok])
+    assert theta[0] + obs.k1_nominal == pytest.approx(out["k1"][-1], rel=1e-7)
+    assert theta[1] / om + obs.k2_nominal == pytest.approx(out["k2"][-1], rel=1e-7)
+    cov, diag = obs.estimate_covariance(ay, rr, out, k_var=1e-6)
+    # k's variance reaches k2 almost one to one in relative terms (the regression explains
+    # k·v with it), and k's own row is k's
+    assert cov[2, 2] == 1e-6 and diag["dk1k2_dk"][1] > 0
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+    none, _ = SlidingModeObserver(0.01, TRUE.k, solver="delayed").estimate_covariance(
+        ay, rr, SlidingModeObserver(0.01, TRUE.k, solver="delayed").run(ay, rr))
+    assert np.all(np.isnan(none))
+
+
+def test_intervals_of_every_method_cover_the_truth(drive):
+    # 20 noise seeds (not those of the benchmark), roll-rate and a_y noise: each nominal
+    # 95 % interval of k1, k2, k must cover the truth in ≥ 16 of 20 (binomial at 95 %:
+    # P(≤ 15) = 1.6 %; the old Bartlett sandwich, 82–90 % in the benchmark, fails about one
+    # parameter in three) and the reported sd must be within [0.6, 1.6] of the spread
+    runs = range(500, 520)
+    names = ("k1", "k2", "k")
+    hits = {m: dict.fromkeys(names, 0) for m in ("oe", "rls", "smo")}
+    vals = {m: {n: [] for n in names} for m in hits}
+    sds = {m: {n: [] for n in names} for m in hits}
+    for seed in runs:
+        ay, rr = _noisy(drive, seed)
+        res = identify_record(Record(t=drive.t, ay=ay, roll_rate=rr, source="linear"),
+                              check=False, skew=None)
+        for m in hits:
+            r = res[m]
+            assert r.valid, (m, seed, r.reasons)
+            u = r.uncertainty
+            for n in names:
+                lo, hi = u[f"{n}_ci95"]
+                hits[m][n] += lo <= getattr(TRUE, n) <= hi
+                vals[m][n].append(getattr(r.model, n))
+                sds[m][n].append(u["sd"][n])
+    assert scipy.stats.binom.cdf(15, 20, 0.95) < 0.02
+    for m in hits:
+        for n in names:
+            ratio = np.mean(sds[m][n]) / np.std(vals[m][n], ddof=1)
+            assert hits[m][n] >= 16 and 0.6 <= ratio <= 1.6, (m, n, hits[m][n], ratio)
+
+
+def test_online_intervals_use_the_one_definition(drive):
+    ay, rr = _noisy(drive, 3)
+    res = identify_record(Record(t=drive.t, ay=ay, roll_rate=rr, source="linear"),
+                          check=False, skew=None)
+    for m in ("rls", "smo"):
+        r = res[m]
+        assert r.uncertainty["basis"]
+        # the figures' intervals are the delta method of the (k1, k2, k) covariance alone
+        cov = np.diag([r.uncertainty["sd"][n] ** 2 for n in ("k1", "k2", "k")])
+        again = intervals(r.model, cov)
+        for n in ("k1", "k2", "k"):
+            assert again[f"{n}_ci95"] == pytest.approx(r.uncertainty[f"{n}_ci95"])
+    # smo's k is Method 1's: the same interval
+    assert res["smo"].uncertainty["k_ci95"] == pytest.approx(res["rls"].uncertainty["k_ci95"])
+
+
+def test_oe_smoothing_must_be_positive():
+    with pytest.raises(ValueError, match="smooth_hz"):
+        OutputError(smooth_hz=0.0)
