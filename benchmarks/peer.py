@@ -84,15 +84,17 @@ def max_e_phi(m: RollModel, rec: Record) -> float:
     return math.degrees(float(np.max(np.abs(phi - rec.roll_angle))))
 
 
-def records(quick: bool):
+def records(quick: bool, seed: int = 1, noisy_only: bool = False):
+    """The records; ``seed`` is the simulator's (manoeuvre and sensor noise) and, + 6, the
+    linear plant's noise seed (7 for the first table)."""
     plants = [RollModel(120.0, 7.5, 0.95), RollModel(200.0, 12.0, 1.4),
               RollModel(60.0, 6.0, 0.45)]
     for m in plants[:1] if quick else plants:
         d = linear_drive(m, fs=100.0, duration=100.0)
-        for noise in ("clean", "noisy"):
+        for noise in ("noisy",) if noisy_only else ("clean", "noisy"):
             rr, ay = d.roll_rate, d.ay
             if noise == "noisy":
-                rng = np.random.default_rng(7)
+                rng = np.random.default_rng(seed + 6)
                 rr = rr + math.radians(0.1) * rng.standard_normal(rr.size)
                 ay = ay + 0.02 * rng.standard_normal(ay.size)
             rec = Record(t=d.t, ay=ay, roll_rate=rr, roll_angle=d.roll_angle,
@@ -104,7 +106,7 @@ def records(quick: bool):
         for man in mans:
             for sensor in ("ideal", "mems"):
                 run = simulate(vehicle=car, manoeuvre=man, speed_kmh=80.0, fs=100.0,
-                               sensor=sensor, seed=1)
+                               sensor=sensor, seed=seed)
                 yield (f"{car} {man} {sensor}", run.record, ceiling_of(run), run.equivalent)
 
 
@@ -121,6 +123,43 @@ def ceiling_of(run) -> RollModel:
         dt = float(tr["t"][1] - tr["t"][0])
         _CEILINGS[key] = peer_fit(tr["ay_true"], tr["roll_rate_true"], dt)
     return _CEILINGS[key]
+
+
+SEEDS = (1, 2, 3, 4, 5)
+SEEDS_DOC = (
+    "One seed is one noise realisation: a sensor's noise moves both fits alike (on the "
+    "MEMS drives by about −0.05 %, the same for both), and the peer's own bias (its "
+    "first-order hold, +0.03 to +0.2 %, plain on the noise-free rows) can cancel it by "
+    "chance. So the comparison is made over five seeds (simulator seeds 1–5: manoeuvre and "
+    "noise; linear plant: noise seeds 7–11), as the RMS of each parameter's error over the "
+    "seeds, on every record that has noise or a random manoeuvre (a clean linear record "
+    "is the same for every seed).")
+
+
+def seeds_table(quick: bool) -> tuple[list[str], str]:
+    """RMS error over SEEDS per record and parameter, peer against oe."""
+    errs: dict[str, list[tuple[list[float], list[float]]]] = {}
+    for seed in SEEDS:
+        for name, rec, ref, _ in records(quick, seed=seed, noisy_only=True):
+            mp = peer_fit(rec.ay, rec.roll_rate, rec.dt)
+            mo = oe_fit(rec.ay, rec.roll_rate, rec.dt)
+            errs.setdefault(name, []).append(
+                ([100 * (getattr(mp, a) / getattr(ref, a) - 1) for a in ("k1", "k2", "k")],
+                 [100 * (getattr(mo, a) / getattr(ref, a) - 1) for a in ("k1", "k2", "k")]))
+    rows = [f"| record (over seeds {SEEDS[0]}–{SEEDS[-1]}) | peer RMS e_k1/e_k2/e_k % | "
+            "oe RMS e_k1/e_k2/e_k % |", "|---|---|---|"]
+    worse = []
+    for name, pairs in errs.items():
+        p = np.sqrt(np.mean(np.square([a for a, _ in pairs]), axis=0))
+        o = np.sqrt(np.mean(np.square([b for _, b in pairs]), axis=0))
+        if np.any(o > p + 0.01):
+            worse.append(name)
+        rows.append(f"| {name} | {' / '.join(f'{x:.3f}' for x in p)} | "
+                    f"{' / '.join(f'{x:.3f}' for x in o)} |")
+    verdict = (f"Over the seeds: oe's RMS error above the peer's by more than 0.01 % on some "
+               f"parameter on {len(worse)} of {len(errs)} records"
+               f"{': ' + ', '.join(worse) if worse else ''}.")
+    return rows, verdict
 
 
 def speed_table(quick: bool) -> list[str]:
@@ -169,9 +208,13 @@ def main(argv: list[str] | None = None) -> int:
             f"{max_e_phi(mp, rec):.4f} / {max_e_phi(mo, rec):.4f} / {max_e_phi(ref, rec):.4f} | "
             f"{pct(mp, equiv) + '; ' + pct(mo, equiv) if equiv is not None else '-'} |")
         print(lines[-1], flush=True)
-    summary = (f"oe worse than the peer by more than 0.01 % on some parameter: "
-               f"{', '.join(worse) if worse else 'none'} ({len(lines) - 2} records)")
+    summary = (f"Seed 1 alone: oe worse than the peer by more than 0.01 % on some parameter "
+               f"on {len(worse)} of {len(lines) - 2} records"
+               f"{': ' + ', '.join(worse) if worse else ''}.")
     print(summary)
+    seeds, verdict = seeds_table(args.quick)
+    print("\n".join(seeds))
+    print(verdict)
     speed = speed_table(args.quick)
     print("\n".join(speed))
     if args.write:
@@ -179,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
                 "`python benchmarks/peer.py --write`.\n\n" + __doc__.split("\n\n", 1)[1]
                 .rsplit("\n\nRun:", 1)[0] + "\n\nErrors against the reference (linear: the "
                 "plant; simulator: the ground-truth fit).\n\n" + "\n".join(lines) + "\n\n"
-                + summary + "\n\n" + "\n".join(speed) + "\n")
+                + summary + "\n\n" + SEEDS_DOC + "\n\n" + "\n".join(seeds) + "\n\n"
+                + verdict + "\n\n" + "\n".join(speed) + "\n")
         tmp = args.out.with_name(args.out.name + ".tmp")
         tmp.write_text(text, encoding="utf-8")
         tmp.replace(args.out)

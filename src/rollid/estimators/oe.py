@@ -97,11 +97,45 @@ START_FN_HZ = tuple(np.geomspace(0.4, 5.0, 12))
 START_ZETA = (0.1, 0.25, 0.45, 0.7, 1.1)
 #: Rate [Hz] of the view the start grid is searched on.
 START_FS = 40.0
-#: Default low-pass [Hz] applied alike to a_y and roll rate before the fit (zero phase).
-#: The roll lives below it; above it a_y carries sensor noise only, which — fed through
-#: the model — correlates with the sensitivities and biases the fit (errors in variables:
-#: −0.3 % on k1 from 0.02 m/s² a_y noise on three slow sines, −0.02 % with it).
+#: Lowest low-pass [Hz] applied alike to a_y and roll rate before the fit (zero phase).
+#: Above a_y's band it carries sensor noise only, which — fed through the model —
+#: correlates with the sensitivities and biases the fit (errors in variables: about
+#: −0.4 % without a low-pass, −0.1 % with 5 Hz, on three slow noisy sines; see
+#: docs/benchmarks-oe-calibration.md).
 LOWPASS_HZ = 5.0
+#: ``lowpass_hz="auto"``: the cut-off is BAND_FACTOR × the frequency below which
+#: BAND_POWER of a_y's power lies, never below LOWPASS_HZ.  On a nonlinear car a cut-off
+#: inside the band changes how the criterion weights frequencies and so which linear
+#: model fits best (a few hundredths of a percent at 5 Hz on broadband drives).  Chosen on
+#: benchmarks/oe_calibration.py's drives (60 km/h, seeds 2–3; slow sines from seed 101),
+#: not the reported ones.
+BAND_FACTOR = 4.0
+#: Fraction of a_y's power (mean removed) that defines its band for ``"auto"``.
+BAND_POWER = 0.999
+
+
+def band_edge_hz(u: np.ndarray, dt: float, power: float | None = None) -> float:
+    """The frequency [Hz] below which ``power`` (default :data:`BAND_POWER`) of the
+    signal's power (mean removed) lies."""
+    power = BAND_POWER if power is None else power
+    x = np.asarray(u, float) - float(np.mean(u))
+    p = np.abs(scipy.fft.rfft(x)) ** 2
+    c = np.cumsum(p[1:])
+    if c.size == 0 or not c[-1] > 0:
+        return 0.0
+    i = int(np.searchsorted(c, power * c[-1]))
+    return float((i + 1) / (x.size * dt))
+
+
+def lowpass_cutoff(u: np.ndarray, dt: float, lowpass_hz: float | str | None) -> float | None:
+    """The low-pass [Hz] :class:`OutputError` applies to a record (None: none)."""
+    if lowpass_hz is None:
+        return None
+    if lowpass_hz == "auto":
+        return max(LOWPASS_HZ, BAND_FACTOR * band_edge_hz(u, dt))
+    return float(lowpass_hz)
+
+
 def decimated_view(
     ay: np.ndarray, roll_rate: np.ndarray, dt: float, fit_fs: float = FIT_FS,
 ) -> tuple[np.ndarray, np.ndarray, float, int]:
@@ -484,7 +518,9 @@ class OutputError:
     skew : fit the channel skew τ per record (a_y late by τ), within ±``max_skew`` s.
     input_correction : pre-filter the input so that the FOH step is O(h⁴) accurate
         for a band-limited a_y.
-    lowpass_hz : zero-phase low-pass applied to both signals first (None: off).
+    lowpass_hz : zero-phase low-pass [Hz] applied to both signals first; ``"auto"``
+        (default): :data:`BAND_FACTOR` × a_y's :data:`BAND_POWER` band, at least
+        :data:`LOWPASS_HZ` (see :func:`lowpass_cutoff`); None: off.
     max_nfev : most residual evaluations of ``least_squares``.
     smooth_hz : half-width [Hz] of the window smoothing the residual periodogram for the
         covariance (:data:`rollid.uncertainty.SMOOTH_HZ`).
@@ -492,16 +528,18 @@ class OutputError:
 
     def __init__(self, *, fit_fs: float = FIT_FS, rate_bias: bool = True,
                  initial_state: bool = True, skew: bool = False, max_skew: float = 0.1,
-                 input_correction: bool = True, lowpass_hz: float | None = LOWPASS_HZ,
+                 input_correction: bool = True, lowpass_hz: float | str | None = "auto",
                  max_nfev: int = 60, smooth_hz: float = SMOOTH_HZ) -> None:
         if not (fit_fs > 0 and math.isfinite(fit_fs)):
             raise ValueError(f"fit_fs must be a positive rate in Hz, got {fit_fs!r}")
         self.fit_fs, self.rate_bias, self.initial_state = float(fit_fs), rate_bias, initial_state
         self.skew, self.max_skew = skew, float(max_skew)
         self.input_correction, self.max_nfev = input_correction, int(max_nfev)
-        if lowpass_hz is not None and not (lowpass_hz > 0 and math.isfinite(lowpass_hz)):
-            raise ValueError(f"lowpass_hz must be a positive frequency in Hz or None, got "
-                             f"{lowpass_hz!r}")
+        if lowpass_hz is not None and lowpass_hz != "auto" and not (
+                isinstance(lowpass_hz, (int, float)) and lowpass_hz > 0
+                and math.isfinite(lowpass_hz)):
+            raise ValueError(f"lowpass_hz must be a positive frequency in Hz, 'auto' or None, "
+                             f"got {lowpass_hz!r}")
         self.lowpass_hz = lowpass_hz
         if not (smooth_hz > 0 and math.isfinite(smooth_hz)):
             raise ValueError(f"smooth_hz must be a positive frequency in Hz, got {smooth_hz!r}")
@@ -521,10 +559,11 @@ class OutputError:
             ay = check_signal(ay, "ay")
             rr = check_signal(rr, "roll_rate", n=ay.size)
             u, y, h, q = decimated_view(ay, rr, dt, self.fit_fs)
-            if self.lowpass_hz is not None and self.lowpass_hz < 0.4 / h:
+            fc = lowpass_cutoff(u, h, self.lowpass_hz)
+            if fc is not None and fc < 0.4 / h:
                 # one zero-phase filter on both: the input-output relation is unchanged
-                sos = scipy.signal.butter(2, self.lowpass_hz, fs=1.0 / h, output="sos")
-                pad = min(u.size - 1, 3 * int(round(1.0 / (self.lowpass_hz * h))))
+                sos = scipy.signal.butter(2, fc, fs=1.0 / h, output="sos")
+                pad = min(u.size - 1, 3 * int(round(1.0 / (fc * h))))
                 u = np.ascontiguousarray(scipy.signal.sosfiltfilt(sos, u, padlen=pad))
                 y = np.ascontiguousarray(scipy.signal.sosfiltfilt(sos, y, padlen=pad))
             w = np.ones(u.size)
