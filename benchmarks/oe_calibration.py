@@ -41,6 +41,7 @@ from peer import ceiling_of
 from rollid.estimators import oe
 from rollid.model import RollModel
 from rollid.sim import list_vehicles, simulate
+from rollid.testing import truth_drive
 
 TRUE = RollModel(k1=120.0, k2=7.5, k=0.95)
 FS = 100.0
@@ -52,15 +53,14 @@ RULES = (("none", None), ("5 Hz", 5.0), ("20 Hz", 20.0),
 
 
 def sine(f: float, seed: int, duration: float = 12.0, amp: float = 4.0):
-    over = 10
-    n = int(duration * FS) + 1
-    tf = np.linspace(0.0, duration, (n - 1) * over + 1)
-    fade = np.clip(tf, 0, 1) * np.clip(duration - tf, 0, 1)
-    ayf = amp * np.sin(2 * np.pi * f * tf) * fade
-    _, phid = TRUE.simulate(ayf, tf[1] - tf[0])
-    rng = np.random.default_rng(seed)
-    return (ayf[::over] + 0.02 * rng.standard_normal(n),
-            phid[::over] + math.radians(0.1) * rng.standard_normal(n))
+    """A sine steer faded in and out over 1 s, the plant simulated 10× finer than sampled,
+    0.02 m/s² and 0.1 °/s white noise: (a_y, roll rate)."""
+    def ay(t: np.ndarray) -> np.ndarray:
+        return amp * np.sin(2 * np.pi * f * t) * np.clip(t, 0, 1) * np.clip(duration - t, 0, 1)
+
+    d = truth_drive(TRUE, FS, duration, ay=ay, oversample=10, noise_ay=0.02,
+                    noise_rate=math.radians(0.1), seed=seed)
+    return d.ay, d.roll_rate
 
 
 def fitter(rule):

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 import scipy.optimize
+from _bench import write
 
 from rollid.estimators.oe import OutputError
 from rollid.estimators.rls import DEFAULT_PRIOR
@@ -224,10 +225,7 @@ def main(argv: list[str] | None = None) -> int:
                 "plant; simulator: the ground-truth fit).\n\n" + "\n".join(lines) + "\n\n"
                 + summary + "\n\n" + SEEDS_DOC + "\n\n" + "\n".join(seeds) + "\n\n"
                 + verdict + "\n\n" + "\n".join(speed) + "\n")
-        tmp = args.out.with_name(args.out.name + ".tmp")
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(args.out)
-        print(f"wrote {args.out}")
+        write(args, text)
     return 0
 
 
