@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import math
 import sys
 import time
@@ -80,10 +81,63 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x * x)))
 
 
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, float | int | str | bool) or x is None:
+        return x
+    if hasattr(x, "summary"):
+        return _jsonable(x.summary())
+    return repr(x)
+
+
+def _detail(res: Any, r: Any, eq: Any) -> dict[str, Any]:
+    """The figures behind a verdict (for --save: study a miss without re-running)."""
+    idf = res.identifiability
+    figs = idf.get("figures", {})
+    oe_err = math.nan
+    if "oe_k1" in figs:
+        from rollid.model import RollModel
+        oe_err = _model_error(RollModel(figs["oe_k1"], figs["oe_k2"], figs["oe_k"]), eq)
+    return _jsonable({
+        "verdict_reasons": idf.get("reasons", []), "figures": figs,
+        "skew": idf.get("preprocessing", {}).get("skew", {}),
+        "check_oe_error": oe_err, "reasons": list(r.reasons),
+        "model_choice": r.diagnostics.get("model_choice", {}),
+        "held_out": {k: v for k, v in r.diagnostics.get("held_out", {}).items()
+                     if k != "fold_models"},
+        "truth": {"k1": eq.k1, "k2": eq.k2, "k": eq.k}})
+
+
+def _tone_check(res: Any, eq: Any, skew: float) -> dict[str, float] | None:
+    """What a single-frequency record says (gain and phase of φ/a_y at its frequency)
+    against the truth there: the true model's gain, and its phase minus the skew left in
+    the record (the simulated roll rate is late by ``skew``; a compensated delay is
+    taken off)."""
+    st = res.identifiability.get("figures", {}).get("single_tone")
+    if not st:
+        return None
+    sk = res.identifiability.get("preprocessing", {}).get("skew", {})
+    left = skew + (sk.get("delay_s", 0.0) if sk.get("compensated") else 0.0)
+    f0 = st["f_Hz"]
+    gain, phase = eq.gain_phase(f0)
+    true_gain = math.degrees(float(gain)) * 9.80665
+    true_phase = float(phase) - 360.0 * f0 * left
+    return {"f_Hz": f0, "gain_error": st["gain_deg_per_g"] / true_gain - 1,
+            "phase_error_deg": st["phase_deg"] - true_phase}
+
+
 def run_case(case: dict[str, Any]) -> list[dict[str, Any]]:
     """Simulate one case, identify it, and return one row per method."""
     from rollid.identifiability import best_gradient
     from rollid.identify import analysis_view, identify_record, roll_angle_offline
+    from rollid.policy import DEFAULT_POLICY
     from rollid.record import InputError
     from rollid.sim import simulate
 
@@ -104,7 +158,7 @@ def run_case(case: dict[str, Any]) -> list[dict[str, Any]]:
                                  "skew", "ay_target", "reference", "seed")}
     t0 = time.perf_counter()
     try:
-        res = identify_record(rec)
+        res = identify_record(rec, policy=DEFAULT_POLICY.replace(**case.get("policy", {})))
     except InputError as exc:
         return [dict(base, method=m, given="refused", deserved="none", note=exc.problem,
                      model_error=math.nan, small_signal_error=math.nan, grad_error=math.nan,
@@ -116,6 +170,7 @@ def run_case(case: dict[str, Any]) -> list[dict[str, Any]]:
     # the static model's roll angle against the truth (what "gradient" would give)
     e_static = _rms(gf.value * res.record.ay - phi_true) if math.isfinite(gf.value) \
         else math.inf
+    tone = _tone_check(res, eq, case["skew"])
     rows = []
     for name, r in res.methods.items():
         cand = r.diagnostics.get("candidate_in_record_frame")
@@ -134,6 +189,8 @@ def run_case(case: dict[str, Any]) -> list[dict[str, Any]]:
         used_grad_err = abs(r.gradient / eq.roll_gradient - 1) if math.isfinite(r.gradient) \
             else math.nan
         rows.append(dict(base, method=name, given=given, deserved=deserved,
+                         verdict=res.identifiability.get("identifiable"), tone=tone,
+                         detail=_detail(res, r, eq),
                          model_error=m_err if given == "dynamic" else math.nan,
                          small_signal_error=_model_error(cand, small)
                          if given == "dynamic" else math.nan,
@@ -211,10 +268,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--write", action="store_true",
                     help="write docs/benchmarks-verdicts.md (default: print only)")
     ap.add_argument("--list", action="store_true", help="print each row as it comes")
+    ap.add_argument("--policy", metavar="NAME=VALUE", action="append", default=[],
+                    help="run with this Policy threshold changed (repeatable; for studies "
+                         "on the calibration half, e.g. --policy max_skew_k2=0.18)")
+    ap.add_argument("--save", metavar="PATH", type=Path, default=None,
+                    help="also write every row with the figures behind its verdict as JSON "
+                         "(to study the misses without re-running)")
     args = ap.parse_args(argv)
     if args.n < 1:
         ap.error("--n must be at least 1")
-    cases = grid(args.n)
+    changes: dict[str, Any] = {}
+    from rollid.policy import DEFAULT_POLICY
+
+    for item in args.policy:
+        name, _, value = item.partition("=")
+        if not hasattr(DEFAULT_POLICY, name) or not value:
+            ap.error(f"--policy {item!r}: expected NAME=VALUE with NAME a Policy field")
+        try:
+            changes[name] = type(getattr(DEFAULT_POLICY, name))(float(value))
+            DEFAULT_POLICY.replace(**changes)
+        except (TypeError, ValueError) as exc:
+            ap.error(f"--policy {item!r}: {exc}")
+    cases = [dict(c, policy=changes) for c in grid(args.n)]
     if args.subset != "all":
         parity = 1 if args.subset == "report" else 0
         cases = [c for c in cases if c["index"] % 2 == parity]
@@ -237,11 +312,16 @@ def main(argv: list[str] | None = None) -> int:
                           f"{100 * r.get('candidate_error', math.nan):6.1f} % | "
                           f"{r['note'][:110]}", flush=True)
     elapsed = time.perf_counter() - t0
+    if args.save is not None:
+        tmp = args.save.with_name(args.save.name + ".tmp")
+        tmp.write_text(json.dumps(_jsonable(rows), indent=1, default=repr))
+        tmp.replace(args.save)
     conf, st = confusion(rows)
     out = [f"# Verdicts against known truth ({args.subset} subset)", "",
            f"{len(cases)} simulated records, {st['n']} verdicts (one per record and method), "
            "generated by "
-           f"`python benchmarks/verdicts.py --n {args.n} --subset {args.subset}` "
+           f"`python benchmarks/verdicts.py --n {args.n} --subset {args.subset}"
+           + "".join(f" --policy {k}={v}" for k, v in changes.items()) + "` "
            f"({elapsed:.0f} s). Deserved dynamic: the method's model within "
            f"{DYN_TOL:.0%} (k1, k2, k) of the run's ground-truth linear model (least squares on "
            "the noise-free simulated motion) and its roll "
@@ -256,6 +336,22 @@ def main(argv: list[str] | None = None) -> int:
            f"- judged dynamic with a model > {FALSE_DYN_TOL:.0%} off: {st['false_dynamic']};"
            " target 0", "", "## Errors per verdict given", "", *per_verdict(rows), "",
            "## Per manoeuvre", "", *by_manoeuvre(rows), ""]
+    tones = {r["index"]: r["tone"] for r in rows if r.get("tone")}
+    if tones:
+        ge = [abs(t["gain_error"]) for t in tones.values()]
+        pe = [abs(t["phase_error_deg"]) for t in tones.values()]
+        sel = [r for r in rows if r["index"] in tones]
+        d = Counter(r["deserved"] for r in sel)
+        g = Counter(r["given"] for r in sel)
+        out += ["## Single-frequency records: what they can honestly say", "",
+                f"{len(tones)} records have a_y at one frequency (the verdict gives the "
+                "roll's gain and phase there instead of a model). Against the truth at that "
+                "frequency (the ground-truth model's gain, and its phase less the skew left "
+                f"in the record): gain error median {100 * np.median(ge):.1f} %, max "
+                f"{100 * np.max(ge):.1f} %; phase error median {np.median(pe):.1f}°, max "
+                f"{np.max(pe):.1f}°. Their verdicts (per method): deserved dynamic / "
+                f"gradient / none {d['dynamic']} / {d['gradient']} / {d['none']}, given "
+                f"{g['dynamic']} / {g['gradient']} / {g['none'] + g['refused']}.", ""]
     if st["false_dynamic_rows"]:
         out += ["## Judged dynamic with a model > 5 % off", ""]
         for r in st["false_dynamic_rows"]:

@@ -165,6 +165,48 @@ def test_step_steer_with_a_consistent_fit_is_dynamic():
             assert abs(r.model.k1 / TRUTH.k1 - 1) < 0.05, r.model
 
 
+def test_simulated_step_steer_with_aligned_channels_is_dynamic_from_the_full_band_fit():
+    # ISO 7401 step on the nonlinear simulator, channels known to be aligned (skew=0):
+    # the verdict's band-passed fit loses the step's level (its k/k1 ~10 % off the static
+    # gradient, so the record was judged "gradient"); Method 3's full-band fit with rate
+    # bias and initial state now judges the one transient.
+    from rollid.identify import identify_record
+    from rollid.sim import simulate
+
+    run = simulate("compact_car", "step", speed_kmh=80.0, fs=FS, sensor="ideal", seed=500,
+                   ay_target=2.0)
+    gt = run.meta["ground_truth_fit"]
+    truth = RollModel(gt["k1"], gt["k2"], gt["k"])
+    res = identify_record(run.record, skew=0, methods=("oe",))
+    v = res.identifiability
+    assert v["identifiable"] == "dynamic", v["reasons"]
+    assert v["figures"]["transient_fit"].startswith("oe")
+    oe = res["oe"]
+    assert oe.model_used == "dynamic"
+    for a in ("k1", "k2", "k"):
+        assert abs(getattr(oe.model, a) / getattr(truth, a) - 1) < 0.02, (a, oe.model)
+
+
+def test_step_steer_with_a_skew_it_cannot_pin_down_is_not_dynamic():
+    # An 8 ms skew on a single step: the skew estimate's sd (~3 ms) cannot exclude it, so
+    # k2 is uncertain by k1·τ/k2 ≈ 20 %.  With the old bound (0.25) the record was judged
+    # dynamic with Method 3's k1 9 % off; the calibrated bound refuses the dynamics.
+    t, ay, phi, rr = _fine(lambda t: _smooth_step(t, 1.0, 0.3, 4.0), 8.0)
+    rng = np.random.default_rng(1)
+    ay = ay + 0.02 * rng.standard_normal(t.size)
+    rr = shift(rr, 1.0 / FS, 0.008) + math.radians(0.05) * rng.standard_normal(t.size)
+    loose = identify(t, ay, rr, roll_angle=phi, methods=("oe",),
+                     policy=DEFAULT_POLICY.replace(max_skew_k2=0.25))
+    cand = loose["oe"].diagnostics["candidate_in_record_frame"]
+    assert loose["oe"].model_used == "dynamic" and abs(cand.k1 / TRUTH.k1 - 1) > 0.05
+    res = identify(t, ay, rr, roll_angle=phi, methods=("oe",))
+    v = res.identifiability
+    assert v["identifiable"] == "gradient", v["reasons"]
+    assert any("skew not pinned down" in r for r in v["reasons"])
+    assert res["oe"].model_used == "gradient"
+    assert abs(res["oe"].gradient / TRUTH.roll_gradient - 1) < 0.03
+
+
 @pytest.mark.parametrize("reference", [True, False])
 def test_steady_circle_gives_the_gradient(reference):
     t, ay, phi, rr = _fine(lambda t: _smooth_step(t, 1.0, 2.0, 4.0), 20.0)
@@ -187,6 +229,27 @@ def test_ramp_steer_gives_the_gradient_from_the_integrated_roll_rate():
     assert v["figures"]["gradient_source"].startswith("integrated roll rate")
     for r in res:
         assert abs(r.gradient / TRUTH.roll_gradient - 1) < 0.02
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_slow_ramp_steer_takes_the_quasi_static_fit_over_an_unexcited_band_fit(seed):
+    # ISO 4138 slow ramp steer on the nonlinear simulator, INS sensors, no reference: the
+    # band-passed fit has the narrower interval but almost no a_y in 0.05–1 Hz, so the
+    # excitation check refuses it; the verdict used to take it anyway and say "none".
+    from rollid.identifiability import _rel_ci, assess, best_gradient
+    from rollid.sim import simulate
+
+    run = simulate("midsize_sedan", "ramp_steer", speed_kmh=110.0, fs=FS, sensor="ins",
+                   seed=seed, ay_target=4.0)
+    rec = run.record.replace(roll_angle=None)
+    gt = run.meta["ground_truth_fit"]
+    truth = gt["k"] / gt["k1"]
+    use, band, qs = best_gradient(rec)
+    assert band.ay_rms < DEFAULT_POLICY.min_ay_band_rms and _rel_ci(band) < _rel_ci(qs)
+    assert use is qs
+    v = assess(rec)
+    assert v.verdict == "gradient", v.reasons
+    assert abs(v.gradient.value / truth - 1) < 0.02
 
 
 # -- saturation -----------------------------------------------------------------------

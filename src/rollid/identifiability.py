@@ -250,11 +250,16 @@ def best_gradient(record: Record, policy: Policy = DEFAULT_POLICY
 
     The quasi-static fit (:func:`~rollid.fits.static_gradient_fit`) is used when it
     passes on its own with R² ≥ ``policy.quasi_static_r2`` and either the band-passed fit
-    fails or the quasi-static one has the narrower relative 95 % interval.
+    fails or the quasi-static one has the narrower relative 95 % interval.  A band-passed
+    fit whose a_y carries less than ``policy.min_ay_band_rms`` in its band fails: the
+    excitation check refuses it anyway, so choosing it over a good quasi-static fit (a
+    slow ramp steer: narrow interval, but almost no a_y in 0.05–1 Hz) made the verdict
+    "none" where the quasi-static fit was within 2 %.
     """
     band = gradient_fit(record, policy=policy)
     qs = static_gradient_fit(record, policy=policy)
-    band_bad = gradient_ok(band, policy) or not band.f_eff <= policy.max_static_frequency
+    band_bad = (gradient_ok(band, policy) or not band.f_eff <= policy.max_static_frequency
+                or not band.ay_rms >= policy.min_ay_band_rms)
     qs_good = not gradient_ok(qs, policy) and qs.r2 >= policy.quasi_static_r2
     use = qs if qs_good and (band_bad or _rel_ci(qs) <= _rel_ci(band)) else band
     return use, band, qs
@@ -301,7 +306,8 @@ def _excitation(record: Record, band: GradientFit, gf: GradientFit, fn_ref: floa
 
 def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
                     fit_dynamic: Any, figs: dict[str, Any], policy: Policy,
-                    skew_uncertainty: float = 0.0) -> tuple[list[str], RollModel | None]:
+                    skew_uncertainty: float = 0.0, transient_fit: Any = None
+                    ) -> tuple[list[str], RollModel | None]:
     """Reasons the dynamic model is not identified (empty: it is), and the model."""
     fn_ref = f_n_hint or policy.f_n_default
     oe = fit_output_error(record, f_n_hint=f_n_hint, policy=policy)
@@ -336,10 +342,10 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
         # frequency): the damping is known no better than that.
         k2_bound = m.k1 * skew_uncertainty / m.k2
         figs["k2_skew_bound"] = k2_bound
-        if k2_bound > policy.max_zeta_sd:
+        if k2_bound > policy.max_skew_k2:
             dyn.append(f"channel skew not pinned down (up to {1e3 * skew_uncertainty:.1f} ms "
                        f"left): it could move k2 by {k2_bound:.0%} (> "
-                       f"{policy.max_zeta_sd:.0%}), so the damping is not identified")
+                       f"{policy.max_skew_k2:.0%}), so the damping is not identified")
     share, _, c_up = coherent_shares(record.ay, record.roll_rate, record.fs, 0.5 * fn_ref,
                                      policy.dynamic_band)
     figs.update({"f_n_ref_Hz": fn_ref, "coherent_share_above_half_fn": share,
@@ -376,7 +382,22 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
         # One transient (a step steer): no fold split can hold it twice.  The fit is then
         # accepted only if it is consistent: it explains the roll rate far better than the
         # static model in-sample, and its k/k1 agrees with the record's static gradient.
+        # The band-passed fit above loses a step's level (measured on the simulator's
+        # steps: 12–25 % off where the full-band fit with bias and initial state,
+        # ``transient_fit``, is within 0.4–2 %), so that one is judged when given.
         rss_ratio = figs["oe_rss_ratio_in_sample"]
+        in_frame = transient_fit() if transient_fit is not None else None
+        m_t = None
+        if in_frame is not None:
+            m_t = model_road_to_body(in_frame) if record.ay_frame == "road" else in_frame
+        if m_t is not None and m_t.is_stable and plausible(m_t, policy)[0]:
+            every = np.ones(record.n, bool)
+            rss_ratio = score_held_out(record, [(every, every, in_frame)],
+                                       policy=policy)["cv_ratio"]
+            m = m_t
+            figs.update({"transient_fit": "oe (full band, bias, initial state)",
+                         "transient_k1": m.k1, "transient_k2": m.k2, "transient_k": m.k,
+                         "transient_rss_ratio_in_sample": rss_ratio})
         if not rss_ratio <= policy.max_cv_ratio ** 2:
             dyn.append(f"the excitation is one event, so no held-out test is possible, and "
                        f"the dynamic fit explains the roll rate only {rss_ratio:.2f}x the "
@@ -410,7 +431,8 @@ def assess(
     record: Record | np.ndarray, ay: np.ndarray | None = None,
     roll_rate: np.ndarray | None = None, *, ay_frame: str = "body",
     f_n_hint: float | None = None, fit_dynamic: Any = None,
-    skew_uncertainty: float = 0.0, policy: Policy = DEFAULT_POLICY,
+    skew_uncertainty: float = 0.0, transient_fit: Any = None,
+    policy: Policy = DEFAULT_POLICY,
 ) -> Identifiability:
     """Decide what the record identifies.  Offsets, skew and saturation should be
     handled first (:mod:`rollid.preprocess`); a skew left in shifts the fitted damping.
@@ -426,7 +448,12 @@ def assess(
     ``skew_uncertainty`` [s]: how much a_y–roll-rate skew may be left in the record (the
     skew estimate's |delay| + 2 sd when it was not compensated, 2 sd when it was); the
     damping is then uncertain by k1·τ/k2 and the dynamics are refused when that exceeds
-    ``policy.max_zeta_sd``.
+    ``policy.max_skew_k2``.
+
+    ``transient_fit() -> RollModel | None`` (in the frame of the a_y given): the record's
+    full-band dynamic fit (e.g. Method 3, :func:`rollid.offline.fit_record`), asked for
+    only when no fold pair can be scored (one transient); its consistency then decides,
+    and it is the verdict's model.
     """
     rec = as_record(record if isinstance(record, Record) else None,
                     None if isinstance(record, Record) else record, ay, roll_rate,
@@ -439,7 +466,8 @@ def assess(
         return Identifiability("none", tuple(none), figs, gf, None)
     # First the dynamics (when they are identified, the gradient is the model's k/k1),
     # then the gradient alone.
-    dyn, m = _dynamic_checks(rec, gf, f_n_hint, fit_dynamic, figs, policy, skew_uncertainty)
+    dyn, m = _dynamic_checks(rec, gf, f_n_hint, fit_dynamic, figs, policy, skew_uncertainty,
+                             transient_fit)
     tone = _single_tone(rec, figs, policy)
     if tone:
         dyn.append(tone)

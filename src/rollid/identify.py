@@ -193,9 +193,11 @@ class _Check:
                  skew_uncertainty: float = 0.0) -> None:
         self.view = view = analysis_view(record, policy)
         self.policy = policy
+        self._edge = 10 if record.fs // policy.analysis_fs > 1 else 0
         self._fold_fits: dict[bytes, RollModel | None] = {}
         verdict = idf.assess(view, fit_dynamic=self._fit_fold, policy=policy,
-                             skew_uncertainty=skew_uncertainty)
+                             skew_uncertainty=skew_uncertainty,
+                             transient_fit=self._transient_fit)
         if forced_none:
             verdict = idf.Identifiability("none", (*forced_none, *verdict.reasons),
                                           verdict.figures, verdict.gradient, None)
@@ -216,6 +218,19 @@ class _Check:
             self._fold_fits[key] = idf.fit_output_error(
                 self.view, mask=train, policy=self.policy).model_in_frame
         return self._fold_fits[key]
+
+    def _transient_fit(self) -> RollModel | None:
+        # One transient: Method 3's full-band fit (rate bias, initial state) on the view
+        # judges the record's dynamics; the band-passed fit loses a step's level.
+        from .offline import fit_record
+
+        v = self.view
+        try:
+            res = fit_record(v.ay, v.roll_rate, v.dt, ay_frame=v.ay_frame, edge=self._edge,
+                             folds=False)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            return None
+        return None if res.reasons else res.model_in_frame
 
     def choose(self, body: RollModel | None, held_out: dict[str, Any] | None) -> ModelChoice:
         if self.verdict.verdict == "none":

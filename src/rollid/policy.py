@@ -61,6 +61,12 @@ class Policy:
         separately (a record below that carries k/k1 only).
     max_fn_sd, max_zeta_sd : Cramér–Rao relative standard deviations of the
         output-error fit's f_n and ζ.
+    max_skew_k2 : share of k2 by which a channel skew the data cannot exclude (the skew
+        estimate's |delay| + 2 sd, or 2 sd after compensation) could move the damping
+        (k1·τ/k2) above which the dynamics are refused.  Calibrated on the calibration
+        half of ``benchmarks/verdicts.py``: every value in 0.09–0.18 gives the same, best
+        count of right verdicts there (0.25, the old ``max_zeta_sd``, let a step steer with
+        a 10 ms skew through as dynamic with k2 4 % off); 0.12 is inside that plateau.
     max_fn_spread, max_zeta_spread : relative fold disagreement of f_n and ζ (only
         where both folds carry dynamic excitation, see ``min_fold_share``).
     min_fold_share : share of the record's band-passed a_y energy a fold must hold
@@ -137,6 +143,7 @@ class Policy:
     min_dynamic_share: float = 0.05
     max_fn_sd: float = 0.10
     max_zeta_sd: float = 0.25
+    max_skew_k2: float = 0.12
     max_fn_spread: float = 0.10
     max_zeta_spread: float = 0.25
     min_fold_share: float = 0.2
