@@ -1,10 +1,11 @@
 """The kernels split where the paper's equations split give bit-identical results.
 
 The digests were recorded on the unsplit kernels (observer ``_run`` in one 308-line loop,
-``rls_identifier`` in one); the split moved code into inlined helpers without changing one
-operation, so every output array must be the same to the last bit. The observer uses only
-+, −, ×, ÷ and √ (exactly rounded everywhere); the RLS kernel's z→s conversion also calls
-log and atan2, so its digests assume this platform's libm.
+``rls_identifier`` in one); the splits (the observer's twice: its steps and injection, then
+its drive, gate, delayed solve, unpack/pack and outputs) moved code into inlined helpers
+without changing one operation, so every output array must be the same to the last bit.
+The observer uses only +, −, ×, ÷ and √ (exactly rounded everywhere); the RLS kernel's
+z→s conversion also calls log and atan2, so its digests assume this platform's libm.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 
 from rollid import RollModel
+from rollid.estimators._kernels import observer as OK
 from rollid.estimators.differentiators import make_differentiator
 from rollid.estimators.observer import SlidingModeObserver
 from rollid.estimators.rls import RecursiveLeastSquares
@@ -59,7 +61,10 @@ def observer_digest(name: str) -> str:
     else:
         obs = SlidingModeObserver(0.01, LIGHT.k, 260.0, 15.6, **kw)
     out, st = obs.process(DRIVE.ay, DRIVE.roll_rate, obs.initial_state())
-    return digest([*(out[k] for k in sorted(out)), st])
+    # The digests predate the state's layout tag (slot S_TAG, inserted before the filters):
+    # without it the state has the layout they were recorded with.
+    assert st[OK.S_TAG] == OK.STATE_TAG
+    return digest([*(out[k] for k in sorted(out)), np.delete(st, OK.S_TAG)])
 
 
 def rls_digest(name: str) -> str:

@@ -281,6 +281,28 @@ def test_bad_input_and_state():
         obs.process(np.zeros(3), np.zeros(3), obs.initial_state(), dudt=np.zeros(3))
 
 
+def test_state_checked_by_shape_and_layout_tag():
+    from rollid.estimators._kernels import observer as OK
+    from rollid.live.streams import SMOStream
+    from rollid.record import InputError
+
+    obs = SlidingModeObserver(0.01, 1.4)
+    st = obs.initial_state()
+    assert st[OK.S_TAG] == OK.STATE_TAG
+    # a state continued through process keeps its tag, so chunks chain
+    _, st2 = obs.process(np.zeros(5), np.zeros(5), st)
+    assert st2[OK.S_TAG] == OK.STATE_TAG
+    obs.process(np.zeros(5), np.zeros(5), st2)
+    untagged = st.copy()
+    untagged[OK.S_TAG] = 0.0   # e.g. np.zeros of the right length, or an older layout
+    other = SlidingModeObserver(0.01, 1.4, lowpass_order=6).initial_state()
+    for bad in (untagged, np.r_[st, 0.0], other, np.zeros(3)):
+        with pytest.raises(InputError, match="does not come from initial_state"):
+            obs.process(np.zeros(3), np.zeros(3), bad)
+        with pytest.raises(InputError, match="SMOStream"):
+            SMOStream(obs, bad)
+
+
 def test_psi_choice():
     # The model part grows with the nominal values; the noise part makes the implicit
     # step slide on roll-rate noise (∝ σ/T²) and is left out for explicit Euler.

@@ -8,6 +8,8 @@ from hypothesis import strategies as st
 from rollid import RollModel
 from rollid.estimators._kernels import rls as K
 from rollid.estimators.rls import RecursiveLeastSquares, discretize, to_continuous
+from rollid.live.streams import RLSStream
+from rollid.record import InputError
 from rollid.testing import linear_drive, truth_drive
 
 LIGHT = RollModel(200.0, 12.0, 1.4)
@@ -288,12 +290,14 @@ def test_settings_are_frozen():
 def test_state_checked_by_shape_and_tag():
     est = RecursiveLeastSquares(0.01)
     st = est.initial_state()
-    with pytest.raises(ValueError, match="does not come from initial_state"):
+    with pytest.raises(InputError, match="does not come from initial_state"):
         est.process(_SHORT.ay, _SHORT.roll_rate, np.r_[st, 0.0])
     bad = st.copy()
     bad[K.S_TAG] = 1.0
-    with pytest.raises(ValueError, match="layout tag"):
+    with pytest.raises(InputError, match="layout tag"):
         est.process(_SHORT.ay, _SHORT.roll_rate, bad)
+    with pytest.raises(InputError, match="RLSStream"):
+        RLSStream(est, bad)
 
 
 def test_decimation_without_prefilter_warns():

@@ -88,7 +88,7 @@ from typing import Any
 import numpy as np
 import scipy.signal
 
-from ..record import check_signal
+from ..record import InputError, check_signal
 from ..uncertainty import SMOOTH_HZ, spectral_meat
 from ._kernels import observer as _k
 
@@ -344,6 +344,20 @@ class SlidingModeObserver:
         st = np.zeros(_k.state_size(self._sos.shape[0], self._delay))
         st[_k.S_P00] = self.p0
         st[_k.S_P11] = self.p0
+        st[_k.S_TAG] = _k.STATE_TAG
+        return st
+
+    def check_state(self, state: Any, where: str = "SlidingModeObserver") -> np.ndarray:
+        """``state`` as a float64 copy; :class:`~rollid.record.InputError` unless it comes
+        from :meth:`initial_state` of an observer like this one (its exact shape — filter
+        order and solver delay — and the layout tag, which changes whenever the layout
+        does)."""
+        st = np.array(state, dtype=np.float64, copy=True)
+        size = _k.state_size(self._sos.shape[0], self._delay)
+        if st.shape != (size,) or st[_k.S_TAG] != _k.STATE_TAG:
+            raise InputError(f"{where}: state of shape {st.shape} does not come from "
+                             f"initial_state() of this observer (expected shape ({size},), "
+                             f"layout tag {_k.STATE_TAG:g})")
         return st
 
     def process(self, ay: Any, roll_rate: Any, state: np.ndarray, *,
@@ -360,10 +374,7 @@ class SlidingModeObserver:
         """
         u = check_signal(ay, "ay")
         z1 = check_signal(roll_rate, "roll_rate", n=u.size)
-        st = np.array(state, dtype=np.float64, copy=True)
-        if st.shape != (_k.state_size(self._sos.shape[0], self._delay),):
-            raise ValueError("SlidingModeObserver.process: state does not belong to this "
-                             "observer (use initial_state())")
+        st = self.check_state(state, "SlidingModeObserver.process")
         par = self._par
         if dudt is not None:
             if self.drive != "dudt":

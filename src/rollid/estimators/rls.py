@@ -49,7 +49,7 @@ import scipy.signal
 
 from ..lti import zoh_transfer
 from ..model import G, RollModel
-from ..record import check_signal
+from ..record import InputError, check_signal
 from ..uncertainty import SMOOTH_HZ, spectral_meat
 from ._kernels import rls as K
 
@@ -300,17 +300,24 @@ class RecursiveLeastSquares:
             st = np.concatenate([st, np.asarray(self.differentiator.initial_state(), float)])
         return st
 
+    def check_state(self, state: Any, where: str = "RecursiveLeastSquares") -> np.ndarray:
+        """``state`` as a float64 copy; :class:`~rollid.record.InputError` unless it comes
+        from :meth:`initial_state` of an estimator like this one (its exact shape and the
+        layout tag, which changes whenever the layout does)."""
+        st = np.array(state, dtype=np.float64, copy=True)
+        if st.shape != (self._state_size(),) or st[K.S_TAG] != K.STATE_TAG:
+            raise InputError(f"{where}: state of shape {st.shape} does not come from "
+                             f"initial_state() of this estimator (expected shape "
+                             f"({self._state_size()},), layout tag {K.STATE_TAG:g})")
+        return st
+
     def process(
         self, ay: np.ndarray, roll_rate: np.ndarray, state: np.ndarray
     ) -> tuple[RLSOutput, np.ndarray]:
         """Feed a chunk of a_y,m [m/s²] and roll rate [rad/s]; return outputs and new state."""
         u = np.ascontiguousarray(check_signal(ay, "ay"))
         y = np.ascontiguousarray(check_signal(roll_rate, "roll_rate", n=u.size))
-        st = np.array(state, dtype=np.float64, copy=True)
-        if st.shape != (self._state_size(),) or st[K.S_TAG] != K.STATE_TAG:
-            raise ValueError(f"RecursiveLeastSquares.process: state of shape {st.shape} does "
-                             f"not come from initial_state() of this estimator (expected "
-                             f"shape ({self._state_size()},), layout tag {K.STATE_TAG:g})")
+        st = self.check_state(state, "RecursiveLeastSquares.process")
         if self.differentiator is not None:
             v, dstate = self.differentiator.process(u, st[K.N_STATE:])
             v = np.ascontiguousarray(v, dtype=np.float64)

@@ -28,7 +28,8 @@ from .streams import FusionStream, HorizonStream, RLSStream, RollAngleStream, SM
 
 __all__ = ["CHECKPOINT_VERSION", "LiveEstimator", "LiveSettings"]
 
-CHECKPOINT_VERSION = 1
+# 2: the observer state gained its layout tag (SlidingModeObserver.check_state)
+CHECKPOINT_VERSION = 2
 SLOW = ("speed", "yaw_rate", "roll_angle")
 
 

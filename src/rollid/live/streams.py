@@ -34,9 +34,7 @@ class RLSStream:
         self.est = est
         self._cfg = est._cfg()
         self.state = np.ascontiguousarray(
-            est.initial_state() if state is None else np.array(state, dtype=np.float64))
-        if self.state.shape != (_kr.N_STATE,):
-            raise ValueError("RLSStream: state does not come from this estimator")
+            est.initial_state() if state is None else est.check_state(state, "RLSStream"))
         self._u = np.zeros(1)
         self._y = np.zeros(1)
         self._v = np.zeros(0)
@@ -66,9 +64,7 @@ class SMOStream:
         self._par = obs._par.copy()
         self._sos = obs._sos
         self.state = np.ascontiguousarray(
-            obs.initial_state() if state is None else np.array(state, dtype=np.float64))
-        if self.state.shape != obs.initial_state().shape:
-            raise ValueError("SMOStream: state does not belong to this observer")
+            obs.initial_state() if state is None else obs.check_state(state, "SMOStream"))
         self._u = np.zeros(1)
         self._z = np.zeros(1)
         self.outs = tuple(np.zeros(1) for _ in _OUT_NAMES)

@@ -50,7 +50,11 @@ S_P11 = 16
 S_NUPD = 17
 S_HAVE = 18  # delayed solver: a solution exists
 S_RING_FILL = 19
-S_FILT = 20  # 3 channels x n_sections x 2 (direct form II transposed)
+S_TAG = 20  # layout tag: STATE_TAG, so a state of another layout is refused
+S_FILT = 21  # 3 channels x n_sections x 2 (direct form II transposed)
+#: changes whenever the state layout does (the number is the layout's version; untagged
+#: states, before the tag, had the filters at 20)
+STATE_TAG = 1.0
 
 
 def state_size(n_sections, delay):
@@ -233,9 +237,152 @@ def _rls_update(ph0, ph1, y, th0, th1, p00, p01, p11, lam, lam_one):  # pragma: 
 
 
 @nb.njit(inline="always")
+def _drive_rate(ext_v, vext, i, ui, u_prev, T):  # pragma: no cover - compiled
+    """v = u̇ at sample i, the observer's drive.
+
+    In x2 = z2 − k·u coordinates the observer is driven by u itself; stepping w with
+    backward Euler is algebraically the same as feeding v = (u_i − u_{i−1})/T, which is
+    exact for a first-order-hold input: no differentiator, no delay (unless the caller
+    supplies v, ``drive="dudt"``)."""
+    return vext[i] if ext_v else (ui - u_prev) / T
+
+
+@nb.njit(inline="always")
+def _gate_bounds(gate):  # pragma: no cover - compiled
+    """(g_lo, g_hi) around gate²: √ is monotone, so ‖φ‖² ≥ g_hi ⇒ ‖φ‖ ≥ gate and
+    ‖φ‖² < g_lo ⇒ ‖φ‖ < gate exactly (both bounds verified here); only in the thin band
+    between them does :func:`_excited` take the root."""
+    g_hi = gate * gate * (1.0 + 1e-6)
+    if not math.sqrt(g_hi) >= gate:
+        g_hi = np.inf
+    g_lo = gate * gate * (1.0 - 1e-6)
+    if not math.sqrt(g_lo) < gate:
+        g_lo = -1.0
+    return g_lo, g_hi
+
+
+@nb.njit(inline="always")
+def _excited(cnt, warmup, n2, g_lo, g_hi, gate):  # pragma: no cover - compiled
+    """1.0 when the regressor norm ‖φ‖ (squared: ``n2``) reaches the excitation gate after
+    the warm-up, else 0.0."""
+    if cnt >= warmup:
+        if n2 >= g_hi:
+            return 1.0
+        if not n2 < g_lo and math.sqrt(n2) >= gate:
+            return 1.0
+    return 0.0
+
+
+@nb.njit(inline="always")
+def _delayed_solve(st, ring, w, wr, wcount, m, nring, y, ph0, ph1, n2, gate, det_min,
+                   th0, th1, have_f):  # pragma: no cover - compiled
+    """The paper's delayed 2×2 solve of eq. 33: this sample's row (y, φ) against the one
+    written m samples (T_u) ago, then this row into the ring.
+
+    Returns (θ0, θ1, have, solved, wcount, w, wr); ``solved`` says θ changed.  The ring of
+    m + 1 slots lives in ``st``: after W writes, the row written m samples ago sits in the
+    slot after the current write slot ``w`` (``wr``), advanced without a modulo.
+    """
+    solved = False
+    if wcount >= m:
+        nrm = math.sqrt(n2)
+        j = ring + 3 * wr
+        yd = st[j]
+        d0 = st[j + 1]
+        d1 = st[j + 2]
+        nd = math.sqrt(d0 * d0 + d1 * d1)
+        det = ph0 * d1 - ph1 * d0
+        # Conditioning guard on the row-normalised determinant (sine of the angle between
+        # the two regressors); otherwise keep the last solution.
+        if (nrm >= gate and nd >= gate and nrm > 0.0 and nd > 0.0
+                and abs(det) >= det_min * nrm * nd):
+            th0 = (y * d1 - ph1 * yd) / det
+            th1 = (ph0 * yd - y * d0) / det
+            have_f = 1.0
+            solved = True
+    j = ring + 3 * w
+    st[j] = y
+    st[j + 1] = ph0
+    st[j + 2] = ph1
+    wcount += 1
+    w = wr
+    wr = w + 1 if w + 1 < nring else 0
+    return th0, th1, have_f, solved, wcount, w, wr
+
+
+@nb.njit(inline="always")
+def _coefficients(sos, nsec):  # pragma: no cover - compiled
+    """The low-pass cascade's (b0, b1, b2, a1, a2) per section as one 20-tuple (unused
+    sections 0), so that the coefficients stay in registers in the loop."""
+    cfa = np.zeros(5 * MAX_SECTIONS)
+    for i in range(nsec):
+        cfa[5 * i] = sos[i, 0]
+        cfa[5 * i + 1] = sos[i, 1]
+        cfa[5 * i + 2] = sos[i, 2]
+        cfa[5 * i + 3] = sos[i, 4]
+        cfa[5 * i + 4] = sos[i, 5]
+    return (cfa[0], cfa[1], cfa[2], cfa[3], cfa[4], cfa[5], cfa[6], cfa[7], cfa[8], cfa[9],
+            cfa[10], cfa[11], cfa[12], cfa[13], cfa[14], cfa[15], cfa[16], cfa[17], cfa[18],
+            cfa[19])
+
+
+@nb.njit(inline="always")
+def _unpack(st):  # pragma: no cover - compiled
+    """The scalar memory of the observer out of ``st`` (layout above): count, ẑ1, ẑ2 at
+    i−1..i−4, z1 at i−1..i−3, u, v at i−1, i−2, θ, P, updates, have, ring fill."""
+    return (st[S_COUNT], st[S_ZH1],
+            st[S_ZH2], st[S_ZH2 + 1], st[S_ZH2 + 2], st[S_ZH2 + 3],
+            st[S_Z1], st[S_Z1 + 1], st[S_Z1 + 2],
+            st[S_U], st[S_V], st[S_V + 1],
+            st[S_TH0], st[S_TH1], st[S_P00], st[S_P01], st[S_P11],
+            st[S_NUPD], st[S_HAVE], int(st[S_RING_FILL]))
+
+
+@nb.njit(inline="always")
+def _pack(st, cnt, zh1, h1s, h2s, h3s, h4s, z1a, z1b, z1c, u_prev, v1s, v2s, th0, th1,
+          p00, p01, p11, nupd, have_f, wcount):  # pragma: no cover - compiled
+    """The inverse of :func:`_unpack`."""
+    st[S_COUNT] = cnt
+    st[S_ZH1] = zh1
+    st[S_ZH2], st[S_ZH2 + 1], st[S_ZH2 + 2], st[S_ZH2 + 3] = h1s, h2s, h3s, h4s
+    st[S_Z1], st[S_Z1 + 1], st[S_Z1 + 2] = z1a, z1b, z1c
+    st[S_U] = u_prev
+    st[S_V], st[S_V + 1] = v1s, v2s
+    st[S_TH0], st[S_TH1] = th0, th1
+    st[S_P00], st[S_P01], st[S_P11] = p00, p01, p11
+    st[S_NUPD] = nupd
+    st[S_HAVE] = have_f
+    st[S_RING_FILL] = float(wcount)
+
+
+@nb.njit(inline="always")
+def _emit(out, i, k1, k2, zh1, zh2, e1, inj, bf, r1f, r2f, excited,
+          sliding):  # pragma: no cover - compiled
+    """Sample i of the 11 output arrays (see :func:`observer_process`)."""
+    o_k1, o_k2, o_zh1, o_zh2, o_e1, o_inj, o_bf, o_r1f, o_r2f, o_exc, o_sl = out
+    o_k1[i] = k1
+    o_k2[i] = k2
+    o_zh1[i] = zh1
+    o_zh2[i] = zh2
+    o_e1[i] = e1
+    o_inj[i] = inj
+    o_bf[i] = bf
+    o_r1f[i] = r1f
+    o_r2f[i] = r2f
+    o_exc[i] = excited
+    o_sl[i] = sliding
+
+
+@nb.njit(inline="always")
 def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
          filt_reg):  # pragma: no cover - compiled
     """The loop of :func:`observer_process`, with its switches as arguments.
+
+    Per sample, in the paper's order: the drive v (:func:`_drive_rate`), the
+    super-twisting step of eq. 23 (:func:`_implicit_step` or :func:`_explicit_step`), the
+    equivalent injection of eq. 30 (:func:`_injection`), its low-pass (:func:`_cascade`),
+    the excitation gate (:func:`_excited`) and the parameter update (:func:`_rls_update`,
+    or the delayed solve of eq. 33, :func:`_delayed_solve`).
 
     The state is unpacked into local scalars (filter states and coefficients into
     tuples) for the loop and packed back at the end: held in ``st``, which may alias
@@ -275,50 +422,22 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
     ctk = c * T * ka2  # == the left-to-right product c·T·κ2 of the update below
     a = T * ka1
     off = 0 if implicit else 1
+    g_lo, g_hi = _gate_bounds(gate)
+    nan = np.nan
 
-    # --- unpack: filter coefficients (b0, b1, b2, a1, a2 per section, unused ones 0) ---
-    cfa = np.zeros(5 * MAX_SECTIONS)
-    for i in range(nsec):
-        cfa[5 * i] = sos[i, 0]
-        cfa[5 * i + 1] = sos[i, 1]
-        cfa[5 * i + 2] = sos[i, 2]
-        cfa[5 * i + 3] = sos[i, 4]
-        cfa[5 * i + 4] = sos[i, 5]
-    cf = (cfa[0], cfa[1], cfa[2], cfa[3], cfa[4], cfa[5], cfa[6], cfa[7], cfa[8], cfa[9],
-          cfa[10], cfa[11], cfa[12], cfa[13], cfa[14], cfa[15], cfa[16], cfa[17], cfa[18],
-          cfa[19])
-    # --- unpack: state ---
-    cnt = st[S_COUNT]
-    zh1 = st[S_ZH1]
-    h1s, h2s, h3s, h4s = st[S_ZH2], st[S_ZH2 + 1], st[S_ZH2 + 2], st[S_ZH2 + 3]  # ẑ2, i−1..i−4
-    z1a, z1b, z1c = st[S_Z1], st[S_Z1 + 1], st[S_Z1 + 2]  # z1 at i−1, i−2, i−3
-    u_prev = st[S_U]
-    v1s, v2s = st[S_V], st[S_V + 1]  # v at i−1, i−2
-    th0, th1 = st[S_TH0], st[S_TH1]
-    p00, p01, p11 = st[S_P00], st[S_P01], st[S_P11]
-    nupd = st[S_NUPD]
-    have_f = st[S_HAVE]
-    wcount = int(st[S_RING_FILL])
-    # Ring write slot w = wcount mod (m + 1) and the slot after it, advanced without modulo.
+    cf = _coefficients(sos, nsec)
+    (cnt, zh1, h1s, h2s, h3s, h4s, z1a, z1b, z1c, u_prev, v1s, v2s, th0, th1,
+     p00, p01, p11, nupd, have_f, wcount) = _unpack(st)
+    # Ring write slot w = wcount mod (m + 1) and the slot after it.
     w = wcount % nring
     wr = w + 1 if w + 1 < nring else 0
     sb = _load_filter(st, fb, nsec)
     s1f = _load_filter(st, f1, nsec)
     s2f = _load_filter(st, f2, nsec)
-    nan = np.nan
     # The reported (k1, k2) only change with θ: kept up to date at each update, which
     # saves a division at the samples without one.
     ok1 = k1n + th0
     ok2 = k2n + th1 / om
-    # √ is monotone, so ‖φ‖² ≥ g_hi ⇒ ‖φ‖ ≥ gate and ‖φ‖² < g_lo ⇒ ‖φ‖ < gate exactly (both
-    # bounds verified here); only in the thin band between them is the root taken.
-    g_hi = gate * gate * (1.0 + 1e-6)
-    if not math.sqrt(g_hi) >= gate:
-        g_hi = np.inf
-    g_lo = gate * gate * (1.0 - 1e-6)
-    if not math.sqrt(g_lo) < gate:
-        g_lo = -1.0
-    o_k1, o_k2, o_zh1, o_zh2, o_e1, o_inj, o_bf, o_r1f, o_r2f, o_exc, o_sl = out
 
     n = u.shape[0]
     start = 0
@@ -328,28 +447,13 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
         # the loop so that the loop carries no start-up branch.
         zi = z1[0]
         zh1 = zi
-        h1s = 0.0
-        h2s = 0.0
-        h3s = 0.0
-        h4s = 0.0
-        z1a = zi
-        z1b = zi
-        z1c = zi
+        h1s = h2s = h3s = h4s = 0.0
+        z1a = z1b = z1c = zi
         u_prev = u[0]
         v1s = vext[0] if ext_v else 0.0
         v2s = v1s
         cnt = 1.0
-        o_k1[0] = nan
-        o_k2[0] = nan
-        o_zh1[0] = zi
-        o_zh2[0] = 0.0
-        o_e1[0] = 0.0
-        o_inj[0] = 0.0
-        o_bf[0] = 0.0
-        o_r1f[0] = 0.0
-        o_r2f[0] = 0.0
-        o_exc[0] = 0.0
-        o_sl[0] = 1.0
+        _emit(out, 0, nan, nan, zi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
         start = 1
     for i in range(start, n):
         ui = u[i]
@@ -357,11 +461,9 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
         zh2 = h1s
         z1_prev = z1a
         v_prev = v1s
-        # In x2 = z2 − k·u coordinates the observer is driven by u itself; stepping w with
-        # backward Euler is algebraically the same as feeding v = (u_i − u_{i−1})/T, which
-        # is exact for a first-order-hold input: no differentiator, no delay.
-        vi = vext[i] if ext_v else (ui - u_prev) / T
+        vi = _drive_rate(ext_v, vext, i, ui, u_prev, T)
 
+        # eq. 23: the super-twisting correction
         if implicit:
             zh1_new, zh2_new, e1, inj, sliding = _implicit_step(
                 zh1, zh2, zi, vi, c, T, k1n, k, thr, a, ctk, ka2)
@@ -370,9 +472,9 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
             zh1_new, zh2_new, e1, inj, sliding = _explicit_step(
                 zh1, zh2, z1_prev, zi, vv, T, ka1, ka2, k1n, k2n, k)
 
+        # eq. 30: the equivalent injection b = Δ1·z1 + Δ2·z2 and its regressors, low-passed
         b, r1, r2 = _injection(align, off, inj, zi, zh2_new, h1s, h2s, h3s, h4s, v_prev, vi,
                                v2s, z1_prev, z1b, z1c, T, k, k1n, k2n)
-
         bf, sb = _cascade(nsec, cf, sb, b)
         if filt_reg:
             r1f, s1f = _cascade(nsec, cf, s1f, r1)
@@ -381,18 +483,13 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
             r1f = r1
             r2f = r2
 
-        # Regressors scaled so both carry rad/s: θ = (Δ1, Δ2·ω̄) is then well conditioned.
+        # Parameter update. Regressors scaled so both carry rad/s: θ = (Δ1, Δ2·ω̄) is then
+        # well conditioned.
         ph0 = r1f
         ph1 = r2f / om
         y = -bf
         n2 = ph0 * ph0 + ph1 * ph1
-        excited = 0.0
-        if cnt >= warmup:
-            if n2 >= g_hi:
-                excited = 1.0
-            elif not n2 < g_lo and math.sqrt(n2) >= gate:
-                excited = 1.0
-
+        excited = _excited(cnt, warmup, n2, g_lo, g_hi, gate)
         if use_rls:
             if excited > 0.0:
                 th0, th1, p00, p01, p11 = _rls_update(ph0, ph1, y, th0, th1, p00, p01, p11,
@@ -403,49 +500,22 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
             have = nupd >= min_upd
         else:
             if cnt >= warmup:
-                # Ring of m + 1 slots: after writing W entries, the one written m samples
-                # (T_u) ago sits in the slot after the current write slot.
-                if wcount >= m:
-                    nrm = math.sqrt(n2)
-                    j = ring + 3 * wr
-                    yd = st[j]
-                    d0 = st[j + 1]
-                    d1 = st[j + 2]
-                    nd = math.sqrt(d0 * d0 + d1 * d1)
-                    det = ph0 * d1 - ph1 * d0
-                    # Conditioning guard on the row-normalised determinant (sine of the
-                    # angle between the two regressors); otherwise keep the last solution.
-                    if (nrm >= gate and nd >= gate and nrm > 0.0 and nd > 0.0
-                            and abs(det) >= det_min * nrm * nd):
-                        th0 = (y * d1 - ph1 * yd) / det
-                        th1 = (ph0 * yd - y * d0) / det
-                        have_f = 1.0
-                        ok1 = k1n + th0
-                        ok2 = k2n + th1 / om
-                j = ring + 3 * w
-                st[j] = y
-                st[j + 1] = ph0
-                st[j + 2] = ph1
-                wcount += 1
-                w = wr
-                wr = w + 1 if w + 1 < nring else 0
+                th0, th1, have_f, solved, wcount, w, wr = _delayed_solve(
+                    st, ring, w, wr, wcount, m, nring, y, ph0, ph1, n2, gate, det_min,
+                    th0, th1, have_f)
+                if solved:
+                    ok1 = k1n + th0
+                    ok2 = k2n + th1 / om
             have = have_f > 0.5
 
         if have:
-            o_k1[i] = ok1
-            o_k2[i] = ok2
+            k1_out = ok1
+            k2_out = ok2
         else:
-            o_k1[i] = nan
-            o_k2[i] = nan
-        o_zh1[i] = zh1_new
-        o_zh2[i] = zh2_new
-        o_e1[i] = e1
-        o_inj[i] = inj
-        o_bf[i] = bf
-        o_r1f[i] = r1f
-        o_r2f[i] = r2f
-        o_exc[i] = excited
-        o_sl[i] = sliding
+            k1_out = nan
+            k2_out = nan
+        _emit(out, i, k1_out, k2_out, zh1_new, zh2_new, e1, inj, bf, r1f, r2f, excited,
+              sliding)
 
         h4s, h3s, h2s, h1s = h3s, h2s, h1s, zh2_new
         z1c, z1b, z1a = z1b, z1a, zi
@@ -454,18 +524,8 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
         v2s, v1s = v1s, vi
         cnt = cnt + 1.0
 
-    # --- pack ---
-    st[S_COUNT] = cnt
-    st[S_ZH1] = zh1
-    st[S_ZH2], st[S_ZH2 + 1], st[S_ZH2 + 2], st[S_ZH2 + 3] = h1s, h2s, h3s, h4s
-    st[S_Z1], st[S_Z1 + 1], st[S_Z1 + 2] = z1a, z1b, z1c
-    st[S_U] = u_prev
-    st[S_V], st[S_V + 1] = v1s, v2s
-    st[S_TH0], st[S_TH1] = th0, th1
-    st[S_P00], st[S_P01], st[S_P11] = p00, p01, p11
-    st[S_NUPD] = nupd
-    st[S_HAVE] = have_f
-    st[S_RING_FILL] = float(wcount)
+    _pack(st, cnt, zh1, h1s, h2s, h3s, h4s, z1a, z1b, z1c, u_prev, v1s, v2s, th0, th1,
+          p00, p01, p11, nupd, have_f, wcount)
     _store_filter(st, fb, nsec, sb)
     _store_filter(st, f1, nsec, s1f)
     _store_filter(st, f2, nsec, s2f)
