@@ -279,6 +279,168 @@ def _bank_equilibrium_roll(p: np.ndarray, v: VehicleParams, bank: float) -> floa
     return float(scipy.optimize.brentq(resid, -0.5, 0.5, xtol=1e-14)) if bank else 0.0
 
 
+@dataclass(frozen=True)
+class _Settings:
+    """The checked arguments of :func:`simulate`, SI units."""
+
+    veh: VehicleParams
+    man: Manoeuvre
+    sens: SensorModel
+    speed_kmh: float
+    speed: float          # m/s
+    fs: float
+    bank: float
+    ay_target: float
+    seed: int
+    imu: tuple[float, float, float]
+    decim: int            # RK4 steps per logger sample
+    h: float              # the internal step [s]
+    n_out: int            # logger samples
+    n_int: int            # internal steps
+
+
+def _settings(vehicle: Any, manoeuvre: Any, speed_kmh: Any, fs: Any, sensor: Any, seed: Any,
+              ay_target: Any, duration: Any, bank_angle: Any, dt: Any, imu_position: Any,
+              skew: Any) -> _Settings:
+    """Every argument checked (an :class:`InputError` naming it) and the internal grid: an
+    integer number of RK4 steps per logger sample."""
+    veh = load_vehicle(vehicle)
+    man = get_manoeuvre(manoeuvre)
+    sens = get_sensor(sensor)
+    if skew is not None:
+        sens = sens.with_(skew=_check_number("skew", skew, -1.0, 1.0, "s"))
+    speed_kmh = _check_number("speed_kmh", speed_kmh, 5.0, 300.0, "km/h")
+    fs = _check_number("fs", fs, 1.0, 20000.0, "Hz")
+    dt = _check_number("dt", dt, 1e-5, 5e-3, "s")
+    bank = _check_number("bank_angle", bank_angle, -0.35, 0.35, "rad")
+    ay_target = _check_number("ay_target", ay_target, -15.0, 15.0, "m/s²")
+    if not (isinstance(seed, int | np.integer) and seed >= 0):
+        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+    dur = man.duration if duration is None else _check_number("duration", duration, 0.5,
+                                                             7200.0, "s")
+    if imu_position is not None:
+        if len(imu_position) != 3:
+            raise InputError("imu_position must be (x, y, height) in m")
+        imu = tuple(_check_number(f"imu_position[{i}]", c, -5.0, 5.0, "m")
+                    for i, c in enumerate(imu_position))
+    else:
+        imu = (veh.imu_x, veh.imu_y, veh.imu_height)
+    decim = max(1, int(math.ceil((1.0 / fs) / dt - 1e-9)))
+    n_out = int(math.floor(dur * fs + 1e-9)) + 1
+    return _Settings(veh=veh, man=man, sens=sens, speed_kmh=speed_kmh, speed=speed_kmh / 3.6,
+                     fs=fs, bank=bank, ay_target=ay_target, seed=seed, imu=imu, decim=decim,
+                     h=1.0 / (fs * decim), n_out=n_out, n_int=(n_out - 1) * decim)
+
+
+def _steering(s: _Settings, amplitude: Any, manoeuvre_options: dict[str, Any] | None
+              ) -> tuple[float, np.ndarray, np.ndarray]:
+    """The driver: (amplitude [rad], half-step times, steering-wheel angle at the half
+    steps RK4 evaluates), the manoeuvre scaled to ``ay_target`` unless given."""
+    if not s.man.scaled:
+        amp = 1.0
+    elif amplitude is not None:
+        amp = _check_number("amplitude", amplitude, -20.0, 20.0, "rad")
+    else:
+        amp = math.copysign(steering_amplitude(s.veh, s.speed, s.ay_target), s.ay_target)
+    rng_man = np.random.default_rng([int(s.seed), 104729])
+    t_half = np.arange(2 * s.n_int + 1) * (s.h / 2)
+    sw_half = s.man.steering(t_half, amp, rng_man, **(manoeuvre_options or {}))
+    if sw_half.shape != t_half.shape or not np.all(np.isfinite(sw_half)):
+        raise InputError(f"manoeuvre '{s.man.name}' produced an invalid steering signal")
+    return amp, t_half, sw_half
+
+
+def _vehicle(s: _Settings, sw_half: np.ndarray, t_half: np.ndarray, bank_profile: Any
+             ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The nonlinear vehicle on the road: (states, auxiliary outputs) on the internal grid
+    and the road's bank (β, β̇, β̈ at the half steps), from rest at the bank's equilibrium
+    roll."""
+    p = kernel_parameters(s.veh, bank=s.bank, imu=s.imu)
+    bank_half, bankd_half, bankdd_half = bank_on_grid(bank_profile, s.speed, t_half, s.bank)
+    x0 = np.zeros(K.N_STATES)
+    x0[K.S_VX] = s.speed
+    x0[K.S_PHI] = _bank_equilibrium_roll(p, s.veh, float(bank_half[0]))
+    xs, aux = _run_kernel(p, x0, sw_half, s.speed, s.h, bank_half, bankdd_half)
+    if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(aux))):
+        raise InputError("the simulation diverged; lower dt or the amplitude")
+    return xs, aux, (bank_half, bankd_half, bankdd_half)
+
+
+def _sensed(xs: np.ndarray, aux: np.ndarray, sw_half: np.ndarray, bankd_half: np.ndarray
+            ) -> dict[str, np.ndarray]:
+    """What each sensor of :data:`_MEASURED` sees, noise-free, on the internal grid."""
+    phi = xs[:, K.S_PHI]
+    return {
+        "ay": aux[:, K.A_AYM],
+        "ay_road": aux[:, K.A_AYROAD],
+        # the gyro reads the body's roll rate to the horizontal: relative to the road plus
+        # the rate at which the road's bank turns under the car
+        "roll_rate": xs[:, K.S_PHID] + bankd_half[::2],
+        "roll_angle": phi,
+        # A yaw gyro rolling with the body reads the yaw rate projected on its axis.
+        "yaw_rate": xs[:, K.S_R] * np.cos(phi),
+        "speed": xs[:, K.S_VX],
+        "steer": sw_half[::2],
+    }
+
+
+def _logged(s: _Settings, truth: dict[str, np.ndarray], xs: np.ndarray, aux: np.ndarray,
+            bank_half: np.ndarray) -> dict[str, np.ndarray]:
+    """The logger's table at ``fs``: each measured channel through its sensor model (own
+    noise stream per channel), then the noise-free readings and further ground truth."""
+    decim = s.decim
+    cols: dict[str, np.ndarray] = {"t": np.arange(s.n_out) / s.fs}
+    for i, ch in enumerate(_MEASURED):
+        spec = s.sens.channel(ch)
+        rng = np.random.default_rng([int(s.seed), i])
+        extra = s.sens.skew if ch == "roll_rate" else 0.0
+        cols[ch] = apply_channel(truth[ch], s.h, decim, spec, rng, extra_delay=extra, name=ch)
+    for ch in _MEASURED:
+        cols[ch + "_true"] = truth[ch][::decim]
+    cols["bank_angle_true"] = bank_half[::2][::decim]
+    cols["roll_angle_abs_true"] = cols["roll_angle_true"] + cols["bank_angle_true"]
+    cols["roll_acc_true"] = aux[::decim, K.A_PHIDD]
+    cols["ay_cog_true"] = aux[::decim, K.A_AY]
+    cols["sideslip_true"] = np.arctan2(xs[::decim, K.S_VY], xs[::decim, K.S_VX])
+    cols["road_wheel_angle_true"] = aux[::decim, K.A_DELTA]
+    for j, wheel in enumerate(("fl", "fr", "rl", "rr")):
+        cols[f"fz_{wheel}_true"] = aux[::decim, K.A_FZFL + j]
+    return cols
+
+
+def _metadata(s: _Settings, t: np.ndarray, amp: float, amplitude: Any,
+              manoeuvre_options: dict[str, Any] | None, bank_profile: Any,
+              bank_half: np.ndarray, eq: RollModel, info: dict[str, float]) -> dict[str, Any]:
+    """The JSON-serialisable description of the run (:attr:`SimulationRun.meta`)."""
+    man = s.man
+    return {
+        "generator": f"rollid {__version__} simulator",
+        "vehicle": s.veh.name,
+        "vehicle_source": s.veh.source,
+        "vehicle_parameters": s.veh.as_dict(),
+        "manoeuvre": man.name,
+        "manoeuvre_standard": man.standard,
+        "manoeuvre_options": dict(manoeuvre_options or {}),
+        "quasi_static": man.quasi_static,
+        "speed_kmh": s.speed_kmh,
+        "ay_target": s.ay_target if man.scaled and amplitude is None else None,
+        "steering_amplitude_rad": amp if man.scaled else None,
+        "duration_s": float(t[-1]),
+        "fs": s.fs,
+        "dt_internal_s": s.h,
+        "bank_angle_rad": s.bank,
+        "bank_profile": bank_profile is not None,
+        "bank_range_rad": [float(bank_half.min()), float(bank_half.max())],
+        "imu_position_m": list(s.imu),
+        "sensor": s.sens.as_dict(),
+        "seed": int(s.seed),
+        "equivalent": {"k1": eq.k1, "k2": eq.k2, "k": eq.k, "f_n_Hz": eq.natural_frequency_hz,
+                       "zeta": eq.damping_ratio,
+                       "roll_gradient_deg_per_g": eq.roll_gradient_deg_per_g},
+        **{key: float(val) for key, val in info.items()},
+    }
+
+
 def simulate(
     vehicle: str | Path | VehicleParams = "midsize_sedan",
     manoeuvre: str | Manoeuvre | Any = "paper",
@@ -327,129 +489,36 @@ def simulate(
     skew : roll-rate delay relative to a_y,m [s], overriding the sensor model's.
     manoeuvre_options : options of the manoeuvre (e.g. ``{"freq_hz": 0.5}``).
     progress : called with a stage name as the work proceeds (for a progress bar).
+
+    The stages, as the physics splits: the checked settings and grid (:func:`_settings`),
+    the driver (:func:`_steering`), the vehicle on the road (:func:`_vehicle`), what the
+    sensors see (:func:`_sensed`), the logger (:func:`_logged`), and the description
+    (:func:`_metadata`).
     """
     say = progress or (lambda stage: None)
-    veh = load_vehicle(vehicle)
-    man = get_manoeuvre(manoeuvre)
-    sens = get_sensor(sensor)
-    if skew is not None:
-        sens = sens.with_(skew=_check_number("skew", skew, -1.0, 1.0, "s"))
-    speed_kmh = _check_number("speed_kmh", speed_kmh, 5.0, 300.0, "km/h")
-    fs = _check_number("fs", fs, 1.0, 20000.0, "Hz")
-    dt = _check_number("dt", dt, 1e-5, 5e-3, "s")
-    bank = _check_number("bank_angle", bank_angle, -0.35, 0.35, "rad")
-    ay_target = _check_number("ay_target", ay_target, -15.0, 15.0, "m/s²")
-    if not (isinstance(seed, int | np.integer) and seed >= 0):
-        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
-    dur = man.duration if duration is None else _check_number("duration", duration, 0.5,
-                                                             7200.0, "s")
-    if imu_position is not None:
-        if len(imu_position) != 3:
-            raise InputError("imu_position must be (x, y, height) in m")
-        imu = tuple(_check_number(f"imu_position[{i}]", c, -5.0, 5.0, "m")
-                    for i, c in enumerate(imu_position))
-    else:
-        imu = (veh.imu_x, veh.imu_y, veh.imu_height)
-    speed = speed_kmh / 3.6
-
-    # Internal grid: an integer number of RK4 steps per logger sample.
-    decim = max(1, int(math.ceil((1.0 / fs) / dt - 1e-9)))
-    h = 1.0 / (fs * decim)
-    n_out = int(math.floor(dur * fs + 1e-9)) + 1
-    n_int = (n_out - 1) * decim
-
+    s = _settings(vehicle, manoeuvre, speed_kmh, fs, sensor, seed, ay_target, duration,
+                  bank_angle, dt, imu_position, skew)
     say("finding the steering amplitude")
-    if not man.scaled:
-        amp = 1.0
-    elif amplitude is not None:
-        amp = _check_number("amplitude", amplitude, -20.0, 20.0, "rad")
-    else:
-        amp = math.copysign(steering_amplitude(veh, speed, ay_target), ay_target)
-    rng_man = np.random.default_rng([int(seed), 104729])
-    t_half = np.arange(2 * n_int + 1) * (h / 2)
-    sw_half = man.steering(t_half, amp, rng_man, **(manoeuvre_options or {}))
-    if sw_half.shape != t_half.shape or not np.all(np.isfinite(sw_half)):
-        raise InputError(f"manoeuvre '{man.name}' produced an invalid steering signal")
-
-    p = kernel_parameters(veh, bank=bank, imu=imu)
-    bank_half, bankd_half, bankdd_half = bank_on_grid(bank_profile, speed, t_half, bank)
-    x0 = np.zeros(K.N_STATES)
-    x0[K.S_VX] = speed
-    x0[K.S_PHI] = _bank_equilibrium_roll(p, veh, float(bank_half[0]))
+    amp, t_half, sw_half = _steering(s, amplitude, manoeuvre_options)
     say("integrating the vehicle")
-    xs, aux = _run_kernel(p, x0, sw_half, speed, h, bank_half, bankdd_half)
-    if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(aux))):
-        raise InputError("the simulation diverged; lower dt or the amplitude")
-
-    phi = xs[:, K.S_PHI]
-    truth = {
-        "ay": aux[:, K.A_AYM],
-        "ay_road": aux[:, K.A_AYROAD],
-        # the gyro reads the body's roll rate to the horizontal: relative to the road plus
-        # the rate at which the road's bank turns under the car
-        "roll_rate": xs[:, K.S_PHID] + bankd_half[::2],
-        "roll_angle": phi,
-        # A yaw gyro rolling with the body reads the yaw rate projected on its axis.
-        "yaw_rate": xs[:, K.S_R] * np.cos(phi),
-        "speed": xs[:, K.S_VX],
-        "steer": sw_half[::2],
-    }
+    xs, aux, (bank_half, bankd_half, _) = _vehicle(s, sw_half, t_half, bank_profile)
+    truth = _sensed(xs, aux, sw_half, bankd_half)
     say("sampling the sensors")
-    t = np.arange(n_out) / fs
-    cols: dict[str, np.ndarray] = {"t": t}
-    for i, ch in enumerate(_MEASURED):
-        spec = sens.channel(ch)
-        rng = np.random.default_rng([int(seed), i])
-        extra = sens.skew if ch == "roll_rate" else 0.0
-        cols[ch] = apply_channel(truth[ch], h, decim, spec, rng, extra_delay=extra, name=ch)
-    for ch in _MEASURED:
-        cols[ch + "_true"] = truth[ch][::decim]
-    cols["bank_angle_true"] = bank_half[::2][::decim]
-    cols["roll_angle_abs_true"] = cols["roll_angle_true"] + cols["bank_angle_true"]
-    cols["roll_acc_true"] = aux[::decim, K.A_PHIDD]
-    cols["ay_cog_true"] = aux[::decim, K.A_AY]
-    cols["sideslip_true"] = np.arctan2(xs[::decim, K.S_VY], xs[::decim, K.S_VX])
-    cols["road_wheel_angle_true"] = aux[::decim, K.A_DELTA]
-    for j, wheel in enumerate(("fl", "fr", "rl", "rr")):
-        cols[f"fz_{wheel}_true"] = aux[::decim, K.A_FZFL + j]
+    cols = _logged(s, truth, xs, aux, bank_half)
+    t = cols["t"]
     table = pd.DataFrame(cols)
     units = {c: UNITS[c] for c in table.columns}
 
-    eq, info = equivalent_linear(veh, imu_height=imu[2])
-    source = f"simulation:{veh.name}/{man.name}"
-    meta: dict[str, Any] = {
-        "generator": f"rollid {__version__} simulator",
-        "vehicle": veh.name,
-        "vehicle_source": veh.source,
-        "vehicle_parameters": veh.as_dict(),
-        "manoeuvre": man.name,
-        "manoeuvre_standard": man.standard,
-        "manoeuvre_options": dict(manoeuvre_options or {}),
-        "quasi_static": man.quasi_static,
-        "speed_kmh": speed_kmh,
-        "ay_target": ay_target if man.scaled and amplitude is None else None,
-        "steering_amplitude_rad": amp if man.scaled else None,
-        "duration_s": float(t[-1]),
-        "fs": fs,
-        "dt_internal_s": h,
-        "bank_angle_rad": bank,
-        "bank_profile": bank_profile is not None,
-        "bank_range_rad": [float(bank_half.min()), float(bank_half.max())],
-        "imu_position_m": list(imu),
-        "sensor": sens.as_dict(),
-        "seed": int(seed),
-        "equivalent": {"k1": eq.k1, "k2": eq.k2, "k": eq.k, "f_n_Hz": eq.natural_frequency_hz,
-                       "zeta": eq.damping_ratio,
-                       "roll_gradient_deg_per_g": eq.roll_gradient_deg_per_g},
-        **{key: float(val) for key, val in info.items()},
-    }
+    eq, info = equivalent_linear(s.veh, imu_height=s.imu[2])
+    meta = _metadata(s, t, amp, amplitude, manoeuvre_options, bank_profile, bank_half, eq,
+                     info)
     rec_units = {r: units[r] for r in ("t", "ay", "roll_rate", "roll_angle", "speed", "steer",
                                        "yaw_rate")}
     record = Record(t=t, ay=cols["ay"], roll_rate=cols["roll_rate"],
                     roll_angle=cols["roll_angle"], speed=cols["speed"], steer=cols["steer"],
-                    yaw_rate=cols["yaw_rate"],
-                    ay_frame="body", source=source, units=rec_units, meta=meta)
-    internal = {"t": np.arange(n_int + 1) * h,
+                    yaw_rate=cols["yaw_rate"], ay_frame="body",
+                    source=f"simulation:{s.veh.name}/{s.man.name}", units=rec_units, meta=meta)
+    internal = {"t": np.arange(s.n_int + 1) * s.h,
                 **{ch + "_true": truth[ch] for ch in _MEASURED},
                 # the linear fit is of body roll relative to the road, which a_y,m drives
                 # on any bank (the bank's g·sin β in a_y,m is a real roll moment, m_s·h·g·sin β)
