@@ -39,7 +39,7 @@ from .model import RollModel
 from .offline import uncertainty_of
 from .policy import DEFAULT_POLICY
 from .preprocess import bandpass, model_road_to_body
-from .record import Record
+from .record import InputError, Record
 from .result import Identification
 
 __all__ = ["JointIdentification", "identify_records"]
@@ -142,10 +142,10 @@ def identify_records(
     """
     records = list(records)
     if not records:
-        raise ValueError("identify_records needs at least one record")
+        raise InputError("identify_records needs at least one record")
     frames = {r.ay_frame for r in records}
     if len(frames) > 1:
-        raise ValueError("identify_records: the records mix a_y frames "
+        raise InputError("identify_records: the records mix a_y frames "
                          f"({', '.join(sorted(frames))}); give them all in one frame")
     frame = frames.pop()
     idents = tuple(identify_record(r, methods=("oe",), oe=oe, offsets=offsets, skew=skew)

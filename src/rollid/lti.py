@@ -30,6 +30,8 @@ import math
 import numba as nb
 import numpy as np
 
+from .record import InputError
+
 #: Taylor terms after scaling ‖M‖∞ ≤ 1/4: the first term left out is below 1e-20.
 _TAYLOR_TERMS = 14
 #: Relative parameter change that makes :func:`varying_simulate` rebuild its step.
@@ -187,7 +189,7 @@ def varying_simulate(u, k1h, k2h, kh, h, x0, prior):  # pragma: no cover - compi
 def _check_dt(dt: float) -> float:
     dt = float(dt)
     if not (dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"dt must be positive and finite, got {dt!r}")
+        raise InputError(f"dt must be positive and finite, got {dt!r}")
     return dt
 
 

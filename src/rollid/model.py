@@ -25,6 +25,7 @@ import numpy as np
 import scipy.optimize
 
 from . import lti
+from .record import InputError
 
 __all__ = ["G", "PhysicalParameters", "RollModel", "StepInfo"]
 
@@ -82,7 +83,7 @@ class RollModel:
         for name in ("k1", "k2", "k"):
             val = getattr(self, name)
             if not math.isfinite(val):
-                raise ValueError(f"RollModel: {name} must be finite, got {val!r}")
+                raise InputError(f"RollModel: {name} must be finite, got {val!r}")
             object.__setattr__(self, name, float(val))
 
     # -- characteristic values ------------------------------------------------
@@ -182,12 +183,12 @@ class RollModel:
     def physical(self, J_xs: float, m_s: float | None = None) -> PhysicalParameters:
         """c_e, d_e, m_s·h_r (and h_r if ``m_s`` is given) for roll inertia ``J_xs`` [kg·m²]."""
         if not (J_xs > 0 and math.isfinite(J_xs)):
-            raise ValueError(f"J_xs must be a positive roll inertia in kg·m², got {J_xs!r}")
+            raise InputError(f"J_xs must be a positive roll inertia in kg·m², got {J_xs!r}")
         ms_hr = self.k * J_xs
         h_r = None
         if m_s is not None:
             if not (m_s > 0 and math.isfinite(m_s)):
-                raise ValueError(f"m_s must be a positive sprung mass in kg, got {m_s!r}")
+                raise InputError(f"m_s must be a positive sprung mass in kg, got {m_s!r}")
             h_r = ms_hr / m_s
         return PhysicalParameters(J_xs=J_xs, c_e=self.k1 * J_xs, d_e=self.k2 * J_xs,
                                   ms_hr=ms_hr, h_r=h_r)
@@ -224,9 +225,9 @@ class RollModel:
         """
         u = np.ascontiguousarray(ay, dtype=np.float64)
         if u.ndim != 1 or u.size == 0:
-            raise ValueError("RollModel.simulate: ay must be a non-empty 1-D array")
+            raise InputError("RollModel.simulate: ay must be a non-empty 1-D array")
         if not (dt > 0 and math.isfinite(dt)):
-            raise ValueError(f"RollModel.simulate: dt must be positive, got {dt!r}")
+            raise InputError(f"RollModel.simulate: dt must be positive, got {dt!r}")
         x = lti.simulate_foh(self.k1, self.k2, self.k, u, dt, x0)
         return x[:, 0].copy(), x[:, 1].copy()
 

@@ -19,6 +19,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from .record import InputError
+
 __all__ = ["DEFAULT_POLICY", "Policy"]
 
 
@@ -181,11 +183,11 @@ class Policy:
             vals = v if isinstance(v, tuple) else (v,)
             if not all(isinstance(x, int | float) and math.isfinite(x) and x >= 0
                        for x in vals):
-                raise ValueError(f"Policy.{f.name} must be finite and non-negative, got {v!r}")
+                raise InputError(f"Policy.{f.name} must be finite and non-negative, got {v!r}")
             if isinstance(v, tuple) and not (len(v) == 2 and v[0] < v[1]):
-                raise ValueError(f"Policy.{f.name} must be a range (low, high), got {v!r}")
+                raise InputError(f"Policy.{f.name} must be a range (low, high), got {v!r}")
         if self.n_folds < 2:
-            raise ValueError(f"Policy.n_folds must be at least 2, got {self.n_folds}")
+            raise InputError(f"Policy.n_folds must be at least 2, got {self.n_folds}")
 
     def replace(self, **changes: Any) -> Policy:
         """A policy with some thresholds changed (validated like any other)."""

@@ -184,9 +184,9 @@ class HorizonFilter:
         for name in ("dt", "rate_noise", "kin_noise"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"HorizonFilter: {name} must be positive and finite, got {v!r}")
+                raise InputError(f"HorizonFilter: {name} must be positive and finite, got {v!r}")
         if not (math.isfinite(self.bias_walk) and self.bias_walk >= 0):
-            raise ValueError(f"HorizonFilter: bias_walk must be ≥ 0, got {self.bias_walk!r}")
+            raise InputError(f"HorizonFilter: bias_walk must be ≥ 0, got {self.bias_walk!r}")
 
     def initial_state(self, bias_sigma: float = 1e-3) -> np.ndarray:
         """The state before the first sample: φ_h taken from the first φ_kin, bias 0 ± σ."""
@@ -198,10 +198,10 @@ class HorizonFilter:
         kin = np.ascontiguousarray(kin, dtype=float)
         rate = np.ascontiguousarray(rate, dtype=float)
         if kin.shape != rate.shape or kin.ndim != 1:
-            raise ValueError("HorizonFilter: φ_kin and the roll rate must be 1-D and as long")
+            raise InputError("HorizonFilter: φ_kin and the roll rate must be 1-D and as long")
         state = np.array(state, dtype=float, copy=True)
         if state.shape != (STATE_SIZE,):
-            raise ValueError(f"HorizonFilter: state must have {STATE_SIZE} values")
+            raise InputError(f"HorizonFilter: state must have {STATE_SIZE} values")
         n = kin.size
         xf, xp = np.empty((n, 2)), np.empty((n, 2))
         pf, pp = np.empty((n, 3)), np.empty((n, 3))

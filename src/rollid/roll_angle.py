@@ -36,7 +36,7 @@ from .frames import model_body_to_road
 from .identifiability import best_gradient, cross_validate, gradient_ok, score_held_out
 from .model import G, RollModel
 from .policy import DEFAULT_POLICY, Policy
-from .record import Record, check_signal
+from .record import InputError, Record, check_signal
 
 __all__ = ["ModelChoice", "RollAngleFusion", "choose_model", "fuse_reference",
            "static_roll_angle"]
@@ -116,15 +116,15 @@ class RollAngleFusion:
 
     def __post_init__(self) -> None:
         if not (self.dt > 0 and math.isfinite(self.dt)):
-            raise ValueError(f"RollAngleFusion: dt must be positive, got {self.dt!r}")
+            raise InputError(f"RollAngleFusion: dt must be positive, got {self.dt!r}")
         if not (self.tau > 0 and math.isfinite(self.tau)):
-            raise ValueError(f"RollAngleFusion: tau must be positive, got {self.tau!r}")
+            raise InputError(f"RollAngleFusion: tau must be positive, got {self.tau!r}")
         if (self.gradient is None) == (self.model is None):
-            raise ValueError("RollAngleFusion: give exactly one of gradient or model")
+            raise InputError("RollAngleFusion: give exactly one of gradient or model")
         if self.gradient is not None and not math.isfinite(self.gradient):
-            raise ValueError(f"RollAngleFusion: gradient must be finite, got {self.gradient!r}")
+            raise InputError(f"RollAngleFusion: gradient must be finite, got {self.gradient!r}")
         if self.model is not None and not self.model.is_stable:
-            raise ValueError(f"RollAngleFusion: the model must be stable, got {self.model}")
+            raise InputError(f"RollAngleFusion: the model must be stable, got {self.model}")
 
     def initial_state(self) -> np.ndarray:
         """[φ̂, x1, x2, a_y previous, roll rate previous, started]."""
@@ -137,7 +137,7 @@ class RollAngleFusion:
         rr = np.ascontiguousarray(check_signal(roll_rate, "roll_rate", n=ay.size))
         st = np.array(state, dtype=np.float64, copy=True)
         if st.shape != (6,):
-            raise ValueError(f"RollAngleFusion: state must have shape (6,), got {st.shape}")
+            raise InputError(f"RollAngleFusion: state must have shape (6,), got {st.shape}")
         c = math.exp(-self.dt / self.tau)
         if self.model is not None:
             phi_d, g0, g1 = self.model.discretize_foh(self.dt)

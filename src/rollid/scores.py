@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .record import InputError
 from .result import (
     SETTLE_BAND,
     SETTLE_MARGIN,
@@ -143,7 +144,7 @@ def settle_offset(ident: Identification, settle: float | None) -> float | None:
     if settle is None:
         return None
     if not math.isfinite(settle):
-        raise ValueError(f"settle must be a finite time in s, got {settle!r}")
+        raise InputError(f"settle must be a finite time in s, got {settle!r}")
     return float(ident.record.t[0]) + float(settle)
 
 

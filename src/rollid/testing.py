@@ -21,6 +21,7 @@ import scipy.signal
 
 from . import lti
 from .model import RollModel
+from .record import InputError
 
 __all__ = ["LinearDrive", "linear_drive", "paper_like_ay", "ramp_steps_sweep", "truth_drive"]
 
@@ -131,13 +132,13 @@ def truth_drive(
     seed : the noise generator's seed (noise needs one: the truth must be repeatable).
     """
     if (noise_ay or noise_rate) and seed is None:
-        raise ValueError("truth_drive: noise needs a seed")
+        raise InputError("truth_drive: noise needs a seed")
     total = duration + straight
     n = int(round(total * fs)) + 1
     hf = 1.0 / (fs * oversample)
     lag = int(round(abs(skew) / hf)) if skew else 0
     if skew and abs(lag * hf - abs(skew)) > 1e-9 * max(abs(skew), hf):
-        raise ValueError(f"truth_drive: skew {skew!r} s is not a multiple of the fine step "
+        raise InputError(f"truth_drive: skew {skew!r} s is not a multiple of the fine step "
                          f"{hf!r} s; raise oversample")
     # fine grid, extended by the skew at the start so that the delayed channel exists
     pad = lag * (1 if skew > 0 else 0)

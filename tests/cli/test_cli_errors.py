@@ -89,3 +89,54 @@ def test_version(cli):
 
     code, out, err = cli("--version")
     assert code == 0 and out.strip() == f"rollid {__version__}"
+
+
+def _broken_identifier(exc):
+    def identify_record(*args, **kwargs):
+        raise exc
+    return lambda: identify_record
+
+
+def test_bug_is_not_shown_as_the_users_mistake(cli, drive_file, monkeypatch, tmp_path):
+    # A ValueError from inside the analysis is a bug in rollid: one line that says so and
+    # where the traceback went, an exit status that is not the bad-input one.
+    from rollid.cli import EXIT_BUG, EXIT_INPUT, _common
+
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.delenv("ROLLID_DEBUG", raising=False)
+    import tempfile
+    monkeypatch.setattr(tempfile, "tempdir", None)   # re-read TMPDIR
+    monkeypatch.setattr(_common, "identifier",
+                        _broken_identifier(ValueError("operands could not be broadcast")))
+    code, out, err = cli("identify", drive_file)
+    assert code == EXIT_BUG and EXIT_BUG != EXIT_INPUT
+    assert "Traceback" not in err and "Traceback" not in out
+    assert len(err.strip().splitlines()) == 1
+    line = " ".join(err.split())
+    assert line.startswith("internal error (a bug in rollid, not in your input): ValueError: "
+                           "operands could not be broadcast")
+    assert "ROLLID_DEBUG=1" in line
+    saved = list(tmp_path.glob("rollid-traceback-*.txt"))
+    assert len(saved) == 1 and str(saved[0]) in line
+    text = saved[0].read_text()
+    assert "Traceback" in text and "operands could not be broadcast" in text
+
+    # with ROLLID_DEBUG=1 the traceback itself comes out (pytest sees the exception)
+    monkeypatch.setenv("ROLLID_DEBUG", "1")
+    with pytest.raises(ValueError, match="broadcast"):
+        cli("identify", drive_file)
+
+
+def test_input_error_from_the_analysis_is_the_users(cli, drive_file, monkeypatch):
+    # The same place raising InputError (bad input the analysis rejects) stays exit 2.
+    from rollid.cli import EXIT_INPUT, _common
+    from rollid.record import InputError
+
+    monkeypatch.delenv("ROLLID_DEBUG", raising=False)
+    monkeypatch.setattr(_common, "identifier",
+                        _broken_identifier(InputError("no lateral excitation", source="x.csv",
+                                                      channel="ay")))
+    code, _, err = cli("identify", drive_file)
+    assert code == EXIT_INPUT
+    assert err.strip().startswith("error:") and "no lateral excitation" in err
+    assert "bug" not in err

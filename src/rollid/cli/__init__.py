@@ -1,10 +1,12 @@
 """The ``rollid`` command: thin layer that parses, calls the library and prints.
 
-Errors in the user's input (:class:`~rollid.record.InputError`, and any
-``ValueError`` the library raises about arguments) and outputs that cannot or must
-not be written (:class:`~rollid.io.safe_write.OutputError`, any ``OSError``) end the
-command with a one-line message on stderr and exit status 2, never a traceback.  Set
-``ROLLID_DEBUG=1`` to get the traceback anyway.
+Errors in the user's input (:class:`~rollid.record.InputError`: files, channels,
+options and arguments) and outputs that cannot or must not be written
+(:class:`~rollid.io.safe_write.OutputError`, and an ``OSError`` of the file system) end
+the command with a one-line message on stderr and exit status 2, never a traceback.
+Anything else (a ``ValueError`` included) is a bug in rollid, not the user's mistake: one
+line says so, where its traceback was saved, and the command exits with status
+:data:`EXIT_BUG` (70).  Set ``ROLLID_DEBUG=1`` to get the traceback on stderr instead.
 
 Ctrl-C (SIGINT) and SIGTERM end it with the line "interrupted" and exit status 130 or
 143, after every temporary output has been removed (the writes are atomic: see
@@ -31,6 +33,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 
 #: Exit status for bad input (as click uses for usage errors).
 EXIT_INPUT = 2
+#: Exit status for an internal error, a bug in rollid (EX_SOFTWARE of sysexits.h).
+EXIT_BUG = 70
 
 
 def _print_version(value: bool) -> None:
@@ -165,15 +169,47 @@ def _run(argv: list[str] | None) -> int:
             return exc.exit_code
         if os.environ.get("ROLLID_DEBUG"):
             raise
-        if isinstance(exc, ValueError):
+        from ..io.safe_write import OutputError
+        from ..record import InputError
+
+        if isinstance(exc, InputError | OutputError):
             _print_error(error_message(exc))
             return EXIT_INPUT
         if isinstance(exc, OSError):
             # a file-system problem the command did not foresee (the writers name theirs)
             _print_error(_os_error_message(exc))
             return EXIT_INPUT
-        raise
+        _print_error(internal_error_message(exc, _save_traceback(exc)))
+        return EXIT_BUG
     return rv if isinstance(rv, int) else 0
+
+
+def _save_traceback(exc: BaseException) -> str | None:
+    """Write ``exc``'s traceback to a new file in the temporary folder; its path, or None
+    when it cannot be written."""
+    import tempfile
+    import traceback
+
+    from .. import __version__
+
+    try:
+        fd, path = tempfile.mkstemp(prefix="rollid-traceback-", suffix=".txt")
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(f"rollid {__version__}, python {sys.version.split()[0]}\n"
+                    f"command: rollid {' '.join(sys.argv[1:])}\n\n")
+            f.write("".join(traceback.format_exception(exc)))
+    except OSError:
+        return None
+    return path
+
+
+def internal_error_message(exc: BaseException, saved: str | None) -> str:
+    """The one line shown for an exception that is not the user's mistake."""
+    what = " ".join(str(exc).split())
+    where = f"traceback saved to {saved}; " if saved else ""
+    return printable(f"internal error (a bug in rollid, not in your input): "
+                     f"{type(exc).__name__}{': ' + what if what else ''} ({where}run again "
+                     f"with ROLLID_DEBUG=1 to see the traceback)")
 
 
 def _print_error(text: str) -> None:

@@ -44,7 +44,7 @@ def run_joint(records: list[Record], *, json_path: Path | None, offsets: str,
         raise InputError("--joint needs at least two records (files or segments)")
     try:
         res = identify_records(records, offsets=offsets, skew=skew)
-    except ValueError as exc:
+    except InputError as exc:
         raise InputError(f"--joint: {exc}") from None
     data = joint_dict(res)
     table = Table(title=f"joint model of {len(records)} records (output error, method 3)",

@@ -137,17 +137,17 @@ def _positive(name: str, val: Any, *, allow_zero: bool = False) -> float:
     try:
         x = float(val)
     except (TypeError, ValueError):
-        raise ValueError(f"SlidingModeObserver: {name} must be a number, got {val!r}") from None
+        raise InputError(f"SlidingModeObserver: {name} must be a number, got {val!r}") from None
     ok = math.isfinite(x) and (x >= 0 if allow_zero else x > 0)
     if not ok:
         need = "non-negative" if allow_zero else "positive"
-        raise ValueError(f"SlidingModeObserver: {name} must be finite and {need}, got {val!r}")
+        raise InputError(f"SlidingModeObserver: {name} must be finite and {need}, got {val!r}")
     return x
 
 
 def _choice(name: str, val: Any, options: tuple[str, ...]) -> str:
     if val not in options:
-        raise ValueError(f"SlidingModeObserver: {name} must be one of {options}, got {val!r}")
+        raise InputError(f"SlidingModeObserver: {name} must be one of {options}, got {val!r}")
     return val
 
 
@@ -243,19 +243,19 @@ class SlidingModeObserver:
         fn = math.sqrt(self.k1_nominal) / (2 * math.pi)
         self.lowpass_hz = 2.0 * fn if lowpass_hz is None else _positive("lowpass_hz", lowpass_hz)
         if self.lowpass_hz >= 0.5 / self.dt:
-            raise ValueError(f"SlidingModeObserver: lowpass_hz must be below the Nyquist "
+            raise InputError(f"SlidingModeObserver: lowpass_hz must be below the Nyquist "
                              f"frequency {0.5 / self.dt:g} Hz, got {lowpass_hz!r}")
         if not (isinstance(lowpass_order, int | np.integer) and 1 <= lowpass_order <= 8):
-            raise ValueError(f"SlidingModeObserver: lowpass_order must be an integer in 1..8, "
+            raise InputError(f"SlidingModeObserver: lowpass_order must be an integer in 1..8, "
                              f"got {lowpass_order!r}")
         self.lowpass_order = int(lowpass_order)
         self.T_u = _positive("T_u", T_u)
         if self.T_u < self.dt:
-            raise ValueError(f"SlidingModeObserver: T_u must be at least dt, got {T_u!r}")
+            raise InputError(f"SlidingModeObserver: T_u must be at least dt, got {T_u!r}")
         self.det_min = _positive("det_min", det_min, allow_zero=True)
         self.forgetting = _positive("forgetting", forgetting)
         if self.forgetting > 1.0:
-            raise ValueError(f"SlidingModeObserver: forgetting must be in (0, 1], "
+            raise InputError(f"SlidingModeObserver: forgetting must be in (0, 1], "
                              f"got {forgetting!r}")
         self.gate = _positive("gate", gate, allow_zero=True)
         self.warmup = _positive("warmup", warmup, allow_zero=True)
@@ -378,7 +378,7 @@ class SlidingModeObserver:
         par = self._par
         if dudt is not None:
             if self.drive != "dudt":
-                raise ValueError("SlidingModeObserver.process: dudt is only used with "
+                raise InputError("SlidingModeObserver.process: dudt is only used with "
                                  "drive='dudt'")
             v = check_signal(dudt, "dudt", n=u.size)
             par = par.copy()

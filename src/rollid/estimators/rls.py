@@ -173,29 +173,29 @@ class RecursiveLeastSquares:
         covariance_update: str = "standard",
     ) -> None:
         if not (dt > 0 and math.isfinite(dt)):
-            raise ValueError(f"RecursiveLeastSquares: dt must be a positive time in s, got {dt!r}")
+            raise InputError(f"RecursiveLeastSquares: dt must be a positive time in s, got {dt!r}")
         if forgetting not in FORGETTING:
-            raise ValueError(f"RecursiveLeastSquares: forgetting must be one of "
+            raise InputError(f"RecursiveLeastSquares: forgetting must be one of "
                              f"{sorted(FORGETTING)}, got {forgetting!r}")
         if not (0 < lam <= 1):
-            raise ValueError(f"RecursiveLeastSquares: lam must be in (0, 1], got {lam!r}")
+            raise InputError(f"RecursiveLeastSquares: lam must be in (0, 1], got {lam!r}")
         for name, val in (("trace_bound", trace_bound), ("sigma0", sigma0), ("p0", p0),
                           ("gate_tau", gate_tau)):
             if not (val > 0 and math.isfinite(val)):
-                raise ValueError(f"RecursiveLeastSquares: {name} must be positive, got {val!r}")
+                raise InputError(f"RecursiveLeastSquares: {name} must be positive, got {val!r}")
         if prefilter_hz is not None and not (0 < prefilter_hz < 0.5 / dt):
-            raise ValueError(f"RecursiveLeastSquares: prefilter_hz must be in (0, {0.5 / dt:g}) "
+            raise InputError(f"RecursiveLeastSquares: prefilter_hz must be in (0, {0.5 / dt:g}) "
                              f"Hz (below Nyquist), got {prefilter_hz!r}")
         if identify_fs is not None and not (identify_fs > 0):
-            raise ValueError(f"RecursiveLeastSquares: identify_fs must be positive, "
+            raise InputError(f"RecursiveLeastSquares: identify_fs must be positive, "
                              f"got {identify_fs!r}")
         if input_taps not in (2, 3):
-            raise ValueError(f"RecursiveLeastSquares: input_taps must be 2 (the paper's model) "
+            raise InputError(f"RecursiveLeastSquares: input_taps must be 2 (the paper's model) "
                              f"or 3, got {input_taps!r}")
         if not prior.is_stable:
-            raise ValueError("RecursiveLeastSquares: the prior model must be stable")
+            raise InputError("RecursiveLeastSquares: the prior model must be stable")
         if covariance_update not in ("standard", "joseph"):
-            raise ValueError(f"RecursiveLeastSquares: covariance_update must be 'standard' "
+            raise InputError(f"RecursiveLeastSquares: covariance_update must be 'standard' "
                              f"or 'joseph', got {covariance_update!r}")
         self.dt = float(dt)
         self.forgetting = forgetting

@@ -25,7 +25,7 @@ import pandas as pd
 from ..model import RollModel
 from ..result import Identification
 from ..uncertainty import CI_KEYS
-from .safe_write import AtomicWrite, write_text
+from .safe_write import AtomicWrite, OutputError, write_text
 
 __all__ = ["RESULTS_SCHEMA", "jsonable", "results_dict", "results_document", "series_table",
            "write_results", "write_table"]
@@ -80,8 +80,8 @@ def table_format(path: str | Path) -> str:
         return "mdf4"
     if name.endswith((".mf3", ".dat")):
         return "mdf3"
-    raise ValueError(f"{path}: cannot write this format; use .csv, .csv.gz, .parquet, .mf4 "
-                     "(MDF 4.10) or .mf3/.dat (MDF 3.30)")
+    raise OutputError(path, "cannot write this format; use .csv, .csv.gz, .parquet, .mf4 "
+                      "(MDF 4.10) or .mf3/.dat (MDF 3.30)")
 
 
 def write_table(
@@ -110,11 +110,11 @@ def write_table(
     path = Path(path)
     kind = table_format(path)
     if csv_units not in ("header", "sidecar"):
-        raise ValueError(f"csv_units must be 'header' or 'sidecar', not {csv_units!r}")
+        raise OutputError(path, f"csv_units must be 'header' or 'sidecar', not {csv_units!r}")
     units = {str(k): str(v) for k, v in units.items() if v}
     unknown = sorted(set(units) - {str(c) for c in table.columns})
     if unknown:
-        raise ValueError(f"{path}: units given for columns not in the table: {unknown}")
+        raise OutputError(path, f"units given for columns not in the table: {unknown}")
     side = _meta_path(path)
     # Each file goes to a temporary beside it and is moved into place only when both are
     # complete: an interrupt or a full disk leaves the previous pair as it was.
@@ -181,11 +181,11 @@ def _write_mdf(path: Path, tmp: Path, table: pd.DataFrame, units: dict[str, str]
     cols = [str(c) for c in table.columns]
     tcol = time or next((c for c in _TIME_COLUMNS if c in cols), None)
     if tcol is None or tcol not in cols:
-        raise ValueError(f"{path}: MDF needs a time column (one of {', '.join(_TIME_COLUMNS)}, "
-                         "or pass time=)")
+        raise OutputError(path, f"MDF needs a time column (one of {', '.join(_TIME_COLUMNS)}, "
+                                "or pass time=)")
     t = table[tcol].to_numpy(dtype=np.float64)
     if units.get(tcol, "s") != "s":
-        raise ValueError(f"{path}: the MDF master time must be in s, not {units[tcol]}")
+        raise OutputError(path, f"the MDF master time must be in s, not {units[tcol]}")
     sigs = [Signal(samples=table[c].to_numpy(dtype=np.float64), timestamps=t, name=c,
                    unit=units.get(c, "")) for c in cols if c != tcol]
     mdf = MDF(version=version)
@@ -401,7 +401,7 @@ def write_results(
     if series_path is not None:
         p = Path(series_path)
         if table_format(p) not in ("csv", "parquet"):
-            raise ValueError(f"{p}: the series file must be .csv, .csv.gz or .parquet")
+            raise OutputError(p, "the series file must be .csv, .csv.gz or .parquet")
         table, units = series_table(identification)
         written += write_table(p, table, units, {"source": data["source"],
                                                   "record": data["record"]},

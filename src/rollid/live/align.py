@@ -28,6 +28,8 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from ..record import InputError
+
 __all__ = ["FAST", "OnlineAligner"]
 
 FAST = ("ay", "roll_rate")
@@ -44,9 +46,9 @@ class OnlineAligner:
 
     def __init__(self, dt: float, max_gap: float = 0.1) -> None:
         if not (dt > 0 and math.isfinite(dt)):
-            raise ValueError(f"OnlineAligner: dt must be positive, got {dt!r}")
+            raise InputError(f"OnlineAligner: dt must be positive, got {dt!r}")
         if not (max_gap >= dt):
-            raise ValueError(f"OnlineAligner: max_gap must be at least dt, got {max_gap!r}")
+            raise InputError(f"OnlineAligner: max_gap must be at least dt, got {max_gap!r}")
         self.dt = float(dt)
         self.max_gap = float(max_gap)
         # time stamps are rounded in logs (10 µs in BLF, µs in ASC) and epoch times carry

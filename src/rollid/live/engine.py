@@ -22,6 +22,7 @@ from ..estimators.observer import SlidingModeObserver
 from ..estimators.rls import DEFAULT_PRIOR, RecursiveLeastSquares
 from ..model import RollModel
 from ..observer_k import BLOCK_S as K_BLOCK_S
+from ..record import InputError
 from ..roll_angle import TAU_DYNAMIC
 from .align import FAST, Held, OnlineAligner
 from .streams import FusionStream, HorizonStream, RLSStream, RollAngleStream, SMOStream
@@ -62,19 +63,19 @@ class LiveSettings:
 
     def __post_init__(self) -> None:
         if not (self.fs > 0 and math.isfinite(self.fs)):
-            raise ValueError(f"fs must be a positive rate in Hz, got {self.fs!r}")
+            raise InputError(f"fs must be a positive rate in Hz, got {self.fs!r}")
         for m in self.methods:
             if m not in ("rls", "smo"):
-                raise ValueError(f"unknown method {m!r}; choose from rls, smo")
+                raise InputError(f"unknown method {m!r}; choose from rls, smo")
         if self.observer_k is not None and not (self.observer_k > 0
                                                 and math.isfinite(self.observer_k)):
-            raise ValueError(f"observer k must be positive (rad/m), got {self.observer_k!r}")
+            raise InputError(f"observer k must be positive (rad/m), got {self.observer_k!r}")
         for name in ("timeout", "max_gap"):
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
-                raise ValueError(f"{name} must be a positive time in s, got {v!r}")
+                raise InputError(f"{name} must be a positive time in s, got {v!r}")
         if self.verdict_window is not None and not (self.verdict_window > 0):
-            raise ValueError(f"verdict window must be positive (s), got {self.verdict_window!r}")
+            raise InputError(f"verdict window must be positive (s), got {self.verdict_window!r}")
 
     @property
     def dt(self) -> float:
@@ -340,10 +341,10 @@ class LiveEstimator:
 
     def set_state(self, st: dict[str, np.ndarray]) -> None:
         if int(st["version"][0]) != CHECKPOINT_VERSION:
-            raise ValueError(f"checkpoint version {int(st['version'][0])} is not "
+            raise InputError(f"checkpoint version {int(st['version'][0])} is not "
                              f"{CHECKPOINT_VERSION}")
         if str(st["fingerprint"]) != self.s.fingerprint():
-            raise ValueError("checkpoint was written with other settings (rate, methods or "
+            raise InputError("checkpoint was written with other settings (rate, methods or "
                              "estimator options); resume with the same options")
         self.rls = RLSStream(self.rls_est, st["rls_state"])
         self.rls_phi, self.rls_fused_phi = (float(x) for x in st["rls_out"])

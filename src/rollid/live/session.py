@@ -23,6 +23,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from ..record import InputError
 from .dbc import RoleSignal
 from .engine import LiveEstimator, LiveSettings
 
@@ -170,7 +171,7 @@ class LiveSession:
             if plan is not None and sorted(rl) == ["ay", "roll_rate"]:
                 self.pair[fid] = (rl.index("ay"), rl.index("roll_rate"))
         if not (output_rate >= 0 and math.isfinite(output_rate)):
-            raise ValueError(f"output rate must be >= 0 Hz, got {output_rate!r}")
+            raise InputError(f"output rate must be >= 0 Hz, got {output_rate!r}")
         self.output_dt = 1.0 / output_rate if output_rate > 0 else 0.0
         self.next_out = math.nan
         self.now = math.nan

@@ -20,6 +20,7 @@ from ..estimators.observer import _OUT_NAMES, SlidingModeObserver
 from ..estimators.rls import RecursiveLeastSquares
 from ..lti import REBUILD_REL, foh_coefficients
 from ..model import RollModel
+from ..record import InputError
 
 __all__ = ["FusionStream", "HorizonStream", "RLSStream", "RollAngleStream", "SMOStream"]
 
@@ -29,7 +30,7 @@ class RLSStream:
 
     def __init__(self, est: RecursiveLeastSquares, state: np.ndarray | None = None) -> None:
         if est.differentiator is not None:
-            raise ValueError("RLSStream: an external differentiator is not supported live "
+            raise InputError("RLSStream: an external differentiator is not supported live "
                              "(use the default forward difference)")
         self.est = est
         self._cfg = est._cfg()
@@ -77,7 +78,7 @@ class SMOStream:
 
     def set_k(self, k: float) -> None:
         if not (k > 0 and math.isfinite(k)):
-            raise ValueError(f"SMOStream: k must be positive, got {k!r}")
+            raise InputError(f"SMOStream: k must be positive, got {k!r}")
         self._par[_ko.P_K] = k
 
     def step(self, ay: float, roll_rate: float) -> tuple[float, float]:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
-from ..record import Record
+from ..record import InputError, Record
 
 __all__ = ["FrequencyResponseEstimate", "estimate_frf"]
 
@@ -120,7 +120,7 @@ def estimate_frf(
     if use_reference is None:
         use_reference = record.roll_angle is not None
     if use_reference and record.roll_angle is None:
-        raise ValueError(f"{record.source}: no reference roll angle for the H1 estimate")
+        raise InputError(f"{record.source}: no reference roll angle for the H1 estimate")
     n = record.n
     nper = default_nperseg(n) if nperseg is None else int(nperseg)
     nper = min(nper, n)
