@@ -316,8 +316,8 @@ def _identify_file(src: str, options: Mapping[str, Any], keys: _Keys,
                "ay_frame": rec.ay_frame, "reference_roll_angle": rec.roll_angle is not None}
         try:
             if options.get("imu_frame") is not None or options.get("flip"):
-                # the CLI's conversions, so that batch and identify agree
-                from .cli.identify import apply_flips, apply_imu_frame
+                # the conversions identify uses, so that batch and identify agree
+                from .io.orientation import apply_flips, apply_imu_frame
 
                 rec = apply_flips(apply_imu_frame(rec, options.get("imu_frame")),
                                   options.get("flip"))

@@ -30,7 +30,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .record import InputError
+from .errors import InputError
 
 #: Taylor terms after scaling ‖M‖∞ ≤ 1/4: the first term left out is below 1e-20.
 _TAYLOR_TERMS = 14

@@ -25,7 +25,7 @@ import numpy as np
 import scipy.optimize
 
 from . import lti
-from .record import InputError
+from .errors import InputError
 
 __all__ = ["G", "PhysicalParameters", "RollModel", "StepInfo"]
 

@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from .record import InputError
+from .errors import InputError
 
 __all__ = ["DEFAULT_POLICY", "Policy"]
 

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["InputError", "Record", "check_excitation", "check_signal", "check_time"]
 
 #: Relative jitter of the sample interval that still counts as uniform: the one tolerance
@@ -30,25 +32,6 @@ MIN_AY_RMS = 0.05         # m/s²
 MIN_ROLL_RATE_RMS = 1e-4  # rad/s
 # every optional or required signal a Record carries besides time, in one order
 SIGNAL_ROLES = ("ay", "roll_rate", "roll_angle", "speed", "steer", "yaw_rate", "ax")
-
-
-class InputError(ValueError):
-    """Bad input, with the source and channel it concerns.
-
-    A ``ValueError`` so that callers who only know the standard library can
-    still catch it; the CLI turns it into a one-line message and exit status 2.
-    """
-
-    def __init__(self, problem: str, *, source: str | None = None, channel: str | None = None):
-        self.problem = problem
-        self.source = source
-        self.channel = channel
-        where = []
-        if source:
-            where.append(str(source))
-        if channel:
-            where.append(f"channel '{channel}'")
-        super().__init__(": ".join([*where, problem]) if where else problem)
 
 
 def _frozen(x: Any) -> bool:
