@@ -23,6 +23,7 @@ from _bench import parser, write
 from rollid import RollModel
 from rollid.identify import identify
 from rollid.result import SETTLE_MARGIN, error_figures
+from rollid.scores import SETTLED
 from rollid.testing import truth_drive
 
 TRUTH = RollModel(200.0, 12.0, 1.4)
@@ -119,8 +120,9 @@ def main(argv=None):
         "paper-like drive of 100 s, simulated 16× finer than sampled "
         "(`rollid.testing.truth_drive`). Noise: σ(a_y,m) = 0.05 m/s², σ(φ̇) = 0.1 °/s, "
         f"{args.seeds} seeds (mean ± std). Online errors (φ̂ computed causally with the "
-        "parameters as they evolved) from 2 s after each method's settle time (≥ 10 s; "
-        "settled = within ±2 % of the final value for the rest of the record), against "
+        f"parameters as they evolved) from {SETTLE_MARGIN:g} s after each method's settle "
+        f"time (≥ 10 s; settled = {SETTLED}; a method that never settles before 50 s is "
+        "judged from 50 s), against "
         "the true φ, φ̇; 'fused' is the online φ̂ fused causally with the measured roll rate "
         "(complementary filter, τ = 0.3 s); final-model errors over the whole record, "
         "re-simulated with the final parameters. Paper (noise-free, its own drive): max |e_φ| "

@@ -17,19 +17,26 @@ from .record import InputError
 from .result import (
     SETTLE_BAND,
     SETTLE_MARGIN,
+    SETTLE_ROLL_ERROR,
     ErrorFigures,
     Identification,
     MethodResult,
     error_figures,
 )
 
-__all__ = ["ERROR_WINDOW", "ROAD_ERROR_WINDOW", "MethodScores", "method_scores", "road_scores",
+__all__ = ["ERROR_WINDOW", "ROAD_ERROR_WINDOW", "SETTLED", "MethodScores", "method_scores", "road_scores",
            "scores", "used_roll_angle"]
+
+#: When a method has settled (``MethodResult.settle_time``, from ``result.settle_times``),
+#: in words: every output that names the settle time says it with this.
+SETTLED = (f"k1, k2 and k all within ±{100 * SETTLE_BAND:g} % of their final values and the "
+           f"online roll angle within {100 * SETTLE_ROLL_ERROR:g} % of the final model's peak "
+           "roll angle, for the rest of the record")
 
 #: The error window in words, printed beside every table of error figures.
 ERROR_WINDOW = (
-    f"errors of the online estimates from each method's settle time (k1, k2 and k all within "
-    f"±{100 * SETTLE_BAND:g} % of their final values) + {SETTLE_MARGIN:g} s, or the whole "
+    f"errors of the online estimates from each method's settle time ({SETTLED}) "
+    f"+ {SETTLE_MARGIN:g} s, or the whole "
     "record when it never settles; errors of the final model's roll angle over the whole "
     "record; --settle S puts every window's start S s after the record start; % of max |φ| "
     "of the reference over the whole record")

@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ..model import G, RollModel
-from ..result import Identification, MethodResult
+from ..result import SETTLE_BAND, Identification, MethodResult
 from .frf import COHERENCE_OK, FrequencyResponseEstimate, estimate_frf
 
 __all__ = ["FIGURE_KEYS", "figures", "method_label", "error_start"]
@@ -223,7 +223,8 @@ def parameters_figure(ident: Identification, truth: RollModel | None = None) -> 
         _note(axes[0], "No method gives a valid dynamic model: these histories are not "
               "results.")
     _legend_below(axes[0])
-    _time_axis(axes[-1], ident, "\n(dotted: settle time, within ±2 % of the final value)")
+    _time_axis(axes[-1], ident, f"\n(dotted: from there on within ±{100 * SETTLE_BAND:g} % "
+               "of the final value)")
     fig.suptitle("Parameter convergence")
     return fig
 
