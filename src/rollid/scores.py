@@ -24,8 +24,8 @@ from .result import (
     error_figures,
 )
 
-__all__ = ["ERROR_WINDOW", "ROAD_ERROR_WINDOW", "SETTLED", "MethodScores", "method_scores", "road_scores",
-           "scores", "used_roll_angle"]
+__all__ = ["ERROR_WINDOW", "ROAD_ERROR_WINDOW", "SETTLED", "MethodScores", "method_scores",
+           "road_scores", "scores", "used_roll_angle"]
 
 #: When a method has settled (``MethodResult.settle_time``, from ``result.settle_times``),
 #: in words: every output that names the settle time says it with this.
