@@ -34,6 +34,7 @@ import pandas as pd
 
 __all__ = [
     "SCHEMA",
+    "WORKER_ENVIRON",
     "BatchSummary",
     "Column",
     "expand_paths",
@@ -455,6 +456,11 @@ def write_table_atomic(table: pd.DataFrame, path: str | Path) -> Path:
 
 # -- running on dask -----------------------------------------------------------------------
 
+#: The environment of every worker process of the local cluster: single-threaded BLAS,
+#: OpenMP and numba, one task at a time per process (``open_client``).
+WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                  "NUMBA_NUM_THREADS": "1"}
+
 @contextlib.contextmanager
 def open_client(workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
     """A ``dask.distributed`` client: on the cluster at ``scheduler`` (tcp://host:port),
@@ -475,13 +481,23 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> Ite
         with client:
             yield client
         return
+    import dask
+
     n = workers or os.cpu_count() or 1
-    # one thread per process: the numba kernels and numpy hold the GIL for a file's work
+    # One thread per process: the numba kernels and numpy hold the GIL for a file's work,
+    # and a BLAS or numba thread pool per worker would put n × cores threads on n cores
+    # (oversubscription: on 2 cores the compute inside tasks grew by a fifth). The pools
+    # read these variables when numpy/numba are imported, so they are set before each
+    # worker process is spawned (dask's pre-spawn environment, kept for restarts);
+    # whatever else the user's dask configuration puts there is kept.
+    pre_spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}),
+                 **WORKER_ENVIRON}
     # no dashboard; the scheduler's small HTTP server on a free port, not 8787 (taken by
     # any other cluster on the machine, which would print a warning)
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                      dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
-                      silence_logs=logging.ERROR) as cluster, \
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": pre_spawn}), \
+            LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                         dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+                         silence_logs=logging.ERROR) as cluster, \
             Client(cluster) as client:
         yield client
 

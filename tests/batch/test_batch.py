@@ -183,6 +183,26 @@ def test_cli_bad_input_is_one_line_and_exit_2(drives, tmp_path, capsys):
         assert "Traceback" not in cap.err
 
 
+def _worker_threads():
+    import os
+
+    import numba
+
+    return ({k: os.environ.get(k) for k in batch.WORKER_ENVIRON},
+            numba.config.NUMBA_NUM_THREADS, os.getpid())
+
+
+def test_local_workers_run_single_threaded(client):
+    # set before each worker process starts, so numba (and OpenBLAS, OpenMP, MKL) read it
+    # at import: numba's own thread count is what it read then
+    info = client.run(_worker_threads)
+    assert len(info) == 2 and len({pid for _, _, pid in info.values()}) == 2
+    for env, numba_threads, _ in info.values():
+        assert env == batch.WORKER_ENVIRON
+        assert numba_threads == 1
+    assert set(client.nthreads().values()) == {1}
+
+
 def test_map_file_is_picklable_and_refuses_unknown_options(drives):
     root, _ = drives
     assert pickle.loads(pickle.dumps(batch.map_file)) is batch.map_file
