@@ -112,7 +112,9 @@ def _detail(res: Any, r: Any, eq: Any) -> dict[str, Any]:
         "model_choice": r.diagnostics.get("model_choice", {}),
         "held_out": {k: v for k, v in r.diagnostics.get("held_out", {}).items()
                      if k != "fold_models"},
-        "truth": {"k1": eq.k1, "k2": eq.k2, "k": eq.k}})
+        "truth": {"k1": eq.k1, "k2": eq.k2, "k": eq.k},
+        "candidate": None if (c := r.diagnostics.get("candidate_in_record_frame")) is None
+        else {"k1": c.k1, "k2": c.k2, "k": c.k}})
 
 
 def _tone_check(res: Any, eq: Any, skew: float) -> dict[str, float] | None:

@@ -177,9 +177,13 @@ def test_simulated_step_steer_with_aligned_channels_is_dynamic_from_the_full_ban
                    ay_target=2.0)
     gt = run.meta["ground_truth_fit"]
     truth = RollModel(gt["k1"], gt["k2"], gt["k"])
-    res = identify_record(run.record, skew=0, methods=("oe",))
-    v = res.identifiability
-    assert v["identifiable"] == "dynamic", v["reasons"]
+    for skew in (0, "auto"):
+        # "auto": the band-passed skew estimate (sd ~4 ms) cannot exclude a 10 ms skew;
+        # the full-band fit of the transient pins it near 0 and the bound lets it through
+        res = identify_record(run.record, skew=skew, methods=("oe",))
+        v = res.identifiability
+        assert v["identifiable"] == "dynamic", (skew, v["reasons"])
+    assert abs(v["figures"]["transient_skew_s"]) < 0.001
     assert v["figures"]["transient_fit"].startswith("oe")
     oe = res["oe"]
     assert oe.model_used == "dynamic"
@@ -187,10 +191,12 @@ def test_simulated_step_steer_with_aligned_channels_is_dynamic_from_the_full_ban
         assert abs(getattr(oe.model, a) / getattr(truth, a) - 1) < 0.02, (a, oe.model)
 
 
-def test_step_steer_with_a_skew_it_cannot_pin_down_is_not_dynamic():
-    # An 8 ms skew on a single step: the skew estimate's sd (~3 ms) cannot exclude it, so
-    # k2 is uncertain by k1·τ/k2 ≈ 20 %.  With the old bound (0.25) the record was judged
-    # dynamic with Method 3's k1 9 % off; the calibrated bound refuses the dynamics.
+def test_step_steer_skew_is_pinned_by_the_full_band_fit_or_the_dynamics_refused():
+    # An 8 ms skew on a single step: the band-passed skew estimate (sd ~3 ms) cannot
+    # exclude it, so k2 is uncertain by k1·τ/k2 ≈ 20 %.  With the old bound (0.25) the
+    # record was judged dynamic with Method 3's k1 9 % off.
+    from rollid.identifiability import assess
+
     t, ay, phi, rr = _fine(lambda t: _smooth_step(t, 1.0, 0.3, 4.0), 8.0)
     rng = np.random.default_rng(1)
     ay = ay + 0.02 * rng.standard_normal(t.size)
@@ -199,12 +205,52 @@ def test_step_steer_with_a_skew_it_cannot_pin_down_is_not_dynamic():
                      policy=DEFAULT_POLICY.replace(max_skew_k2=0.25))
     cand = loose["oe"].diagnostics["candidate_in_record_frame"]
     assert loose["oe"].model_used == "dynamic" and abs(cand.k1 / TRUTH.k1 - 1) > 0.05
+    # the calibrated bound refuses the dynamics when nothing pins the skew down ...
+    v = assess(Record(t=t, ay=ay, roll_rate=rr, roll_angle=phi), skew_uncertainty=0.015)
+    assert v.verdict == "gradient", v.reasons
+    assert any("skew not pinned down" in r for r in v.reasons)
+    assert abs(v.gradient.value / TRUTH.roll_gradient - 1) < 0.03
+    # ... and by default the full-band fit of the one transient pins it (a_y 8 ms ahead,
+    # i.e. −8 ms behind), it is compensated and the dynamics are identified
     res = identify(t, ay, rr, roll_angle=phi, methods=("oe",))
-    v = res.identifiability
-    assert v["identifiable"] == "gradient", v["reasons"]
-    assert any("skew not pinned down" in r for r in v["reasons"])
-    assert res["oe"].model_used == "gradient"
-    assert abs(res["oe"].gradient / TRUTH.roll_gradient - 1) < 0.03
+    sk = res.identifiability["preprocessing"]["skew"]
+    assert sk["method"] == "transient fit" and not sk["band_estimate"]["identifiable"]
+    assert abs(sk["delay_s"] + 0.008) < 0.001 and sk["std_s"] < 0.001
+    assert any("full-band fit of the one transient" in n for n in res.notes)
+    assert res.identifiability["identifiable"] == "dynamic"
+    assert res["oe"].model_used == "dynamic"
+    for a in ("k1", "k2", "k"):
+        assert abs(getattr(res["oe"].model, a) / getattr(TRUTH, a) - 1) < 0.02
+
+
+def test_a_fold_whose_training_stretch_holds_no_transient_is_not_a_held_out_test():
+    # A step steer cut in two contiguous halves: the half without the step is a steady
+    # corner, a method fitted there has nothing to learn from; scoring it on the step
+    # called good models bad (a simulated step with Method 3 0.6 % off was refused).
+    from rollid.identifiability import score_held_out
+
+    t, ay, phi, rr = _fine(lambda t: _smooth_step(t, 5.0, 0.3, 4.0), 10.0)
+    rec = Record(t=t, ay=ay, roll_rate=rr)
+    first, second = t < 4.0, t >= 4.0
+    out = score_held_out(rec, [(first, second, TRUTH.with_(k2=3.0 * TRUTH.k2))])
+    assert out["n_scored"] == 0 and math.isnan(out["cv_ratio"])
+    both = score_held_out(rec, [(np.ones(t.size, bool), second, TRUTH)])
+    assert both["n_scored"] == 1 and both["cv_ratio"] < 0.1
+
+
+def test_one_transient_model_must_agree_with_the_full_band_fit_in_k2_too():
+    from rollid.roll_angle import choose_model
+
+    t, ay, phi, rr = _fine(lambda t: _smooth_step(t, 1.0, 0.3, 4.0), 8.0)
+    rec = Record(t=t, ay=ay, roll_rate=rr)
+    none_scored = {"cv_ratio": math.nan, "r2": math.nan, "n_scored": 0}
+    lim = DEFAULT_POLICY.max_transient_disagreement
+    near = TRUTH.with_(k2=(1 + 0.5 * lim) * TRUTH.k2)
+    off = TRUTH.with_(k2=(1 + 2 * lim) * TRUTH.k2)       # k1 and k/k1 exact: k2 only
+    assert choose_model(rec, dynamic=near, reference=TRUTH, held_out=none_scored
+                        ).kind == "dynamic"
+    c = choose_model(rec, dynamic=off, reference=TRUTH, held_out=none_scored)
+    assert c.kind == "gradient" and any("k2" in r for r in c.reasons)
 
 
 @pytest.mark.parametrize("reference", [True, False])

@@ -158,8 +158,9 @@ def score_held_out(
     fold, the model fitted on the training samples only (e.g. a streaming estimator run
     on a contiguous stretch).  Each model is simulated from a_y over the whole record
     (the input is known everywhere) and scored on its test samples against the static
-    gradient model fitted on the same training samples.  Test folds with less than
-    ``policy.min_fold_share`` of the band-passed a_y energy are not scored.
+    gradient model fitted on the same training samples.  Folds whose test or training
+    samples hold less than ``policy.min_fold_share`` of the band-passed a_y energy are not
+    scored.
     """
     fs = record.fs
     bu = bandpass(record.ay, fs, *policy.dynamic_band)
@@ -172,7 +173,11 @@ def score_held_out(
     n_scored, n_missing = 0, 0
     for train, test, m in folds:
         test = test & inner
-        if _fold_energy(bu, test) < policy.min_fold_share:
+        # like cross_validate: a test block without excitation has nothing to score, and a
+        # training stretch without it cannot give a model (a step steer's one transient
+        # held out leaves a steady corner to fit on): such a fold is not a held-out test
+        if _fold_energy(bu, test) < policy.min_fold_share or \
+                _fold_energy(bu, train & inner) < policy.min_fold_share:
             continue
         if m is None or not m.is_stable:
             n_missing += 1
@@ -306,8 +311,8 @@ def _excitation(record: Record, band: GradientFit, gf: GradientFit, fn_ref: floa
 
 def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
                     fit_dynamic: Any, figs: dict[str, Any], policy: Policy,
-                    skew_uncertainty: float = 0.0, transient_fit: Any = None
-                    ) -> tuple[list[str], RollModel | None]:
+                    skew_uncertainty: float = 0.0, transient_fit: Any = None,
+                    transient_skew: Any = None) -> tuple[list[str], RollModel | None]:
     """Reasons the dynamic model is not identified (empty: it is), and the model."""
     fn_ref = f_n_hint or policy.f_n_default
     oe = fit_output_error(record, f_n_hint=f_n_hint, policy=policy)
@@ -337,15 +342,6 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
     if sd_fn > policy.max_fn_sd or sd_z > policy.max_zeta_sd:
         dyn.append(f"regression ill-conditioned: CRB sd f_n {sd_fn:.0%}, zeta {sd_z:.0%} "
                    f"(cond {oe.cond:.0f})")
-    if skew_uncertainty > 0:
-        # A skew τ left in moves the apparent damping by k1·τ (phase −ω·(k2/k1 + τ) at low
-        # frequency): the damping is known no better than that.
-        k2_bound = m.k1 * skew_uncertainty / m.k2
-        figs["k2_skew_bound"] = k2_bound
-        if k2_bound > policy.max_skew_k2:
-            dyn.append(f"channel skew not pinned down (up to {1e3 * skew_uncertainty:.1f} ms "
-                       f"left): it could move k2 by {k2_bound:.0%} (> "
-                       f"{policy.max_skew_k2:.0%}), so the damping is not identified")
     share, _, c_up = coherent_shares(record.ay, record.roll_rate, record.fs, 0.5 * fn_ref,
                                      policy.dynamic_band)
     figs.update({"f_n_ref_Hz": fn_ref, "coherent_share_above_half_fn": share,
@@ -409,6 +405,27 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
             dyn.append(f"the excitation is one event, so no held-out test is possible, and "
                        f"the dynamic fit's gradient {m.roll_gradient_deg_per_g:.2f} deg/g "
                        f"disagrees with the static fit's {gf.deg_per_g:.2f} by {rel:.0%}")
+    if skew_uncertainty > 0 and not cv["n_scored"] and transient_skew is not None and \
+            m.k1 * skew_uncertainty / m.k2 > policy.max_skew_k2:
+        # One transient: the band-passed skew estimate is weak there; Method 3's full-band
+        # fit with the skew as a parameter may pin it (what is left: |τ̂| + 2 sd).
+        tau, sd = transient_skew()
+        figs.update({"transient_skew_s": tau, "transient_skew_sd_s": sd})
+        if math.isfinite(tau) and abs(tau) + 2.0 * sd < skew_uncertainty:
+            skew_uncertainty = abs(tau) + 2.0 * sd
+        if math.isfinite(tau) and abs(tau) > 2.0 * sd and abs(tau) >= policy.skew_min:
+            dyn.append(f"the full-band fit of the transient finds a_y {1e3 * tau:+.1f} ± "
+                       f"{1e3 * sd:.1f} ms behind the roll rate, a skew that was not "
+                       "compensated; give it as the skew to identify the dynamics")
+    if skew_uncertainty > 0:
+        # A skew τ left in moves the apparent damping by k1·τ (phase −ω·(k2/k1 + τ) at low
+        # frequency): the damping is known no better than that.
+        k2_bound = m.k1 * skew_uncertainty / m.k2
+        figs["k2_skew_bound"] = k2_bound
+        if k2_bound > policy.max_skew_k2:
+            dyn.append(f"channel skew not pinned down (up to {1e3 * skew_uncertainty:.1f} ms "
+                       f"left): it could move k2 by {k2_bound:.0%} (> "
+                       f"{policy.max_skew_k2:.0%}), so the damping is not identified")
     return dyn, m
 
 
@@ -432,7 +449,7 @@ def assess(
     roll_rate: np.ndarray | None = None, *, ay_frame: str = "body",
     f_n_hint: float | None = None, fit_dynamic: Any = None,
     skew_uncertainty: float = 0.0, transient_fit: Any = None,
-    policy: Policy = DEFAULT_POLICY,
+    transient_skew: Any = None, policy: Policy = DEFAULT_POLICY,
 ) -> Identifiability:
     """Decide what the record identifies.  Offsets, skew and saturation should be
     handled first (:mod:`rollid.preprocess`); a skew left in shifts the fitted damping.
@@ -453,7 +470,9 @@ def assess(
     ``transient_fit() -> RollModel | None`` (in the frame of the a_y given): the record's
     full-band dynamic fit (e.g. Method 3, :func:`rollid.offline.fit_record`), asked for
     only when no fold pair can be scored (one transient); its consistency then decides,
-    and it is the verdict's model.
+    and it is the verdict's model.  ``transient_skew() -> (τ̂, sd)`` [s]: that fit with
+    the skew as a parameter, asked for on one transient when ``skew_uncertainty`` alone
+    would refuse the dynamics; what is left is then at most |τ̂| + 2 sd.
     """
     rec = as_record(record if isinstance(record, Record) else None,
                     None if isinstance(record, Record) else record, ay, roll_rate,
@@ -467,7 +486,7 @@ def assess(
     # First the dynamics (when they are identified, the gradient is the model's k/k1),
     # then the gradient alone.
     dyn, m = _dynamic_checks(rec, gf, f_n_hint, fit_dynamic, figs, policy, skew_uncertainty,
-                             transient_fit)
+                             transient_fit, transient_skew)
     tone = _single_tone(rec, figs, policy)
     if tone:
         dyn.append(tone)

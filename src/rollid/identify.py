@@ -197,7 +197,8 @@ class _Check:
         self._fold_fits: dict[bytes, RollModel | None] = {}
         verdict = idf.assess(view, fit_dynamic=self._fit_fold, policy=policy,
                              skew_uncertainty=skew_uncertainty,
-                             transient_fit=self._transient_fit)
+                             transient_fit=self._transient_fit,
+                             transient_skew=self._transient_skew)
         if forced_none:
             verdict = idf.Identifiability("none", (*forced_none, *verdict.reasons),
                                           verdict.figures, verdict.gradient, None)
@@ -231,6 +232,34 @@ class _Check:
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             return None
         return None if res.reasons else res.model_in_frame
+
+    def _transient_skew(self) -> tuple[float, float]:
+        """(skew τ̂, its sd) [s] from Method 3's full-band fit with the skew as a parameter
+        (a_y late by τ̂; rate bias and initial state fitted): on one transient it pins the
+        skew where the band-passed estimate cannot (simulated steps: within ~1 ms against
+        a band-passed sd of 4–5 ms).  The sd is formed like Method 3's intervals (the
+        skew's sensitivity against the residual's smoothed spectrum,
+        :func:`rollid.uncertainty.spectral_meat`); (nan, inf) when the fit fails."""
+        from .estimators.oe import OutputError
+        from .uncertainty import spectral_meat
+
+        v = self.view
+        est = OutputError(skew=True, max_skew=self.policy.skew_search)
+        data = [(v.ay, v.roll_rate, v.dt, None, self._edge)]
+        try:
+            fit = est.fit_segments(data)
+            prob = est.problem(data)
+            r = prob.residuals(fit.p)
+            j = prob.jacobian(fit.p)
+            hinv = np.linalg.inv(j.T @ j)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            return math.nan, math.inf
+        i = fit.names.index("skew[0]")
+        seg = prob.segments[0]
+        var = float(spectral_meat(j @ hinv[:, i], r, seg.dt, weights=seg.w,
+                                  smooth_hz=est.smooth_hz)[0, 0])
+        sd = math.sqrt(var) if var >= 0 and math.isfinite(var) else math.inf
+        return float(fit.segments[0].skew), sd
 
     def choose(self, body: RollModel | None, held_out: dict[str, Any] | None) -> ModelChoice:
         if self.verdict.verdict == "none":
@@ -689,6 +718,7 @@ def identify_record(
     imu_height: float | None = None,
     policy: Policy = DEFAULT_POLICY,
     progress: Callable[[str], None] | None = None,
+    _skew_found: tuple[float, float, dict[str, Any]] | None = None,
 ) -> Identification:
     """Identify the roll model of one record with the chosen methods.
 
@@ -729,6 +759,11 @@ def identify_record(
     Clipped a_y or roll rate (held at a limit, :func:`~rollid.preprocess.detect_saturation`)
     beyond ``policy.max_clipped_share`` makes every result invalid and the verdict "none";
     less is named in the notes and in each method's reasons.
+
+    With ``skew="auto"``, a record with one transient (a step steer) whose skew the
+    band-passed estimate cannot separate but the full-band fit of the transient pins
+    (sd ≤ ``policy.skew_max_sd``, |delay| ≥ ``policy.skew_min``) is identified again with
+    that skew compensated (``_skew_found`` carries it into that second run: internal).
     """
     methods = tuple(methods)
     k_user = _check_arguments(methods, config, k, windows)
@@ -747,8 +782,19 @@ def identify_record(
             forced_none = tuple(f"clipped: {m}; no model or gradient is valid from clipped "
                                 "data" for m in clip_msgs)
         notes.extend(f"saturation: {m}" for m in clip_msgs)
-    record, pre_notes, figs = preprocess_record(record, offsets=offsets, skew=skew,
-                                                time_base=time_base, policy=policy)
+    record, pre_notes, figs = preprocess_record(
+        record, offsets=offsets, skew=skew if _skew_found is None else _skew_found[0],
+        time_base=time_base, policy=policy)
+    if _skew_found is not None:
+        delay, sd, first = _skew_found
+        pre_notes = [n.replace("channel skew given:", "channel skew (transient fit):")
+                     for n in pre_notes]
+        figs["skew"] = {**figs["skew"], "method": "transient fit", "std_s": sd,
+                        "identifiable": True, "band_estimate": first}
+        notes.append(f"channel skew: the band-passed estimate could not separate it from the "
+                     f"roll lag; the full-band fit of the one transient finds a_y "
+                     f"{1e3 * delay:+.1f} ± {1e3 * sd:.1f} ms behind the roll rate, "
+                     "compensated below (the record was identified again with it)")
     notes.extend(pre_notes)
     record, road, road_notes = road_step(record, bank=bank, reference_frame=reference_frame)
     notes.extend(road_notes)
@@ -773,6 +819,15 @@ def identify_record(
         if progress:
             progress("identifiability")
         chk = _Check(record, windows, policy, forced_none, _skew_uncertainty(figs))
+        found = _transient_skew_found(skew, figs, chk, policy) if _skew_found is None \
+            else None
+        if found is not None:
+            return identify_record(
+                original, methods=methods, config=config, rls=rls, smo=smo, oe=oe, k=k,
+                check=check, windows=windows, offsets=offsets, skew=skew,
+                time_base=time_base, bank=bank, reference_frame=reference_frame,
+                imu_height=imu_height, policy=policy, progress=progress,
+                _skew_found=(*found, dict(figs["skew"])))
         window_verdicts = chk.windows
         if not check:
             chk = None
@@ -798,6 +853,21 @@ def identify_record(
                           notes=tuple(notes), identifiability={**verdict, "preprocessing": figs,
                                                                "policy": policy.as_dict()},
                           road=road)
+
+
+def _transient_skew_found(skew: Any, figs: dict[str, Any], chk: _Check, policy: Policy
+                          ) -> tuple[float, float] | None:
+    """(delay, sd) [s] to compensate when the model check's full-band fit of a single
+    transient pinned a skew the band-passed estimate could not (None: nothing to do)."""
+    sk = figs.get("skew", {})
+    f = chk.verdict.figures
+    if skew != "auto" or sk.get("compensated") or "transient_skew_s" not in f:
+        return None
+    tau, sd = f["transient_skew_s"], f["transient_skew_sd_s"]
+    if not (math.isfinite(tau) and sd <= policy.skew_max_sd and abs(tau) >= policy.skew_min
+            and abs(tau) > 2.0 * sd):
+        return None
+    return float(tau), float(sd)
 
 
 def _skew_uncertainty(figs: dict[str, Any]) -> float:

@@ -77,6 +77,13 @@ class Policy:
     single_tone_share : share of the in-band a_y power within ±20 % of its dominant
         frequency above which the record is one tone: it then gives the gain and phase
         there, and the dynamics are not claimed.
+    max_transient_disagreement : where no block can be held out (one transient), a
+        method's model must agree with the record's full-band output-error fit within this
+        in each of k1, k2 and k (it was 5 % in k1 and k/k1 only, which let models with k2
+        6 % off through).  Calibrated on the calibration half of
+        ``benchmarks/verdicts.py`` (run with 0.2, then every threshold scored on the saved
+        figures): 0.025 and 0.03 give the most right verdicts (242/270), 0.025 one judged
+        dynamic > 5 % off fewer; 0.05 gives 239, 0.01 gives 239.
     max_cv_ratio : held-out roll-rate error of the dynamic model / the static model's.
     min_held_out_r2 : share of the held-out band-passed roll rate a method's model must
         explain (the static model is a weak baseline on a sweep: beating it is not enough).
@@ -150,6 +157,7 @@ class Policy:
     max_zeta_spread: float = 0.25
     min_fold_share: float = 0.2
     single_tone_share: float = 0.9
+    max_transient_disagreement: float = 0.025
     max_cv_ratio: float = 0.8
     min_held_out_r2: float = 0.9
 

@@ -221,7 +221,7 @@ def choose_model(
        Without ``held_out`` the candidate counts as fitted elsewhere and is scored on
        this whole record.  Where no block can be scored (one transient), the candidate
        must agree with ``reference`` (the record's own output-error model) within
-       ``policy.max_method_disagreement`` in k1 and in k/k1.
+       ``policy.max_transient_disagreement`` in k1, k2 and k.
 
     Its own covariance plays no part.  Otherwise the gradient model is used if it is
     reproducible and explains the roll; else "none".
@@ -288,14 +288,16 @@ def choose_model(
                 reasons.append(f"{who} roll rate no better than the static model (error "
                                f"ratio {held_out['cv_ratio']:.2f} > {lim})")
         elif reference is not None and ok_dyn:
-            d1 = abs(dynamic.k1 - reference.k1) / reference.k1
-            dg = abs(dynamic.roll_gradient - reference.roll_gradient) / reference.roll_gradient
-            figs["candidate_vs_reference"] = {"k1": d1, "gradient": dg}
-            if max(d1, dg) > policy.max_method_disagreement:
+            d = {a: abs(getattr(dynamic, a) / getattr(reference, a) - 1)
+                 for a in ("k1", "k2", "k")}
+            figs["candidate_vs_reference"] = d
+            lim = policy.max_transient_disagreement
+            if max(d.values()) > lim:
                 ok_dyn = False
                 reasons.append(f"no block could be held out (one transient) and the model "
-                               f"disagrees with the record's output-error fit (k1 {d1:.1%}, "
-                               f"k/k1 {dg:.1%} > {policy.max_method_disagreement:.0%})")
+                               f"disagrees with the record's output-error fit (k1 "
+                               f"{d['k1']:.1%}, k2 {d['k2']:.1%}, k {d['k']:.1%}; > "
+                               f"{lim:.0%})")
         elif not cv["n_scored"]:
             ok_dyn = False
             reasons.append("no block could be held out and nothing to check the model "
