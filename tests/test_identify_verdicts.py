@@ -177,10 +177,13 @@ def test_simulated_step_steer_with_aligned_channels_is_dynamic_from_the_full_ban
                    ay_target=2.0)
     gt = run.meta["ground_truth_fit"]
     truth = RollModel(gt["k1"], gt["k2"], gt["k"])
-    for skew in (0, "auto"):
-        # "auto": the band-passed skew estimate (sd ~4 ms) cannot exclude a 10 ms skew;
-        # the full-band fit of the transient pins it near 0 and the bound lets it through
-        res = identify_record(run.record, skew=skew, methods=("oe",))
+    # "auto": the band-passed skew estimate (sd ~4 ms) cannot exclude a 10 ms skew, so
+    # by default the dynamics are refused; with policy.transient_skew the full-band fit
+    # of the transient pins it near 0 and the bound lets it through
+    auto = identify_record(run.record, methods=("oe",))
+    assert auto.identifiability["identifiable"] == "gradient"
+    for skew, pol in ((0, DEFAULT_POLICY), ("auto", DEFAULT_POLICY.replace(transient_skew=1))):
+        res = identify_record(run.record, skew=skew, methods=("oe",), policy=pol)
         v = res.identifiability
         assert v["identifiable"] == "dynamic", (skew, v["reasons"])
     assert abs(v["figures"]["transient_skew_s"]) < 0.001
@@ -210,9 +213,12 @@ def test_step_steer_skew_is_pinned_by_the_full_band_fit_or_the_dynamics_refused(
     assert v.verdict == "gradient", v.reasons
     assert any("skew not pinned down" in r for r in v.reasons)
     assert abs(v.gradient.value / TRUTH.roll_gradient - 1) < 0.03
-    # ... and by default the full-band fit of the one transient pins it (a_y 8 ms ahead,
-    # i.e. −8 ms behind), it is compensated and the dynamics are identified
-    res = identify(t, ay, rr, roll_angle=phi, methods=("oe",))
+    assert identify(t, ay, rr, roll_angle=phi, methods=("oe",)
+                    ).identifiability["identifiable"] == "gradient"
+    # ... and with policy.transient_skew the full-band fit of the one transient pins it
+    # (a_y 8 ms ahead, i.e. −8 ms behind), it is compensated and the dynamics identified
+    res = identify(t, ay, rr, roll_angle=phi, methods=("oe",),
+                   policy=DEFAULT_POLICY.replace(transient_skew=1))
     sk = res.identifiability["preprocessing"]["skew"]
     assert sk["method"] == "transient fit" and not sk["band_estimate"]["identifiable"]
     assert abs(sk["delay_s"] + 0.008) < 0.001 and sk["std_s"] < 0.001

@@ -334,6 +334,7 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
                    + (" (wants negative damping)" if "zeta" in oe.at_bound and m is not None
                       and m.damping_ratio < 0.05 else ""))
         return dyn, None
+    m_band = m      # the band-passed fit: its k1/k2 scale the skew bound (as calibrated)
     ok, why = plausible(m, policy)
     if not ok:
         dyn.append("dynamic fit not plausible: " + "; ".join(why))
@@ -406,7 +407,7 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
                        f"the dynamic fit's gradient {m.roll_gradient_deg_per_g:.2f} deg/g "
                        f"disagrees with the static fit's {gf.deg_per_g:.2f} by {rel:.0%}")
     if skew_uncertainty > 0 and not cv["n_scored"] and transient_skew is not None and \
-            m.k1 * skew_uncertainty / m.k2 > policy.max_skew_k2:
+            m_band.k1 * skew_uncertainty / m_band.k2 > policy.max_skew_k2:
         # One transient: the band-passed skew estimate is weak there; Method 3's full-band
         # fit with the skew as a parameter may pin it (what is left: |τ̂| + 2 sd).
         tau, sd = transient_skew()
@@ -420,7 +421,7 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
     if skew_uncertainty > 0:
         # A skew τ left in moves the apparent damping by k1·τ (phase −ω·(k2/k1 + τ) at low
         # frequency): the damping is known no better than that.
-        k2_bound = m.k1 * skew_uncertainty / m.k2
+        k2_bound = m_band.k1 * skew_uncertainty / m_band.k2
         figs["k2_skew_bound"] = k2_bound
         if k2_bound > policy.max_skew_k2:
             dyn.append(f"channel skew not pinned down (up to {1e3 * skew_uncertainty:.1f} ms "

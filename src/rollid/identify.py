@@ -198,7 +198,8 @@ class _Check:
         verdict = idf.assess(view, fit_dynamic=self._fit_fold, policy=policy,
                              skew_uncertainty=skew_uncertainty,
                              transient_fit=self._transient_fit,
-                             transient_skew=self._transient_skew)
+                             transient_skew=self._transient_skew if policy.transient_skew
+                             else None)
         if forced_none:
             verdict = idf.Identifiability("none", (*forced_none, *verdict.reasons),
                                           verdict.figures, verdict.gradient, None)
@@ -760,10 +761,11 @@ def identify_record(
     beyond ``policy.max_clipped_share`` makes every result invalid and the verdict "none";
     less is named in the notes and in each method's reasons.
 
-    With ``skew="auto"``, a record with one transient (a step steer) whose skew the
-    band-passed estimate cannot separate but the full-band fit of the transient pins
-    (sd ≤ ``policy.skew_max_sd``, |delay| ≥ ``policy.skew_min``) is identified again with
-    that skew compensated (``_skew_found`` carries it into that second run: internal).
+    With ``skew="auto"`` and ``policy.transient_skew`` on, a record with one transient (a
+    step steer) whose skew the band-passed estimate cannot separate but the full-band fit
+    of the transient pins (sd ≤ ``policy.skew_max_sd``, |delay| ≥ ``policy.skew_min``) is
+    identified again with that skew compensated (``_skew_found`` carries it into that
+    second run: internal).
     """
     methods = tuple(methods)
     k_user = _check_arguments(methods, config, k, windows)

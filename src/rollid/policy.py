@@ -69,6 +69,13 @@ class Policy:
         half of ``benchmarks/verdicts.py``: every value in 0.09–0.18 gives the same, best
         count of right verdicts there (0.25, the old ``max_zeta_sd``, let a step steer with
         a 10 ms skew through as dynamic with k2 4 % off); 0.12 is inside that plateau.
+    transient_skew : 1 — on a record with one transient whose skew the band-passed
+        estimate cannot pin, ask Method 3's full-band fit with the skew fitted: what it
+        leaves bounds the skew, and a skew it pins is compensated (the record identified
+        again); 0 — off (default).  Off because on the calibration half it gave the same
+        count of right verdicts (242/270) and one more judged dynamic > 5 % off: skewed SUV
+        steps at 4 m/s², compensated right, then have k2 5–9 % below the ground-truth
+        linear model (the nonlinear dampers' best linear k2 depends on the fit).
     max_fn_spread, max_zeta_spread : relative fold disagreement of f_n and ζ (only
         where both folds carry dynamic excitation, see ``min_fold_share``).
     min_fold_share : share of the record's band-passed a_y energy a fold must hold
@@ -153,6 +160,7 @@ class Policy:
     max_fn_sd: float = 0.10
     max_zeta_sd: float = 0.25
     max_skew_k2: float = 0.12
+    transient_skew: float = 0.0
     max_fn_spread: float = 0.10
     max_zeta_spread: float = 0.25
     min_fold_share: float = 0.2
