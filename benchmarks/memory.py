@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -143,8 +144,8 @@ def main() -> None:
     lines = [
         "# Peak memory: reading and identifying long records",
         "",
-        f"`python benchmarks/memory.py --hours {' '.join(f'{h:g}' for h in args.hours)}"
-        f" --write` on {platform.machine()} ({os.cpu_count()} cores, Python "
+        f"`python benchmarks/memory.py {shlex.join(sys.argv[1:])}` on {platform.machine()} "
+        f"({os.cpu_count()} cores, Python "
         f"{platform.python_version()}); a fresh process per cell, peak RSS from "
         "`os.wait4` (`ru_maxrss`), started by a process that holds no data (the files are "
         "written by another child: Linux carries a parent's RSS into a child's high-water "
@@ -168,9 +169,11 @@ def main() -> None:
                      f"{i_mb:.0f} | {i_s:.1f}{status} | "
                      f"{'—' if target is None else f'{target:.0f}'} | {met} |")
     lines += ["", "`rollid identify` is not run on records longer than "
-              f"{args.identify_max_hours:g} h (`--identify-max-hours`): its result keeps "
-              "every per-sample series of both methods, so it needs far more than the reader "
-              "(see the 1 h rows), and would not fit the machine.", "",
+              f"{args.identify_max_hours:g} h (`--identify-max-hours`): it holds the whole "
+              "record in memory (there is no chunked, out-of-core path yet), and its peak "
+              "grows with the record (see the 1 h rows; the results no longer keep their "
+              "per-sample series, `rollid.result.Lazy`, so the peak is in the analysis "
+              "steps, not in the result).", "",
               "The baseline is the Python interpreter with numpy, scipy, pandas, pyarrow, "
               "numba and asammdf imported (about 250 MB of the figures above).", ""]
     text = "\n".join(lines)

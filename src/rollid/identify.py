@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -34,8 +35,16 @@ from .lti import varying_simulate
 from .model import RollModel
 from .policy import DEFAULT_POLICY, Policy
 from .record import InputError, Record, check_excitation
-from .result import Identification, MethodResult, settle_times
+from .result import (
+    Identification,
+    Lazy,
+    MethodResult,
+    constant_series,
+    settle_times,
+    stack_rows,
+)
 from .roll_angle import ModelChoice, choose_model, fuse_reference
+from .stream import run_chunked
 
 __all__ = ["METHODS", "identify", "identify_record", "preprocess_record", "roll_angle_offline",
            "roll_angle_online"]
@@ -135,28 +144,33 @@ def _finish(
         elif used == "none":
             gradient = math.nan
     valid = body is not None and not reasons and used == "dynamic"
-    nan = np.full(record.n, np.nan)
+    # The final, fused (and a fixed model's online) roll angles are functions of the
+    # record and the model: computed when an output reads them, not kept (rollid.result.Lazy)
+    nan = constant_series(np.nan, record.n)
+    phi_f: Any
+    phid_f: Any
     if valid:
         in_frame = model if road else body
-        phi_f, phid_f = roll_angle_offline(in_frame, record)
+        final = Lazy(_offline_rows, in_frame, record)
+        phi_f, phid_f = final.part(0), final.part(1)
     elif used == "gradient" and choice is not None:
         fusion = choice.fusion(record.dt, record.ay_frame)
         # The roll-rate bias fitted with the gradient is not subtracted here: on a short
         # manoeuvre it also takes up part of a real roll change (measured: worse on the
         # simulated step and circle with ideal sensors, and on the lane change).
         # The fusion estimates φ only; there is no model roll rate to offer.
-        phi_f, phid_f = fusion.run(record.ay, record.roll_rate), nan.copy()
+        phi_f, phid_f = Lazy(_fusion_run, fusion, record), nan
     else:
-        phi_f, phid_f = nan, nan.copy()
+        phi_f, phid_f = nan, nan
     if used == "dynamic" and valid:
-        fused = fuse_reference(phi, record.roll_rate, record.dt)
+        fused: Any = Lazy(_fuse, phi, record)
     elif used == "gradient":
         fused = phi_f
     else:
-        fused = nan.copy()
-    hist = {"k1": k1, "k2": k2, "k": k}
-    settle = settle_times(record.t, hist, phi, phi_f, band=policy.settle_band,
-                          error=policy.settle_roll_error)
+        fused = nan
+    hist = {"k1": _value(k1), "k2": _value(k2), "k": _value(k)}
+    settle = settle_times(record.t, hist, _value(phi), _value(phi_f),
+                          band=policy.settle_band, error=policy.settle_roll_error)
     return MethodResult(
         method=method, config=config, model=body if valid else None, valid=valid,
         reasons=tuple(reasons) if reasons else ("ok",), t=record.t, k1=k1, k2=k2, k=k,
@@ -167,6 +181,45 @@ def _finish(
         diagnostics={**diagnostics, "rejected_model": body if not valid else None,
                      "candidate_in_record_frame": model},
     )
+
+
+def _value(x: Any) -> Any:
+    return x() if isinstance(x, Lazy) else x
+
+
+# The per-sample series a result gives are recomputed when read (rollid.result.Lazy): a
+# chunked estimator run costs 0.1-0.5 s CPU per hour at 1 kHz, a simulation less, while
+# keeping them costs 29 MB per series per hour.
+RLS_SERIES = ("k1", "k2", "k", "roll_angle", "roll_rate")
+
+
+def _rls_rows(est: RecursiveLeastSquares, record: Record) -> np.ndarray:
+    return run_chunked(est, record.ay, record.roll_rate, RLS_SERIES)[0]["k1"].base
+
+
+#: The observer's outputs its covariance (``estimate_covariance``) reads besides k1, k2.
+SMO_COVARIANCE = ("excited", "z1_reg", "z2_reg", "injection")
+
+
+def _smo_rows(obs: Any, record: Record) -> np.ndarray:
+    return run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2"))[0]["k1"].base
+
+
+def _offline_rows(model: RollModel, record: Record) -> np.ndarray:
+    return stack_rows(*roll_angle_offline(model, record))
+
+
+def _online_rows(record: Record, k1: np.ndarray, k2: np.ndarray, k: np.ndarray
+                 ) -> np.ndarray:
+    return stack_rows(*roll_angle_online(record, k1, k2, k))
+
+
+def _fusion_run(fusion: Any, record: Record) -> np.ndarray:
+    return fusion.run(record.ay, record.roll_rate)
+
+
+def _fuse(phi: np.ndarray, record: Record) -> np.ndarray:
+    return fuse_reference(phi, record.roll_rate, record.dt)
 
 
 def analysis_view(record: Record, policy: Policy = DEFAULT_POLICY) -> Record:
@@ -333,7 +386,7 @@ def _rls_estimator(record: Record, config: str, options: dict[str, Any]
 
 def _rls_model(record: Record, config: str, options: dict[str, Any]) -> RollModel | None:
     est = _rls_estimator(record, config, options)
-    _, state = est.run(record.ay, record.roll_rate)
+    _, state = run_chunked(est, record.ay, record.roll_rate)   # the final state only
     model, _ = est.model(state)
     return model if model is not None and not _plausibility(model) else None
 
@@ -348,8 +401,9 @@ def _smo_model(record: Record, config: str, options: dict[str, Any], k: float | 
             return None
         k = m.k
     cls = SlidingModeObserver.paper if config == "paper" else SlidingModeObserver
-    out = cls(record.dt, k, **options).run(record.ay, record.roll_rate)
-    k1, k2 = float(np.asarray(out["k1"])[-1]), float(np.asarray(out["k2"])[-1])
+    out, _ = run_chunked(cls(record.dt, k, **options), record.ay, record.roll_rate,
+                         ("k1", "k2"), last=True)
+    k1, k2 = out["k1"], out["k2"]
     if not (math.isfinite(k1) and math.isfinite(k2)):
         return None
     m = RollModel(k1, k2, float(k))
@@ -359,7 +413,11 @@ def _smo_model(record: Record, config: str, options: dict[str, Any], k: float | 
 def _run_rls(record: Record, config: str, options: dict[str, Any],
              check: _Check | None = None, policy: Policy = DEFAULT_POLICY) -> MethodResult:
     est = _rls_estimator(record, config, options)
-    out, state = est.run(record.ay, record.roll_rate)
+    # the result's series, and what the covariance needs once (then let go)
+    out, state = run_chunked(est, record.ay, record.roll_rate,
+                             (*RLS_SERIES, "updated", "forgetting"))
+    series = Lazy(_rls_rows, est, record)
+    rows = series.known(out["k1"].base[:len(RLS_SERIES)])   # held until _finish is done
     model, why = est.model(state)
     reasons = [] if model is not None else [why]
     diag = {"updates": est.n_updates(state), "regression_dt": est.regression_dt,
@@ -367,14 +425,19 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
             "trace_P": float(np.trace(est.covariance(state)))}
     cov = None
     if model is not None:
-        cov, cdiag = est.estimate_covariance(record.ay, record.roll_rate, out, state)
+        flags = SimpleNamespace(updated=out["updated"] > 0.5, forgetting=out["forgetting"])
+        cov, cdiag = est.estimate_covariance(record.ay, record.roll_rate, flags, state)
+        del flags
         diag["covariance"] = cdiag
         diag["k_covariance"] = float(cov[2, 2])
     held = None
     if check is not None and check.verdict.verdict == "dynamic" and model is not None:
         held = _held_out(record, check, lambda r: _rls_model(r, config, options), policy)
-    res = _finish("rls", config, record, model, reasons, out.k1, out.k2, out.k,
-                  out.roll_angle, out.roll_rate, diag, check, held, policy)
+    del out
+    res = _finish("rls", config, record, model, reasons,
+                  *(series.part(i) for i in range(len(RLS_SERIES))), diag, check, held,
+                  policy)
+    del rows
     return _with_uncertainty(res, record, cov, RLS_BASIS)
 
 
@@ -395,7 +458,7 @@ def _with_uncertainty(res: MethodResult, record: Record, cov: np.ndarray | None,
     from .uncertainty import intervals, road_to_body_covariance
 
     body_cov = road_to_body_covariance(cov) if record.ay_frame == "road" else cov
-    return dataclasses.replace(res, uncertainty=intervals(res.model, body_cov, basis=basis))
+    return res.replace(uncertainty=intervals(res.model, body_cov, basis=basis))
 
 
 def _k_variance(rls_result: MethodResult | None, record: Record) -> float:
@@ -417,11 +480,14 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
         obs = SlidingModeObserver.paper(record.dt, k, **options)
     else:
         obs = SlidingModeObserver(record.dt, k, **options)
-    out = obs.run(record.ay, record.roll_rate)
-    k1 = np.asarray(out["k1"], dtype=float)
-    k2 = np.asarray(out["k2"], dtype=float)
-    kh = np.full(record.n, float(k))
-    phi, phid = roll_angle_online(record, k1, k2, kh)
+    # k1, k2 (the result's series) and what the covariance needs once (then let go)
+    out, _ = run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2", *SMO_COVARIANCE))
+    k1, k2 = out["k1"], out["k2"]
+    series = Lazy(_smo_rows, obs, record)
+    rows = series.known(k1.base[:2])      # held until _finish is done
+    kh = constant_series(float(k), record.n)
+    online = Lazy(_online_rows, record, series.part(0), series.part(1), kh)
+    phi, phid = online.part(0), online.part(1)
     model = None
     reasons: list[str] = []
     if math.isfinite(k1[-1]) and math.isfinite(k2[-1]):
@@ -436,12 +502,13 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
         k_fold = None if k_source == "rls" else float(k)
         held = _held_out(record, check, lambda r: _smo_model(r, config, options, k_fold,
                                                              dict(rls_options or {})), policy)
-    res = _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag, check,
-                  held, policy)
+    res = _finish("smo", config, record, model, reasons, series.part(0), series.part(1),
+                  kh, phi, phid, diag, check, held, policy)
     if not res.valid:
         return res
     cov, cdiag = obs.estimate_covariance(record.ay, record.roll_rate, out, k_var=k_var)
-    res = dataclasses.replace(res, diagnostics={**res.diagnostics, "covariance": cdiag})
+    del rows, out, k1, k2
+    res = res.replace(diagnostics={**res.diagnostics, "covariance": cdiag})
     basis = SMO_BASIS + (" (k given: taken as exact)" if k_source == "user" else
                          " (k and its variance from Method 1)")
     return _with_uncertainty(res, record, cov, basis)
@@ -675,8 +742,7 @@ def _with_warnings(r: MethodResult, warnings: list[str]) -> MethodResult:
     if not warnings:
         return r
     reasons = tuple(x for x in r.reasons if x != "ok") + tuple(warnings)
-    return dataclasses.replace(r, reasons=reasons,
-                               diagnostics={**r.diagnostics, "warnings": list(warnings)})
+    return r.replace(reasons=reasons, diagnostics={**r.diagnostics, "warnings": list(warnings)})
 
 
 def _check_arguments(methods: tuple[str, ...], config: str, k: float | str,
@@ -884,10 +950,10 @@ def _skew_uncertainty(figs: dict[str, Any]) -> float:
 
 def _invalidate(r: MethodResult) -> MethodResult:
     """No model, no gradient, no roll angle from a model: the data were clipped."""
-    nan = np.full(r.t.size, np.nan)
-    return dataclasses.replace(
-        r, model=None, valid=False, model_used="none", gradient=math.nan,
-        roll_angle_final=nan, roll_rate_final=nan.copy(), roll_angle_fused=nan.copy(),
+    nan = constant_series(np.nan, r.t.size)
+    return r.replace(
+        model=None, valid=False, model_used="none", gradient=math.nan,
+        roll_angle_final=nan, roll_rate_final=nan, roll_angle_fused=nan,
         identifiable="none" if r.identifiable != "unchecked" else "unchecked")
 
 
@@ -962,12 +1028,11 @@ def _run_smo_k_online(record: Record, config: str, rls_result: MethodResult,
 
 def _no_prior(record: Record, config: str, rls_result: MethodResult,
               check: _Check | None, policy: Policy) -> MethodResult:
-    nan = np.full(record.n, np.nan)
+    nan = constant_series(np.nan, record.n)
     return _finish("smo", config, record, None,
                    ["k was to come from Method 1, which has no estimate: "
                     + "; ".join(rls_result.reasons)],
-                   nan, nan, nan, nan.copy(), nan.copy(), {"k_source": "rls"}, check,
-                   None, policy)
+                   nan, nan, nan, nan, nan, {"k_source": "rls"}, check, None, policy)
 
 
 # -- Method 3: the offline output-error fit (rollid.offline does the work) ----------------
@@ -999,19 +1064,22 @@ def _oe_model(record: Record, config: str, options: dict[str, Any],
 
 def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollModel | None,
             check: _Check | None, policy: Policy = DEFAULT_POLICY) -> MethodResult:
-    from dataclasses import replace
-
     try:
         res = _oe_fit(record, config, options, start, check, policy)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        nan = np.full(record.n, np.nan)
+        nan = constant_series(np.nan, record.n)
         return _finish("oe", config, record, None, [f"output-error fit failed: {exc}"],
-                       nan, nan, nan, nan.copy(), nan.copy(), {}, check, None, policy)
+                       nan, nan, nan, nan, nan, {}, check, None, policy)
     model = res.model_in_frame
     n = record.n
-    phi, phid = roll_angle_offline(model, record) if model.k1 != 0 else (
-        np.full(n, np.nan), np.full(n, np.nan))
-    hist = [np.full(n, v) for v in (model.k1, model.k2, model.k)]
+    phi: Any
+    phid: Any
+    if model.k1 != 0:
+        online = Lazy(_offline_rows, model, record)
+        phi, phid = online.part(0), online.part(1)
+    else:
+        phi = phid = constant_series(np.nan, n)
+    hist = [constant_series(v, n) for v in (model.k1, model.k2, model.k)]
     held = None
     if check is not None and check.verdict.verdict == "dynamic" and not res.reasons:
         # held out like the other methods: the fit re-run on stretches without the block
@@ -1019,7 +1087,7 @@ def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollMod
                          policy)
     out = _finish("oe", config, record, model, list(res.reasons), *hist, phi, phid,
                   res.diagnostics, check, held, policy)
-    return replace(out, uncertainty=res.uncertainty) if out.valid else out
+    return out.replace(uncertainty=res.uncertainty) if out.valid else out
 
 
 def identify(

@@ -8,7 +8,10 @@ validity and reasons, parameter histories, roll-angle series);
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import weakref
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,8 +21,8 @@ from .model import G, RollModel
 from .policy import DEFAULT_POLICY
 from .record import Record
 
-__all__ = ["ErrorFigures", "Identification", "MethodResult", "error_figures",
-           "roll_settle_time", "settle_time", "settle_times"]
+__all__ = ["ErrorFigures", "Identification", "Lazy", "MethodResult", "constant_series",
+           "error_figures", "roll_settle_time", "settle_time", "settle_times", "stack_rows"]
 
 # The settle time has one definition (``settle_times``), with the band and error of the
 # policy; these names are the default policy's values, kept for callers that quote them.
@@ -74,6 +77,106 @@ def settle_times(t: np.ndarray, histories: dict[str, np.ndarray], online: np.nda
     out = {name: settle_time(t, h, band) for name, h in histories.items()}
     out["roll_angle"] = roll_settle_time(t, online, final, error)
     return out
+
+
+# -- per-sample series that are not kept ---------------------------------------------------
+# A result of a 1 h record at 1 kHz holds 3.6 M samples per series (29 MB each); a method
+# has nine. What is a pure function of the record and the final model (the final model's
+# roll angle, the fused roll angle, the online roll angle of a fixed-k observer) or a
+# constant (the offline fit's "histories", a series of nan) is not stored: it is computed
+# when asked for (the writers and the report ask once per output) and shared while anyone
+# holds it.
+
+def constant_series(value: float, n: int) -> np.ndarray:
+    """``n`` samples of ``value`` as a read-only view of one float (0 bytes per sample)."""
+    return np.broadcast_to(np.float64(value), (int(n),))
+
+
+class Lazy:
+    """A series computed by ``fn(*args)`` when asked for; ``fn`` may return a 2-D array
+    whose rows are several series (:meth:`part` names one row).
+
+    The result is not stored: a weak reference keeps it while any caller holds it (or
+    holds one of its rows, a view of it), so reading series of one computation while
+    one of them is held computes it once, and a series nobody holds costs no memory.
+    ``fn`` must be a module-level function and ``args`` picklable (results pickle: the
+    batch runner sends them between processes); an argument that is itself a
+    :class:`Lazy` is computed first.
+    """
+
+    __slots__ = ("args", "fn", "index", "_ref")
+
+    def __init__(self, fn: Callable[..., Any], *args: Any, index: int | None = None) -> None:
+        self.fn, self.args, self.index = fn, args, index
+        self._ref: weakref.ref | None = None
+
+    def part(self, index: int) -> Lazy:
+        """Row ``index`` of the 2-D array ``fn`` returns."""
+        return Lazy(_row, self, index, index=-1)
+
+    def known(self, value: np.ndarray) -> np.ndarray:
+        """Take ``value`` (which must be what ``fn(*args)`` returns, e.g. computed with
+        other outputs of the same run) as the held result; returns it read-only."""
+        value.flags.writeable = False
+        self._ref = weakref.ref(value)
+        return value
+
+    def get(self) -> np.ndarray:
+        """The whole value (the held one when there is one)."""
+        held = self._ref() if self._ref is not None else None
+        if held is not None:
+            return held
+        val = np.asarray(self.fn(*(a() if isinstance(a, Lazy) else a for a in self.args)))
+        val.flags.writeable = False   # shared by every caller while held
+        self._ref = weakref.ref(val)
+        return val
+
+    def __call__(self) -> np.ndarray:
+        if self.index == -1:               # a row: the parent keeps the reference
+            return _row(*self.args)
+        return self.get()
+
+    def __getstate__(self) -> tuple[Any, ...]:
+        return (self.fn, self.args, self.index)
+
+    def __setstate__(self, state: tuple[Any, ...]) -> None:
+        self.fn, self.args, self.index = state
+        self._ref = None
+
+
+def _row(parent: Lazy, index: int) -> np.ndarray:
+    # a view: holding it keeps the whole computation (and so its other rows) alive
+    return parent.get()[index]
+
+
+def stack_rows(*series: np.ndarray) -> np.ndarray:
+    """Series of equal length as the rows of one C-contiguous 2-D array (for
+    :meth:`Lazy.part`)."""
+    out = np.empty((len(series), np.asarray(series[0]).size))
+    for i, x in enumerate(series):
+        out[i] = x
+    return out
+
+
+class _Series:
+    """A dataclass field that may hold a :class:`Lazy`: reading it gives the array."""
+
+    def __init__(self, default: Any = dataclasses.MISSING) -> None:
+        self.default = default
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: Any, owner: type | None = None) -> Any:
+        if obj is None:
+            if self.default is dataclasses.MISSING:
+                raise AttributeError(self.name)   # no default: a required field
+            return self.default
+        val = obj.__dict__[self.name]
+        return val() if isinstance(val, Lazy) else val
+
+    def __set__(self, obj: Any, value: Any) -> None:
+        obj.__dict__[self.name] = value
 
 
 @dataclass(frozen=True)
@@ -177,20 +280,27 @@ class MethodResult:
     valid: bool
     reasons: tuple[str, ...]
     t: np.ndarray
-    k1: np.ndarray
-    k2: np.ndarray
-    k: np.ndarray
+    # each series may be given as a Lazy (computed when read, not kept; see Lazy)
+    k1: np.ndarray = _Series()
+    k2: np.ndarray = _Series()
+    k: np.ndarray = _Series()
     settle: dict[str, float]
-    roll_angle: np.ndarray
-    roll_rate: np.ndarray
-    roll_angle_final: np.ndarray
-    roll_rate_final: np.ndarray
-    roll_angle_fused: np.ndarray | None = None
+    roll_angle: np.ndarray = _Series()
+    roll_rate: np.ndarray = _Series()
+    roll_angle_final: np.ndarray = _Series()
+    roll_rate_final: np.ndarray = _Series()
+    roll_angle_fused: np.ndarray | None = _Series(None)
     identifiable: str = "dynamic"
     model_used: str = "dynamic"
     gradient: float = math.nan
     diagnostics: dict[str, Any] = field(default_factory=dict)
     uncertainty: dict[str, Any] = field(default_factory=dict)
+
+    def replace(self, **changes: Any) -> MethodResult:
+        """A copy with some fields changed; series given lazily stay lazy
+        (``dataclasses.replace`` would compute them all)."""
+        kept = {f.name: self.__dict__[f.name] for f in dataclasses.fields(self)}
+        return type(self)(**{**kept, **changes})
 
     @property
     def gradient_deg_per_g(self) -> float:

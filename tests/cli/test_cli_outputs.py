@@ -178,6 +178,7 @@ def test_write_errors_one_line_exit_2(cli, files, monkeypatch):
     def full(*a, **k):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
     monkeypatch.setattr(pq, "write_table", full)
+    monkeypatch.setattr(pq.ParquetWriter, "write_table", full)   # series: block by block
     code, out, err = cli("identify", "in.csv", "--series", "new/s.parquet", *FAST)
     _one_line_error(code, err, "new/s.parquet: cannot write (no space left on device)")
     assert not (tmp_path / "new" / "s.parquet").exists() and _temps(tmp_path) == []

@@ -207,6 +207,15 @@ def test_disk_full_leaves_the_previous_output_and_no_temporaries(tmp_path, monke
     from asammdf import MDF
     monkeypatch.setattr(pd.DataFrame, "to_csv", lambda self, p, *a, **k: partial_then_full(p))
     monkeypatch.setattr(pq, "write_table", lambda tab, p, *a, **k: partial_then_full(p))
+    # Parquet is written a block of rows at a time (io.writers.BLOCK_ROWS)
+    monkeypatch.setattr(pq.ParquetWriter, "write_table",
+                        lambda self, tab, *a, **k: partial_then_full(self._rollid_path))
+    real_init = pq.ParquetWriter.__init__
+
+    def init(self, where, *a, **k):
+        self._rollid_path = where
+        real_init(self, where, *a, **k)
+    monkeypatch.setattr(pq.ParquetWriter, "__init__", init)
     monkeypatch.setattr(MDF, "save", lambda self, p, *a, **k: partial_then_full(p))
     with pytest.raises(OutputError) as info:
         write_table(path, _table(300), UNITS, {"run": 2})

@@ -379,7 +379,11 @@ def identify_cmd(
             data = results_dict(ident, **opts.results)
             print_results(data)
             out.print()
-            results.append((ident, data))
+            # the per-sample series are needed only for --series and --report: without
+            # them a long run over many files keeps one record at a time
+            results.append((ident if series_path is not None or report is not None
+                            else None, data))
+            del ident
     if joint:
         from .joint import run_joint
 
@@ -389,7 +393,7 @@ def identify_cmd(
     n = len(results)
     written: list[Path] = []
     if n:
-        outs, folders = planned_outputs([Path(ident.record.source).stem for ident, _ in results],
+        outs, folders = planned_outputs([Path(data["source"]).stem for _, data in results],
                                         json_path, series_path, report)
         check_outputs(files, outs, folders=folders, force=force)
     if json_path is not None and n:

@@ -539,7 +539,7 @@ def _check_magnitude(ch: _Channel, x: np.ndarray, src: str) -> None:
     limit = HARD_LIMITS.get(ch.role)
     if limit is None:
         return
-    peak = float(np.max(np.abs(x)))
+    peak = max(float(np.max(x)), -float(np.min(x)))   # |x| without a copy of x
     if peak > limit:
         i = int(np.argmax(np.abs(x)))
         fix = _IMPLAUSIBLE.get(ch.role, (0, "", ""))[2]
@@ -562,11 +562,13 @@ def _clipping(x: np.ndarray) -> str | None:
     """
     if x.size < 10 or np.ptp(x) == 0:
         return None
-    steps = np.abs(np.diff(x))
+    steps = np.diff(x)
+    np.abs(steps, out=steps)
     nz = steps[steps > 0]
     quantum = float(nz.min()) if nz.size else 0.0
     # For float data the smallest step is ~1e-17: judge steepness by the usual step too.
-    steep_step = max(3 * quantum, 0.25 * float(np.median(nz))) if nz.size else 0.0
+    steep_step = max(3 * quantum, 0.25 * _median_inplace(nz)) if nz.size else 0.0
+    del nz
     found = []
     for level in (float(x.max()), float(x.min())):
         at = x == level
@@ -591,12 +593,18 @@ def _clipping(x: np.ndarray) -> str | None:
     return "; ".join(found) + " (SI)"
 
 
+def _median_inplace(a: np.ndarray) -> float:
+    """``np.median(a)`` that reorders ``a`` (a temporary) instead of copying it."""
+    return float(np.median(a, overwrite_input=True))
+
+
 def _plausibility(chans: dict[str, _Channel], warnings: list[str]) -> None:
     for role, ch in chans.items():
         if role not in _IMPLAUSIBLE or ch.x.size == 0:
             continue
         limit, why, fix = _IMPLAUSIBLE[role]
-        peak = float(np.percentile(np.abs(ch.x), 99.9))
+        # the |x| temporary is reordered, not copied again
+        peak = float(np.percentile(np.abs(ch.x), 99.9, overwrite_input=True))
         if peak > limit and ch.unit.name != fix:
             warnings.append(
                 f"{_ROLE_WORDS[role]} '{ch.spec}' reaches {peak:.3g} (SI, read as "

@@ -27,10 +27,38 @@ from ..result import Identification
 from ..uncertainty import CI_KEYS
 from .safe_write import AtomicWrite, OutputError, write_text
 
-__all__ = ["RESULTS_SCHEMA", "jsonable", "results_dict", "results_document", "series_table",
-           "write_results", "write_table"]
+__all__ = ["RESULTS_SCHEMA", "jsonable", "results_dict", "results_document", "series_columns",
+           "series_table", "write_results", "write_table"]
 
 _TIME_COLUMNS = ("t", "time", "Time")
+#: Rows per block written to CSV and Parquet: a table given as columns is never copied
+#: into one frame (a 1 h series file at 1 kHz is 28 columns × 29 MB).
+BLOCK_ROWS = 1 << 16
+
+Table = pd.DataFrame | Mapping[str, np.ndarray]
+
+
+def _columns(table: Table) -> list[str]:
+    return [str(c) for c in (table.columns if isinstance(table, pd.DataFrame) else table)]
+
+
+def _n_rows(table: Table) -> int:
+    if isinstance(table, pd.DataFrame):
+        return len(table)
+    sizes = {int(np.asarray(v).shape[0]) for v in table.values()}
+    if len(sizes) > 1:
+        raise ValueError(f"columns of different lengths: {sorted(sizes)}")
+    return sizes.pop() if sizes else 0
+
+
+def _blocks(table: Table, rows: int = BLOCK_ROWS):
+    """The table as frames of at most ``rows`` rows (views where it can)."""
+    n = _n_rows(table)
+    for i in range(0, max(n, 1), rows):
+        if isinstance(table, pd.DataFrame):
+            yield table.iloc[i:i + rows]
+        else:
+            yield pd.DataFrame({c: np.asarray(v)[i:i + rows] for c, v in table.items()})
 
 
 def _version() -> str:
@@ -86,7 +114,7 @@ def table_format(path: str | Path) -> str:
 
 def write_table(
     path: str | Path,
-    table: pd.DataFrame,
+    table: Table,
     units: Mapping[str, str],
     metadata: Mapping[str, Any] | None = None,
     *,
@@ -100,7 +128,9 @@ def write_table(
     path : ``.csv``/``.csv.gz`` (units in the header as ``name [unit]``), ``.parquet``
         (units in the field metadata), ``.mf4``/``.mdf`` (MDF 4.10) or ``.mf3``/``.dat``
         (MDF 3.30) with the units on the channels.
-    table : one column per channel; values written as they are (convert first).
+    table : one column per channel (a DataFrame, or a mapping of equal-length arrays,
+        written block by block without being copied into one frame); values written as
+        they are (convert first).
     units : column -> unit string (columns without one are written without).
     metadata : anything JSON-able, written to ``<path>.meta.json`` with the units.
     time : the time column for MDF (default the first of t, time, Time).
@@ -112,7 +142,7 @@ def write_table(
     if csv_units not in ("header", "sidecar"):
         raise OutputError(path, f"csv_units must be 'header' or 'sidecar', not {csv_units!r}")
     units = {str(k): str(v) for k, v in units.items() if v}
-    unknown = sorted(set(units) - {str(c) for c in table.columns})
+    unknown = sorted(set(units) - set(_columns(table)))
     if unknown:
         raise OutputError(path, f"units given for columns not in the table: {unknown}")
     side = _meta_path(path)
@@ -121,11 +151,10 @@ def write_table(
     with AtomicWrite() as tx:
         tmp = tx.file(path)
         if kind == "csv":
-            out = table.copy()
+            header = _columns(table)
             if csv_units == "header":
-                out.columns = [f"{c} [{units[c]}]" if c in units else str(c)
-                               for c in table.columns]
-            _write_csv(tmp, out, path.name)
+                header = [f"{c} [{units[c]}]" if c in units else c for c in header]
+            _write_csv(tmp, table, header, path.name)
         elif kind == "parquet":
             _write_parquet(tmp, table, units, metadata)
         else:
@@ -138,39 +167,53 @@ def write_table(
             "file": path.name,
             "bytes": size,
             "format": kind,
-            "columns": [str(c) for c in table.columns],
+            "columns": _columns(table),
             "units": units,
             "metadata": dict(metadata or {}),
         }), indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return [path, side]
 
 
-def _write_csv(tmp: Path, table: pd.DataFrame, name: str) -> None:
-    # repr-precision floats: reading the file back gives the same float64 values
+def _write_csv(tmp: Path, table: Table, header: list[str], name: str) -> None:
+    def rows(text) -> None:
+        # repr-precision floats: reading the file back gives the same float64 values
+        for i, block in enumerate(_blocks(table)):
+            block.to_csv(text, index=False, float_format=None, header=header if i == 0
+                         else False)
+
     if not name.lower().endswith(".gz"):
-        table.to_csv(tmp, index=False, float_format=None)
+        with open(tmp, "w", encoding="utf-8", newline="") as text:
+            rows(text)
         return
     # gzip keeps a file name in its header: the final one, not the temporary's.
     with open(tmp, "wb") as raw, gzip.GzipFile(filename=name[:-3], mode="wb",
                                                fileobj=raw) as gz, \
             io.TextIOWrapper(gz, encoding="utf-8", newline="") as text:
-        table.to_csv(text, index=False, float_format=None)
+        rows(text)
 
 
-def _write_parquet(path: Path, table: pd.DataFrame, units: dict[str, str],
+def _write_parquet(path: Path, table: Table, units: dict[str, str],
                    metadata: Mapping[str, Any] | None) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    tab = pa.Table.from_pandas(table, preserve_index=False)
-    fields = [f.with_metadata({"unit": units[f.name]}) if f.name in units else f
-              for f in tab.schema]
-    schema = pa.schema(fields, metadata={
-        **(tab.schema.metadata or {}),
-        b"rollid.units": json.dumps(units).encode(),
-        b"rollid.metadata": json.dumps(jsonable(dict(metadata or {}))).encode(),
-    })
-    pq.write_table(tab.cast(schema), path)
+    writer = None
+    try:
+        for block in _blocks(table):
+            tab = pa.Table.from_pandas(block, preserve_index=False)
+            if writer is None:
+                fields = [f.with_metadata({"unit": units[f.name]}) if f.name in units else f
+                          for f in tab.schema]
+                schema = pa.schema(fields, metadata={
+                    **(tab.schema.metadata or {}),
+                    b"rollid.units": json.dumps(units).encode(),
+                    b"rollid.metadata": json.dumps(jsonable(dict(metadata or {}))).encode(),
+                })
+                writer = pq.ParquetWriter(path, schema)
+            writer.write_table(tab.cast(schema))
+    finally:
+        if writer is not None:
+            writer.close()
 
 
 def _write_mdf(path: Path, tmp: Path, table: pd.DataFrame, units: dict[str, str],
@@ -178,15 +221,15 @@ def _write_mdf(path: Path, tmp: Path, table: pd.DataFrame, units: dict[str, str]
                tx: AtomicWrite) -> None:
     from asammdf import MDF, Signal
 
-    cols = [str(c) for c in table.columns]
+    cols = _columns(table)
     tcol = time or next((c for c in _TIME_COLUMNS if c in cols), None)
     if tcol is None or tcol not in cols:
         raise OutputError(path, f"MDF needs a time column (one of {', '.join(_TIME_COLUMNS)}, "
                                 "or pass time=)")
-    t = table[tcol].to_numpy(dtype=np.float64)
+    t = np.asarray(table[tcol], dtype=np.float64)
     if units.get(tcol, "s") != "s":
         raise OutputError(path, f"the MDF master time must be in s, not {units[tcol]}")
-    sigs = [Signal(samples=table[c].to_numpy(dtype=np.float64), timestamps=t, name=c,
+    sigs = [Signal(samples=np.asarray(table[c], dtype=np.float64), timestamps=t, name=c,
                    unit=units.get(c, "")) for c in cols if c != tcol]
     mdf = MDF(version=version)
     comment = json.dumps(jsonable(dict(metadata or {})))[:4000]
@@ -341,7 +384,15 @@ def results_document(results: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def series_table(identification: Identification) -> tuple[pd.DataFrame, dict[str, str]]:
-    """Time series of an identification as a table with SI units.
+    """Time series of an identification as a table with SI units (:func:`series_columns`
+    as one DataFrame)."""
+    cols, units = series_columns(identification)
+    return pd.DataFrame(cols), units
+
+
+def series_columns(identification: Identification) -> tuple[dict[str, np.ndarray],
+                                                            dict[str, str]]:
+    """Time series of an identification as columns (arrays, not copied) with SI units.
 
     Columns: ``t`` [s]; the measured ``ay`` [m/s^2], ``roll_rate`` [rad/s] and, if
     present, ``roll_angle_ref`` [rad]; with speed and yaw rate ``roll_angle_abs`` (roll
@@ -365,19 +416,20 @@ def series_table(identification: Identification) -> tuple[pd.DataFrame, dict[str
         cols["bank_angle"] = identification.road.bank
         units["roll_angle_abs"] = units["bank_angle"] = "rad"
     for name, res in identification.methods.items():
-        same = res.t.size == t.size and np.allclose(res.t, t, rtol=0, atol=1e-9)
+        same = res.t is t or (res.t.size == t.size and np.allclose(res.t, t, rtol=0,
+                                                                    atol=1e-9))
         for key, unit in (("roll_angle", "rad"), ("roll_angle_final", "rad"),
                           ("roll_angle_fused", "rad"),
                           ("roll_rate", "rad/s"), ("roll_rate_final", "rad/s"),
                           ("k1", "1/s^2"), ("k2", "1/s"), ("k", "rad/m")):
             val = getattr(res, key)
-            y = (np.full(res.t.size, np.nan) if val is None
+            y = (np.broadcast_to(np.nan, res.t.shape) if val is None
                  else np.asarray(val, dtype=np.float64))
             if not same:
                 y = np.interp(t, res.t, y, left=np.nan, right=np.nan)
             cols[f"{key}_{name}"] = y
             units[f"{key}_{name}"] = unit
-    return pd.DataFrame(cols), units
+    return cols, units
 
 
 def write_results(
@@ -402,8 +454,8 @@ def write_results(
         p = Path(series_path)
         if table_format(p) not in ("csv", "parquet"):
             raise OutputError(p, "the series file must be .csv, .csv.gz or .parquet")
-        table, units = series_table(identification)
-        written += write_table(p, table, units, {"source": data["source"],
+        cols, units = series_columns(identification)
+        written += write_table(p, cols, units, {"source": data["source"],
                                                   "record": data["record"]},
                                csv_units="sidecar")
     return written

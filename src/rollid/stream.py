@@ -1,0 +1,56 @@
+"""Streaming estimators over a record in chunks: bounded memory, the same numbers.
+
+Every estimator streams like ``scipy.signal.lfilter`` with ``zi`` (``out, state =
+est.process(chunk, state)``), and one call or many give identical outputs
+(property-tested in ``tests/estimators``). Running a whole record in one call makes the
+kernel write every output it has for every sample (the RLS 8, the observer 11: 230 MB and
+320 MB per hour at 1 kHz) even where only the final state or two outputs are used. Here a
+record is fed in chunks of :data:`CHUNK` samples and only the outputs asked for are kept.
+
+Pure: arrays in, arrays out; no I/O.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["CHUNK", "run_chunked"]
+
+#: Samples per chunk (0.5 MB per output column): the per-call overhead of the estimators
+#: (settings packed, state copied) is negligible at this size.
+CHUNK = 1 << 16
+
+
+def _get(out: Any, name: str) -> np.ndarray:
+    return out[name] if isinstance(out, dict) else getattr(out, name)
+
+
+def run_chunked(est: Any, ay: np.ndarray, roll_rate: np.ndarray, keep: Sequence[str] = (),
+                *, last: bool = False, chunk: int = CHUNK, state: np.ndarray | None = None
+                ) -> tuple[dict[str, Any], np.ndarray]:
+    """``est.process`` over ``ay``, ``roll_rate`` chunk by chunk from ``state`` (default
+    ``est.initial_state()``); returns the outputs named in ``keep`` (each a contiguous
+    float64 array over the whole input, or with ``last=True`` its final value as a float)
+    and the final state.  The arrays are the rows of one C-contiguous 2-D array
+    (``kept[keep[0]].base``), in the order of ``keep``."""
+    if chunk < 1:
+        raise ValueError(f"chunk must be at least 1 sample, got {chunk}")
+    n = int(np.asarray(ay).size)
+    st = est.initial_state() if state is None else state
+    # the kept outputs are the rows of one 2-D array (``kept[name].base``)
+    rows = None if last else np.empty((len(keep), n))
+    kept: dict[str, Any] = {name: (np.nan if rows is None else rows[j])
+                            for j, name in enumerate(keep)}
+    for i in range(0, max(n, 1), chunk):
+        out, st = est.process(ay[i:i + chunk], roll_rate[i:i + chunk], st)
+        for name in keep:
+            vals = _get(out, name)
+            if last:
+                if vals.size:
+                    kept[name] = float(vals[-1])
+            else:
+                kept[name][i:i + vals.size] = vals
+    return kept, st

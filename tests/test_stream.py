@@ -1,0 +1,114 @@
+"""Bounded memory of the in-memory path: estimators run in chunks (rollid.stream), series
+that are functions of the record and the model are computed when read (result.Lazy)."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+from rollid import RollModel
+from rollid.estimators.observer import SlidingModeObserver
+from rollid.estimators.rls import RecursiveLeastSquares
+from rollid.identify import identify, roll_angle_offline
+from rollid.result import Lazy, MethodResult, constant_series
+from rollid.stream import run_chunked
+from rollid.testing import linear_drive
+
+TRUTH = RollModel(150.0, 10.0, 1.2)
+
+
+@pytest.fixture(scope="module")
+def drive():
+    return linear_drive(TRUTH, fs=200.0, duration=60.0)
+
+
+@pytest.fixture(scope="module")
+def ident(drive):
+    d = drive
+    return identify(d.t, d.ay, d.roll_rate, roll_angle=d.roll_angle)
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 1000, 10**6])
+def test_chunked_rls_equals_one_call(drive, chunk):
+    est = RecursiveLeastSquares(1.0 / 200.0)
+    whole, st_whole = est.run(drive.ay, drive.roll_rate)
+    n = 600 if chunk == 1 else drive.ay.size   # one sample at a time: a short stretch
+    if n < drive.ay.size:
+        whole, st_whole = est.run(drive.ay[:n], drive.roll_rate[:n])
+    kept, st = run_chunked(est, drive.ay[:n], drive.roll_rate[:n], ("k1", "roll_angle"),
+                           chunk=chunk)
+    np.testing.assert_array_equal(kept["k1"], whole.k1)
+    np.testing.assert_array_equal(kept["roll_angle"], whole.roll_angle)
+    np.testing.assert_array_equal(st, st_whole)
+    last, _ = run_chunked(est, drive.ay[:n], drive.roll_rate[:n], ("k2",), last=True,
+                          chunk=chunk)
+    assert last["k2"] == whole.k2[-1] or (np.isnan(last["k2"]) and np.isnan(whole.k2[-1]))
+
+
+def test_chunked_observer_equals_one_call(drive):
+    obs = SlidingModeObserver(1.0 / 200.0, TRUTH.k)
+    whole = obs.run(drive.ay, drive.roll_rate)
+    kept, _ = run_chunked(obs, drive.ay, drive.roll_rate, ("k1", "k2"), chunk=999)
+    np.testing.assert_array_equal(kept["k1"], whole["k1"])
+    np.testing.assert_array_equal(kept["k2"], whole["k2"])
+    with pytest.raises(ValueError, match="chunk"):
+        run_chunked(obs, drive.ay, drive.roll_rate, chunk=0)
+
+
+def test_final_roll_angle_is_computed_when_read_not_kept(ident):
+    r = ident["rls"]
+    assert r.valid
+    # stored as a recipe, not as 2 × n floats
+    assert isinstance(r.__dict__["roll_angle_final"], Lazy)
+    assert isinstance(r.__dict__["roll_angle_fused"], Lazy)
+    phi = r.roll_angle_final
+    want, _ = roll_angle_offline(r.diagnostics["candidate_in_record_frame"], ident.record)
+    np.testing.assert_array_equal(phi, want)
+    assert not phi.flags.writeable              # shared while held: nobody may change it
+    # held: the same memory (a row of one computation), not computed again
+    assert np.shares_memory(r.roll_angle_final, phi)
+    assert r.roll_rate_final.base is phi.base            # its sibling row of that run
+    del phi
+    # the online histories are recomputed too (a chunked run): the same numbers
+    for name in ("k1", "k2", "k", "roll_angle", "roll_rate"):
+        assert isinstance(r.__dict__[name], Lazy)
+    k1 = r.k1
+    assert r.roll_angle.base is k1.base
+    assert np.isfinite(k1[-1]) and k1[-1] == r.diagnostics["candidate_in_record_frame"].k1
+    del k1
+    oe = ident["oe"]
+    for name in ("k1", "k2", "k"):              # a fixed model's "history": 0 bytes
+        h = getattr(oe, name)
+        assert h.strides == (0,) and h.shape == ident.record.t.shape
+    assert oe.k1[0] == oe.model.k1
+
+
+def test_lazy_series_pickle_and_replace(ident):
+    r = ident["smo"]
+    back = pickle.loads(pickle.dumps(r))
+    np.testing.assert_array_equal(back.roll_angle, r.roll_angle)
+    np.testing.assert_array_equal(back.roll_angle_final, r.roll_angle_final)
+    r2 = r.replace(reasons=("x",))
+    assert isinstance(r2.__dict__["roll_angle"], Lazy) and r2.reasons == ("x",)
+
+
+def test_lazy_parts_share_one_computation():
+    calls = []
+
+    def two(n):
+        calls.append(n)
+        return np.stack([np.arange(float(n)), np.ones(n)])
+
+    g = Lazy(two, 4)
+    z = constant_series(np.nan, 4)
+    r = MethodResult("rls", "default", None, False, ("x",), np.arange(4.0), z, z, z, {},
+                     g.part(0), g.part(1), z, z)
+    a = r.roll_angle
+    b = r.roll_rate                              # a holds the computation: not again
+    assert len(calls) == 1 and a[3] == 3.0 and b[0] == 1.0 and a.base is b.base
+    assert r.roll_angle_fused is None           # the field's default
+    with pytest.raises(ValueError):
+        a[0] = 1.0                               # shared: read-only
+    del a, b
+    assert r.roll_angle[1] == 1.0                # nobody held it: computed again
+    assert len(calls) == 2
