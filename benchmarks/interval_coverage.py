@@ -39,6 +39,10 @@ Cases
   output-error fit can claim to cover (rls and smo minimise other criteria, so it is not
   their pseudo-truth).
 
+After the table: in how many runs oe warned that its residual is correlated with a_y
+(`diagnostics.input_correlation`, p < 10⁻³: the linear model misses part of the
+response, and the intervals do not cover that).
+
 Run:  python benchmarks/interval_coverage.py [--runs 60] [--first-seed 0] [--write]
 """
 
@@ -106,14 +110,18 @@ METHODS = ("oe", "rls", "smo")
 
 
 def run_case(make, runs: int, first_seed: int = 0, methods=METHODS
-             ) -> dict[tuple[str, str], dict[str, dict[str, float]]]:
-    """Per (truth, method) and figure: coverage %, mean half-width %, sd ratio, bias/sd."""
+             ) -> tuple[dict[tuple[str, str], dict[str, dict[str, float]]], int]:
+    """Per (truth, method) and figure: coverage %, mean half-width %, sd ratio, bias/sd;
+    and in how many runs oe warned of model error (residual correlated with a_y)."""
     est: dict[str, dict[str, list[float]]] = {m: {k: [] for k in CI_KEYS} for m in methods}
     ivs: dict[str, dict[str, list]] = {m: {k: [] for k in CI_KEYS} for m in methods}
     truths: dict[str, RollModel] = {}
+    warned = 0
     for seed in range(first_seed, first_seed + runs):
         rec, truths = make(seed)
         res = identify_record(rec, methods=methods, check=False)
+        if "oe" in methods:
+            warned += any("correlated with a_y" in x for x in res["oe"].reasons)
         for m in methods:
             u = res[m].uncertainty
             mod = res[m].model
@@ -148,7 +156,7 @@ def run_case(make, runs: int, first_seed: int = 0, methods=METHODS
                     else math.nan,
                     "n": len(hits), "n_intervals": len(widths)}
             out[(tname, m)] = figs
-    return out
+    return out, warned
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -172,8 +180,11 @@ def main(argv: list[str] | None = None) -> int:
              "bias/sd |", "|---|---|---|---|---|---|---|---|"]
     print("\n".join(lines), flush=True)
     t0 = time.perf_counter()
+    warn_lines = []
     for name in names:
-        res = run_case(CASES[name], args.runs, args.first_seed, methods)
+        res, warned = run_case(CASES[name], args.runs, args.first_seed, methods)
+        if "oe" in methods:
+            warn_lines.append(f"| {name} | {warned} of {args.runs} |")
         for (tname, m), figs in res.items():
             for k, f in figs.items():
                 miss = "" if f["n_intervals"] == f["n"] else \
@@ -182,6 +193,10 @@ def main(argv: list[str] | None = None) -> int:
                              f"{f['half_width_pct']:.3g} | {f['sd_ratio']:.2f} | "
                              f"{f['bias_sd']:+.2f} |")
                 print(lines[-1], flush=True)
+    if warn_lines:
+        lines += ["", "oe's model-error warning (residual correlated with a_y, p < 10⁻³):", "",
+                  "| case | runs warned |", "|---|---|"] + warn_lines
+        print("\n".join(lines[-len(warn_lines) - 5:]))
     took = time.perf_counter() - t0
     print(f"({args.runs} runs per case from seed {args.first_seed}, {took:.0f} s)")
     if args.write:

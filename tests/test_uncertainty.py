@@ -150,3 +150,20 @@ def test_online_intervals_use_the_one_definition(drive):
 def test_oe_smoothing_must_be_positive():
     with pytest.raises(ValueError, match="smooth_hz"):
         OutputError(smooth_hz=0.0)
+
+
+def test_model_error_is_named_where_the_car_is_not_linear(drive):
+    # the simulated car at 4 m/s² is not its small-signal model: the oe residual is
+    # correlated with a_y and the result says the intervals do not cover that; the
+    # linear plant with noise is not flagged
+    from rollid.sim import simulate
+
+    run = simulate(vehicle="midsize_sedan", manoeuvre="paper", speed_kmh=80.0, fs=100.0,
+                   sensor="mems", seed=3, ay_target=4.0)
+    r = identify_record(run.record, methods=("oe",), check=False)["oe"]
+    assert r.valid and r.diagnostics["input_correlation"]["p"] < 1e-6
+    assert any("correlated with a_y" in x for x in r.reasons)
+    ay, rr = _noisy(drive, 4)
+    r = identify_record(Record(t=drive.t, ay=ay, roll_rate=rr, source="linear"),
+                        methods=("oe",), check=False)["oe"]
+    assert r.diagnostics["input_correlation"]["p"] > 0.01 and r.reasons == ("ok",)

@@ -1087,7 +1087,13 @@ def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollMod
                          policy)
     out = _finish("oe", config, record, model, list(res.reasons), *hist, phi, phid,
                   res.diagnostics, check, held, policy)
-    return out.replace(uncertainty=res.uncertainty) if out.valid else out
+    if not out.valid:
+        return out
+    warn = res.diagnostics.get("model_error")
+    if warn:
+        out = out.replace(reasons=tuple(x for x in out.reasons if x != "ok")
+                          + (f"warning: {warn}",))
+    return out.replace(uncertainty=res.uncertainty)
 
 
 def identify(

@@ -22,7 +22,7 @@ from .frames import model_road_to_body
 from .model import RollModel
 from .policy import DEFAULT_POLICY
 from .signals import interleaved_folds
-from .uncertainty import intervals, road_to_body_covariance
+from .uncertainty import MODEL_ERROR_P, input_correlation, intervals, road_to_body_covariance
 
 __all__ = ["OERecordFit", "fit_record", "uncertainty_of"]
 
@@ -95,6 +95,19 @@ def fit_record(
                         else fit.cov_white),
         "start": None if start is None else [start.k1, start.k2, start.k],
     }
+    if not reasons:
+        # residual analysis: a residual correlated with a_y is response the linear model
+        # misses (a nonlinear car at this level, a_y noise at a low one); the intervals,
+        # which see it as noise, then cover the best linear fit of this record only
+        view = est.problem([(ay, roll_rate, dt, None, edge)]).segments[0]
+        xc = input_correlation(view.u, seg.residual, view.dt, weights=view.w)
+        diag["input_correlation"] = xc
+        if xc["p"] < MODEL_ERROR_P:
+            diag["model_error"] = (
+                f"the residual is correlated with a_y (chi2 = {xc['chi2']:.0f} on {xc['df']} "
+                f"lags, p = {xc['p']:.1g}): the linear model misses part of the response "
+                "(e.g. a car that is not linear at this level); the 95 % intervals count "
+                "that as noise and cover the best linear fit of this record, not model error")
     if folds and not reasons:
         n = np.asarray(ay).size
         fold = interleaved_folds(n, 1.0 / dt, DEFAULT_POLICY.block_s)

@@ -36,7 +36,7 @@ import numpy as np
 from .model import G, RollModel
 
 __all__ = ["CI_KEYS", "SMOOTH_HZ", "Z95", "figure_values", "intervals", "road_to_body_covariance",
-           "sandwich", "spectral_meat"]
+           "input_correlation", "sandwich", "spectral_meat"]
 
 #: Two-sided 95 % quantile of the standard normal distribution.
 Z95 = 1.959963984540054
@@ -175,3 +175,41 @@ def sandwich(x: np.ndarray, r: np.ndarray, dt: float, *, weights: np.ndarray | N
         x = np.where((np.asarray(weights, float) > 0)[:, None], x, 0.0)
     hinv = np.linalg.inv(x.T @ x)
     return hinv @ spectral_meat(x, r, dt, weights=weights, smooth_hz=smooth_hz) @ hinv
+
+
+#: p-value below which :func:`input_correlation` says the model misses part of the
+#: response.  Chosen on calibration seeds 1000-1007 of the coverage benchmark's cases: the
+#: linear plant gave p ≥ 0.19, the simulator at 0.5 m/s² p ≥ 0.002, at 4 m/s² p < 10⁻¹⁰.
+MODEL_ERROR_P = 1e-3
+
+
+def input_correlation(u: np.ndarray, r: np.ndarray, dt: float, *,
+                      weights: np.ndarray | None = None, lag_s: float = 2.0,
+                      step_s: float = 0.05) -> dict[str, float]:
+    """Is the residual correlated with the input?  (Ljung 1999, §16.6, residual analysis.)
+
+    c = Σ_i r_i·u_{i−l} for lags l = 0, step, …, < lag_s, with its covariance under "r
+    independent of u" from the residual's spectrum (:func:`spectral_meat`), and
+    χ² = cᵀ·cov⁻¹·c on the well-determined directions.  A fit makes r orthogonal to its
+    sensitivities (filtered inputs), which only lowers χ²: the test is conservative.
+    Returns ``{"chi2", "df", "p", "lag_s"}``.
+    """
+    import scipy.stats
+
+    u = np.asarray(u, float)
+    r = np.asarray(r, float)
+    keep = np.ones(u.size, bool) if weights is None else np.asarray(weights, float) > 0
+    if keep.sum() < 10:
+        return {"chi2": math.nan, "df": 0, "p": math.nan, "lag_s": lag_s}
+    uc = np.where(keep, u - float(np.mean(u[keep])), 0.0)
+    st = max(1, int(round(step_s / dt)))
+    lags = range(0, max(1, int(lag_s / dt)), st)
+    x = np.column_stack([np.r_[np.zeros(lg), uc[:u.size - lg]] for lg in lags])
+    x[~keep] = 0.0
+    rr = np.where(keep, r, 0.0)
+    c = x.T @ rr
+    ev, vec = np.linalg.eigh(spectral_meat(x, rr, dt, weights=keep.astype(float)))
+    ok = ev > ev.max() * 1e-10
+    chi2 = float(((vec.T @ c)[ok] ** 2 / ev[ok]).sum())
+    df = int(ok.sum())
+    return {"chi2": chi2, "df": df, "p": float(scipy.stats.chi2.sf(chi2, df)), "lag_s": lag_s}
