@@ -104,8 +104,8 @@ def test_observer_regression_rebuilt_reproduces_its_estimate(drive, forgetting):
 def test_intervals_of_every_method_cover_the_truth(drive):
     # 20 noise seeds (not those of the benchmark), roll-rate and a_y noise: each nominal
     # 95 % interval of k1, k2, k must cover the truth in ≥ 16 of 20 (binomial at 95 %:
-    # P(≤ 15) = 1.6 %; the old Bartlett sandwich, 82–90 % in the benchmark, fails about one
-    # parameter in three) and the reported sd must be within [0.6, 1.6] of the spread
+    # P(≤ 15) = 0.3 %; at 80 %, P(≥ 16) = 63 %: a weak test, the benchmark is the strong
+    # one) and the reported sd must be within [0.6, 1.6] of the spread over the 20 runs
     runs = range(500, 520)
     names = ("k1", "k2", "k")
     hits = {m: dict.fromkeys(names, 0) for m in ("oe", "rls", "smo")}
@@ -124,7 +124,7 @@ def test_intervals_of_every_method_cover_the_truth(drive):
                 hits[m][n] += lo <= getattr(TRUE, n) <= hi
                 vals[m][n].append(getattr(r.model, n))
                 sds[m][n].append(u["sd"][n])
-    assert scipy.stats.binom.cdf(15, 20, 0.95) < 0.02
+    assert scipy.stats.binom.cdf(15, 20, 0.95) < 0.003
     for m in hits:
         for n in names:
             ratio = np.mean(sds[m][n]) / np.std(vals[m][n], ddof=1)

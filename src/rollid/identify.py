@@ -453,8 +453,8 @@ def _with_uncertainty(res: MethodResult, record: Record, cov: np.ndarray | None,
                       basis: str) -> MethodResult:
     """The method's intervals (body frame) from the covariance of its record-frame
     (k1, k2, k), when its model is the valid answer."""
-    if cov is None or not res.valid or res.model is None:
-        return res
+    if cov is None or not res.valid or res.model is None or not np.all(np.isfinite(cov)):
+        return res      # no covariance (e.g. the paper's delayed solve): null intervals
     from .uncertainty import intervals, road_to_body_covariance
 
     body_cov = road_to_body_covariance(cov) if record.ay_frame == "road" else cov
