@@ -153,14 +153,17 @@ def test_oe_smoothing_must_be_positive():
 
 
 def test_model_error_is_named_where_the_car_is_not_linear(drive):
-    # the simulated car at 4 m/s² is not its small-signal model: the oe residual is
-    # correlated with a_y and the result says the intervals do not cover that; the
-    # linear plant with noise is not flagged
+    # the simulated car at 4 m/s² is not its small-signal model: with the fit's low-pass
+    # at the roll band (5 Hz) the oe residual is correlated with a_y and the result says
+    # the intervals do not cover that; the linear plant with noise is not flagged.  (With
+    # the default low-pass "auto", 16 Hz on this drive, the test has far less power: see
+    # docs/oe.md.)
     from rollid.sim import simulate
 
     run = simulate(vehicle="midsize_sedan", manoeuvre="paper", speed_kmh=80.0, fs=100.0,
                    sensor="mems", seed=3, ay_target=4.0)
-    r = identify_record(run.record, methods=("oe",), check=False)["oe"]
+    r = identify_record(run.record, methods=("oe",), check=False,
+                        oe={"lowpass_hz": 5.0})["oe"]
     assert r.valid and r.diagnostics["input_correlation"]["p"] < 1e-6
     assert any("correlated with a_y" in x for x in r.reasons)
     ay, rr = _noisy(drive, 4)
