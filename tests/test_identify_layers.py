@@ -21,7 +21,9 @@ def _imports(mod: str) -> set[str]:
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.level == 1:
-            if node.module:
+            if node.module and node.module.startswith("estimators._kernels"):
+                out.add("estimators._kernels")     # compiled loops only, no estimator
+            elif node.module:
                 out.add(node.module.split(".")[0])
             else:
                 out.update(a.name for a in node.names)
@@ -40,8 +42,12 @@ def test_no_module_imports_one_above_or_beside_it(mod):
         else:
             # outside these floors only identify reaches: the estimators and the road step
             # sit between it and the ground floor; nothing imports io, sim, report or cli
-            assert dep in ("estimators", "road", "observer_k", "uncertainty"), \
-                f"{mod} imports {dep}"
+            assert dep in ("estimators", "estimators._kernels", "road", "observer_k",
+                           "uncertainty"), f"{mod} imports {dep}"
+            if dep == "estimators._kernels" and mod == "fits":
+                # the output-error fit of the model check simulates with Method 3's exact
+                # sensitivity recursion (a compiled loop of arrays, no estimator class)
+                continue
             assert mod in ("identify", "offline"), f"{mod} imports {dep}"
 
 

@@ -15,11 +15,15 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
+from .estimators._kernels.oe import foh_derivatives as _foh_derivatives
+from .estimators._kernels.oe import oe_simulate as _oe_simulate
 from .frames import gradient_road_to_body, model_road_to_body
+from .lti import foh_prefilter as _correct
+from .lti import foh_simulate as _foh_simulate
 from .model import G, RollModel
 from .policy import DEFAULT_POLICY, Policy
 from .record import InputError, Record
-from .signals import bandpass, integrate, interleaved_folds, mean_frequency, shift
+from .signals import bandpass, integrate, interleaved_folds, mean_frequency
 
 __all__ = ["GradientFit", "OutputErrorFit", "as_record", "fit_output_error", "gradient_fit",
            "plausible", "static_gradient_fit", "static_rate"]
@@ -314,6 +318,54 @@ class OutputErrorFit:
     static_gradient_in_frame: float
 
 
+def _column_cond(jac: np.ndarray) -> float:
+    """Condition number of the column-normalised Jacobian, from its p × p Gram matrix
+    (the singular values are the square roots of its eigenvalues; no SVD of n rows)."""
+    gram = jac.T @ jac
+    d = np.sqrt(np.diag(gram))
+    d = np.where(d > 0, d, 1.0)
+    ev = np.linalg.eigvalsh(gram / np.outer(d, d))
+    lo, hi = float(ev[0]), float(ev[-1])
+    return math.sqrt(hi / lo) if lo > 0 else math.inf
+
+
+class _Shifter:
+    """u(i + s) and du/di for a constant sub-sample shift s, from one natural cubic spline
+    through the samples (as :func:`rollid.signals.shift`); beyond the ends the end values
+    are held (derivative 0 there).  The shift is the same for every sample, so each
+    evaluation is the spline's local cubic at one fraction: four vector operations, no
+    interval search."""
+
+    def __init__(self, u: np.ndarray) -> None:
+        import scipy.interpolate
+
+        self.n = u.size
+        self.u = u
+        # PPoly coefficients of piece j: u(j + f) = c0·f³ + c1·f² + c2·f + c3, 0 ≤ f ≤ 1
+        self.c = scipy.interpolate.CubicSpline(np.arange(self.n), u, bc_type="natural").c
+
+    def __call__(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        n = self.n
+        i0 = math.floor(s)
+        f = s - i0
+        # piece j = i + i0 (the last piece also serves the last sample, with f = 1)
+        lo, hi = max(0, -i0), min(n, n - 1 - i0)     # samples i with 0 <= i + i0 <= n - 2
+        u = np.empty(n)
+        du = np.zeros(n)
+        if hi > lo:
+            c0, c1, c2, c3 = (self.c[k, lo + i0:hi + i0] for k in range(4))
+            u[lo:hi] = ((c0 * f + c1) * f + c2) * f + c3
+            du[lo:hi] = (3.0 * c0 * f + 2.0 * c1) * f + c2
+        # i + s beyond the first or last sample: the end value held
+        u[:lo] = self.u[0]
+        u[hi:] = self.u[-1]
+        if i0 + hi == n - 1 and f == 0.0 and hi < n:
+            # exactly on the last sample: the spline's value there, its slope from the left
+            c0, c1, c2, _ = self.c[:, -1]
+            du[hi] = 3.0 * c0 + 2.0 * c1 + c2
+        return u, du
+
+
 def static_rate(bu: np.ndarray, fs: float) -> np.ndarray:
     """The static model's roll-rate regressor d(B·a_y)/dt."""
     return np.gradient(bu, 1.0 / fs)
@@ -377,14 +429,57 @@ def fit_output_error(
             tau = p[3] if skew else 0.0
         return m, tau
 
-    def predict(p: np.ndarray) -> np.ndarray:
+    # The skew moves the input by a sub-sample τ: one cubic spline through B·a_y, built
+    # once per fit (its coefficients do not depend on τ), evaluated with its derivative.
+    shifter = _Shifter(bu) if skew else None
+    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+
+    def evaluate(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals and their exact Jacobian (the discrete model's sensitivities)."""
+        key = np.asarray(p, float).tobytes()
+        if key in cache:
+            return cache[key]
         m, tau = unpack(p)
-        u = shift(bu, dt, -tau) if tau else bu
-        x0 = (m.roll_gradient * u[0], 0.0) if m.k1 else (0.0, 0.0)
-        return m.simulate(u, dt, x0=x0)[1]
+        if shifter is not None and tau:
+            u, du = shifter(tau / dt)
+            du = du / dt
+        else:
+            u, du = bu, (shifter(0.0)[1] / dt if shifter is not None else None)
+        # the (−1, 14, −1)/12 pre-filter undoes the first-order hold's sinc² to O(h⁴), as
+        # in the oe fit: at 100 Hz the plain hold would bias k by ~0.1 % at 1.5 Hz
+        u = _correct(u)
+        du = None if du is None else _correct(du)
+        k1, k2, k = m.k1, m.k2, m.k
+        c, dc = _foh_derivatives(k1, k2, k, dt)
+        u0 = float(u[0])
+        # steady state at the first sample, x0 = (k/k1·u0, 0): a function of θ too
+        x0 = np.array([k / k1 * u0, 0.0]) if k1 else np.zeros(2)
+        s0 = np.zeros((3, 2))
+        if k1:
+            s0[0, 0] = -k * u0 / (k1 * k1)
+            s0[2, 0] = u0 / k1
+        x, dy, _ = _oe_simulate(c, dc, np.ascontiguousarray(u), x0, s0, True)
+        r = (x[:, 1] - by)[w]
+        cols = []
+        if not fixed:
+            # θ = (ln ω_n, ln ζ, K0): k1 = ω_n², k2 = 2ζω_n, k = K0·ω_n²
+            cols += [2.0 * k1 * dy[:, 0] + k2 * dy[:, 1] + 2.0 * k * dy[:, 2],
+                     k2 * dy[:, 1], k1 * dy[:, 2]]
+        if skew:
+            xs0 = np.array([m.roll_gradient * float(du[0]), 0.0]) if k1 else np.zeros(2)
+            cols.append(_foh_simulate(c, np.ascontiguousarray(du), xs0)[:, 1])
+        jac = np.empty((r.size, len(cols)))
+        for i, col in enumerate(cols):
+            jac[:, i] = col[w]
+        cache.clear()
+        cache[key] = (r, jac)
+        return r, jac
 
     def resid(p: np.ndarray) -> np.ndarray:
-        return (predict(p) - by)[w]
+        return evaluate(p)[0]
+
+    def jacobian(p: np.ndarray) -> np.ndarray:
+        return evaluate(p)[1]
 
     fn0 = f_n_hint or policy.f_n_default
     starts = []
@@ -402,8 +497,8 @@ def fit_output_error(
     scale = ([] if fixed else [0.3, 0.3, abs(ks) or 1e-3]) + ([0.01] if skew else [])
     for p0 in starts:
         try:
-            r = scipy.optimize.least_squares(resid, p0, bounds=(lo, hi), x_scale=scale,
-                                             diff_step=1e-4 if skew else None)
+            r = scipy.optimize.least_squares(resid, p0, jac=jacobian, bounds=(lo, hi),
+                                             x_scale=scale)
         except (ValueError, np.linalg.LinAlgError):
             continue
         if best is None or r.cost < best.cost:
@@ -424,9 +519,7 @@ def fit_output_error(
     try:
         cov = np.linalg.inv(jac.T @ jac) * sigma2 * (n_fit / n_eff)
         sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        norms = np.linalg.norm(jac, axis=0)
-        sv = np.linalg.svd(jac / np.where(norms > 0, norms, 1.0), compute_uv=False)
-        cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+        cond = _column_cond(jac)
     except np.linalg.LinAlgError:
         sd = np.full(len(p), math.inf)
         cond = math.inf

@@ -23,7 +23,6 @@ from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
-import scipy.signal
 
 from . import identifiability as idf
 from . import preprocess as pre
@@ -44,6 +43,7 @@ from .result import (
     stack_rows,
 )
 from .roll_angle import ModelChoice, choose_model, fuse_reference
+from .signals import decimate, decimation_factor
 from .stream import run_chunked
 
 __all__ = ["METHODS", "identify", "identify_record", "preprocess_record", "roll_angle_offline",
@@ -222,19 +222,38 @@ def _fuse(phi: np.ndarray, record: Record) -> np.ndarray:
     return fuse_reference(phi, record.roll_rate, record.dt)
 
 
-def analysis_view(record: Record, policy: Policy = DEFAULT_POLICY) -> Record:
-    """The record at no more than ``policy.analysis_fs`` (the model check, the skew
-    estimate and the held-out scores need no more bandwidth)."""
-    q = max(1, int(record.fs // policy.analysis_fs))
+#: The signals of the analysis view: the same decimation on each, so that the LTI relation
+#: between them holds on the view as it does in the record.
+VIEW_ROLES = ("ay", "roll_rate", "roll_angle", "speed", "yaw_rate", "ax")
+
+
+def analysis_view(record: Record, policy: Policy = DEFAULT_POLICY, *,
+                  like: tuple[Record, Record] | None = None) -> Record:
+    """The record at no more than ``policy.analysis_fs`` (:func:`rollid.signals.decimate`:
+    one zero-phase anti-alias FIR on every signal alike).  Everything of the analysis that
+    is not a streaming estimator — the skew estimate, the model check, the held-out
+    scores, the oe fit, the conventions — runs on this view; roll dynamics lie below
+    ~5 Hz, and ``analysis_fs`` = 100 Hz keeps 20 Hz flat (docs/architecture.md).
+
+    ``like=(other, other_view)``: a view made earlier of a record that shares some signal
+    arrays (the same objects) with this one; those are taken from it, not decimated again.
+    """
+    q = decimation_factor(record.fs, policy.analysis_fs)
     if q == 1:
         return record
-    # zero-phase anti-alias filter: the analysis is offline and must not add lag
-    dec = {r: (None if getattr(record, r) is None else
-               scipy.signal.decimate(getattr(record, r), q, ftype="fir", zero_phase=True))
-           for r in ("ay", "roll_rate", "roll_angle")}
-    t = record.t[0] + np.arange(dec["ay"].size) * record.dt * q
-    return Record(t=t, ay=dec["ay"], roll_rate=dec["roll_rate"], roll_angle=dec["roll_angle"],
-                  ay_frame=record.ay_frame, source=record.source, channels=record.channels)
+    dec: dict[str, np.ndarray | None] = {}
+    for r in VIEW_ROLES:
+        x = getattr(record, r)
+        if x is None:
+            dec[r] = None
+        elif like is not None and getattr(like[0], r) is x and getattr(like[1], r) is not None:
+            dec[r] = getattr(like[1], r)
+        else:
+            dec[r] = decimate(x, q)[0]
+    t = record.t[0] + np.arange(dec["ay"].size) * (record.dt * q)
+    return Record(t=t, **dec, ay_frame=record.ay_frame, source=record.source,
+                  channels=record.channels, units=record.units,
+                  meta={"decimation": q, "fs_record": record.fs})
 
 
 class _Check:
@@ -243,8 +262,9 @@ class _Check:
 
     def __init__(self, record: Record, windows: float | None = None,
                  policy: Policy = DEFAULT_POLICY, forced_none: tuple[str, ...] = (),
-                 skew_uncertainty: float = 0.0) -> None:
-        self.view = view = analysis_view(record, policy)
+                 skew_uncertainty: float = 0.0, view: Record | None = None) -> None:
+        self.view = view = analysis_view(record, policy) if view is None else view
+        self.decimation = decimation_factor(record.fs, policy.analysis_fs)
         self.policy = policy
         self._edge = 10 if record.fs // policy.analysis_fs > 1 else 0
         self._fold_fits: dict[bytes, RollModel | None] = {}
@@ -551,13 +571,15 @@ def _offsets(record: Record, notes: list[str], figs: dict[str, Any], policy: Pol
 
 
 def _skew(record: Record, skew: None | str | float, notes: list[str], figs: dict[str, Any],
-          policy: Policy) -> float:
-    """The delay [s] of a_y behind the roll rate to compensate (0: none)."""
+          policy: Policy, view: Record | None = None) -> float:
+    """The delay [s] of a_y behind the roll rate to compensate (0: none); ``view``: the
+    record's analysis view if it was made already."""
     if skew is None or (not isinstance(skew, str) and skew == 0):
         figs["skew"] = {"delay_s": 0.0, "method": "off"}
         return 0.0
     if skew == "auto":
-        est = pre.estimate_skew(analysis_view(record, policy), policy=policy)
+        est = pre.estimate_skew(analysis_view(record, policy) if view is None else view,
+                                policy=policy)
         figs["skew"] = {"delay_s": est.delay, "std_s": est.std,
                         "identifiable": est.identifiable, "method": est.method,
                         "reasons": list(est.reasons), "threshold_s": policy.skew_min}
@@ -604,6 +626,17 @@ def preprocess_record(
         roll angle) or "roll_rate" (a_y is moved, as is the reference).
     Returns the record the methods will see, notes in words, and the figures.
     """
+    out, notes, figs, _ = _preprocess(record, offsets=offsets, skew=skew,
+                                      time_base=time_base, policy=policy)
+    return out, notes, figs
+
+
+def _preprocess(
+    record: Record, *, offsets: str, skew: None | str | float, time_base: str, policy: Policy,
+) -> tuple[Record, list[str], dict[str, Any], Record]:
+    """:func:`preprocess_record`, and the analysis view of the record it returns (made
+    from the view the skew estimate used: only the channel that was moved is decimated
+    again)."""
     if offsets not in ("standstill", "none"):
         raise InputError(f"offsets must be 'standstill' or 'none', got {offsets!r}")
     if time_base not in TIME_BASES:
@@ -615,7 +648,11 @@ def preprocess_record(
         ay, rr, ref = _offsets(record, notes, figs, policy)
     current = record if ay is record.ay and rr is record.roll_rate else \
         record.replace(ay=ay, roll_rate=rr, roll_angle=ref)
-    delay = _skew(current, skew, notes, figs, policy)
+    # from here on the record's own (read-only) arrays: what is not moved below is shared
+    # with ``current``, and so is its view
+    ay, rr, ref = current.ay, current.roll_rate, current.roll_angle
+    view = analysis_view(current, policy)
+    delay = _skew(current, skew, notes, figs, policy, view)
     if delay:
         figs["skew"]["time_base"] = time_base
         if time_base == "ay":
@@ -630,9 +667,10 @@ def preprocess_record(
         how = "estimated" if figs["skew"]["method"] != "given" else "given"
         notes.append(f"channel skew {how}: a_y {1e3 * delay:+.1f} ms behind the roll rate; "
                      f"compensated, {moved}")
-    if ay is record.ay and rr is record.roll_rate and ref is record.roll_angle:
-        return record, notes, figs
-    return record.replace(ay=ay, roll_rate=rr, roll_angle=ref), notes, figs
+    if ay is current.ay and rr is current.roll_rate and ref is current.roll_angle:
+        return current, notes, figs, view
+    out = current.replace(ay=ay, roll_rate=rr, roll_angle=ref)
+    return out, notes, figs, analysis_view(out, policy, like=(current, view))
 
 
 BANK_MODES = ("auto", "off")
@@ -850,7 +888,7 @@ def identify_record(
             forced_none = tuple(f"clipped: {m}; no model or gradient is valid from clipped "
                                 "data" for m in clip_msgs)
         notes.extend(f"saturation: {m}" for m in clip_msgs)
-    record, pre_notes, figs = preprocess_record(
+    record, pre_notes, figs, view = _preprocess(
         record, offsets=offsets, skew=skew if _skew_found is None else _skew_found[0],
         time_base=time_base, policy=policy)
     if _skew_found is not None:
@@ -864,12 +902,18 @@ def identify_record(
                      f"{1e3 * delay:+.1f} ± {1e3 * sd:.1f} ms behind the roll rate, "
                      "compensated below (the record was identified again with it)")
     notes.extend(pre_notes)
+    before = record
     record, road, road_notes = road_step(record, bank=bank, reference_frame=reference_frame)
     notes.extend(road_notes)
-    notes.extend(convention_notes(record))   # sign conventions, a_y in g: named, not fixed
+    if record is not before:
+        view = analysis_view(record, policy, like=(before, view))
+    # sign conventions, a_y in g: named, not fixed (their band lies far below the view's)
+    notes.extend(convention_notes(view))
     if imu_height is not None:
+        before = record
         record = record.replace(ay=rd.lever_arm_correction(record.ay, record.roll_rate,
                                                            record.dt, imu_height))
+        view = analysis_view(record, policy, like=(before, view))
         notes.append(f"a_y,m moved to the roll axis from a sensor {imu_height:+.3f} m above "
                      "it (a_y + h·φ̈, φ̈ from the roll rate): k1, k2, k are the roll axis's")
     if road is not None:
@@ -886,7 +930,7 @@ def identify_record(
     if check or windows is not None:
         if progress:
             progress("identifiability")
-        chk = _Check(record, windows, policy, forced_none, _skew_uncertainty(figs))
+        chk = _Check(record, windows, policy, forced_none, _skew_uncertainty(figs), view)
         found = _transient_skew_found(skew, figs, chk, policy) if _skew_found is None \
             else None
         if found is not None:
@@ -901,8 +945,7 @@ def identify_record(
             chk = None
     results = _run_methods(record, methods, config, dict(rls or {}), dict(smo or {}),
                            dict(oe or {}), k, k_user, chk, policy, progress)
-    gradient = chk.verdict.gradient if chk else idf.best_gradient(
-        analysis_view(record, policy), policy)[0]
+    gradient = chk.verdict.gradient if chk else idf.best_gradient(view, policy)[0]
     warnings = _disagreements(results, gradient, policy)
     if forced_none:
         warnings = list(forced_none) + warnings

@@ -232,3 +232,19 @@ def simulate_foh(k1: float, k2: float, k: float, u: np.ndarray, dt: float,
     """States x = [φ, φ̇] (n, 2) for the sampled input ``u`` taken as linear between samples."""
     u = np.ascontiguousarray(u, dtype=np.float64)
     return foh_simulate(step_buffer(k1, k2, k, dt), u, np.asarray(x0, dtype=np.float64))
+
+
+def foh_prefilter(u: np.ndarray) -> np.ndarray:
+    """The input with the (−1, 14, −1)/12 pre-filter applied (ends left as they are).
+
+    A first-order hold reconstructs a smooth input with the gain sinc²(ω·h/2) ≈
+    1 − (ω·h)²/12; the pre-filter's gain 1 + (ω·h)²/12 + O(h⁴) undoes it, so a fit at
+    100 Hz simulates a 2 Hz roll as exactly as one at 1 kHz (used by the output-error
+    fits: :mod:`rollid.estimators.oe`, :func:`rollid.fits.fit_output_error`).
+    """
+    u = np.asarray(u, dtype=np.float64)
+    if u.size < 3:
+        return u.copy()
+    out = u.copy()
+    out[1:-1] = u[1:-1] - (u[2:] - 2.0 * u[1:-1] + u[:-2]) / 12.0
+    return out

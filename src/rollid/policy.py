@@ -174,7 +174,7 @@ class Policy:
     gradient_band: tuple[float, float] = (0.05, 1.0)
     dynamic_band: tuple[float, float] = (0.1, 5.0)
     f_n_default: float = 1.5
-    analysis_fs: float = 200.0
+    analysis_fs: float = 100.0
     max_bias_bound: float = math.radians(0.05)
 
     skew_search: float = 0.1

@@ -73,9 +73,10 @@ import scipy.interpolate
 import scipy.optimize
 import scipy.signal
 
-from ..lti import foh_coefficients, foh_simulate
+from ..lti import foh_coefficients, foh_prefilter, foh_simulate
 from ..model import RollModel
 from ..record import check_signal
+from ..signals import decimate
 from ..uncertainty import SMOOTH_HZ, spectral_meat
 from ._kernels.oe import foh_derivatives as _foh_derivatives
 from ._kernels.oe import free_forced, oe_simulate
@@ -146,9 +147,10 @@ def decimated_view(
     q = max(1, int(math.floor((1.0 / dt) / fit_fs + 1e-9)))
     if q == 1:
         return np.ascontiguousarray(ay, float), np.ascontiguousarray(roll_rate, float), dt, 1
-    u = scipy.signal.decimate(ay, q, ftype="fir", zero_phase=True)
-    y = scipy.signal.decimate(roll_rate, q, ftype="fir", zero_phase=True)
-    return np.ascontiguousarray(u), np.ascontiguousarray(y), dt * q, q
+    # the one decimation of the analysis (rollid.signals.decimate), on both signals alike
+    u = decimate(np.asarray(ay, float), q)[0]
+    y = decimate(np.asarray(roll_rate, float), q)[0]
+    return u, y, dt * q, q
 
 
 def foh_derivatives(k1: float, k2: float, k: float, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -177,11 +179,7 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
 
 def _correct(u: np.ndarray) -> np.ndarray:
     """(−1, 14, −1)/12 pre-filter: undoes the linear interpolation's sinc² to O(h⁴)."""
-    if u.size < 3:
-        return u.copy()
-    out = u.copy()
-    out[1:-1] = u[1:-1] - (u[2:] - 2.0 * u[1:-1] + u[:-2]) / 12.0
-    return out
+    return foh_prefilter(u)
 
 
 def hac_covariance(g: np.ndarray, lag: int) -> np.ndarray:
@@ -437,8 +435,8 @@ class OEProblem:
             if q == 1:
                 segs.append(seg)
                 continue
-            u = scipy.signal.decimate(seg.u, q, ftype="fir", zero_phase=True)
-            y = scipy.signal.decimate(seg.y, q, ftype="fir", zero_phase=True)
+            u = decimate(seg.u, q)[0]
+            y = decimate(seg.y, q)[0]
             w = seg.w[::q][:u.size].copy()
             ne = min(u.size // 10, 5)
             w[:ne] = 0.0
