@@ -318,6 +318,15 @@ class OutputErrorFit:
     static_gradient_in_frame: float
 
 
+def _selection(w: np.ndarray) -> slice | np.ndarray:
+    """The samples of mask ``w`` as a slice when they are one contiguous run (no copies
+    when indexing), else as an index array."""
+    idx = np.flatnonzero(w)
+    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
 def _column_cond(jac: np.ndarray) -> float:
     """Condition number of the column-normalised Jacobian, from its p × p Gram matrix
     (the singular values are the square roots of its eigenvalues; no SVD of n rows)."""
@@ -429,9 +438,15 @@ def fit_output_error(
             tau = p[3] if skew else 0.0
         return m, tau
 
-    # The skew moves the input by a sub-sample τ: one cubic spline through B·a_y, built
-    # once per fit (its coefficients do not depend on τ), evaluated with its derivative.
-    shifter = _Shifter(bu) if skew else None
+    # The (−1, 14, −1)/12 pre-filter undoes the first-order hold's sinc² to O(h⁴), as in
+    # the oe fit (at 100 Hz the plain hold would bias k by ~0.1 % at 1.5 Hz); it is linear
+    # and time-invariant like the shift, so it is applied once, before the spline.
+    bu_c = _correct(bu)
+    # The skew moves the input by a sub-sample τ: one cubic spline through it, built once
+    # per fit (its coefficients do not depend on τ), evaluated with its derivative.
+    shifter = _Shifter(bu_c) if skew else None
+    sel = _selection(w)
+    by_sel = by[sel]
     cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     def evaluate(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -440,15 +455,11 @@ def fit_output_error(
         if key in cache:
             return cache[key]
         m, tau = unpack(p)
-        if shifter is not None and tau:
+        if shifter is not None:
             u, du = shifter(tau / dt)
-            du = du / dt
+            du /= dt
         else:
-            u, du = bu, (shifter(0.0)[1] / dt if shifter is not None else None)
-        # the (−1, 14, −1)/12 pre-filter undoes the first-order hold's sinc² to O(h⁴), as
-        # in the oe fit: at 100 Hz the plain hold would bias k by ~0.1 % at 1.5 Hz
-        u = _correct(u)
-        du = None if du is None else _correct(du)
+            u, du = bu_c, None
         k1, k2, k = m.k1, m.k2, m.k
         c, dc = _foh_derivatives(k1, k2, k, dt)
         u0 = float(u[0])
@@ -458,19 +469,18 @@ def fit_output_error(
         if k1:
             s0[0, 0] = -k * u0 / (k1 * k1)
             s0[2, 0] = u0 / k1
-        x, dy, _ = _oe_simulate(c, dc, np.ascontiguousarray(u), x0, s0, True)
-        r = (x[:, 1] - by)[w]
-        cols = []
+        x, dy, _ = _oe_simulate(c, dc, u, x0, s0, not fixed)
+        r = x[sel, 1] - by_sel
+        jac = np.empty((r.size, (0 if fixed else 3) + int(skew)))
         if not fixed:
             # θ = (ln ω_n, ln ζ, K0): k1 = ω_n², k2 = 2ζω_n, k = K0·ω_n²
-            cols += [2.0 * k1 * dy[:, 0] + k2 * dy[:, 1] + 2.0 * k * dy[:, 2],
-                     k2 * dy[:, 1], k1 * dy[:, 2]]
+            d0, d1, d2 = dy[sel, 0], dy[sel, 1], dy[sel, 2]
+            jac[:, 1] = k2 * d1
+            jac[:, 2] = k1 * d2
+            jac[:, 0] = 2.0 * k1 * d0 + jac[:, 1] + 2.0 * k * d2
         if skew:
             xs0 = np.array([m.roll_gradient * float(du[0]), 0.0]) if k1 else np.zeros(2)
-            cols.append(_foh_simulate(c, np.ascontiguousarray(du), xs0)[:, 1])
-        jac = np.empty((r.size, len(cols)))
-        for i, col in enumerate(cols):
-            jac[:, i] = col[w]
+            jac[:, -1] = _foh_simulate(c, du, xs0)[sel, 1]
         cache.clear()
         cache[key] = (r, jac)
         return r, jac

@@ -268,6 +268,8 @@ class _Check:
         self.policy = policy
         self._edge = 10 if record.fs // policy.analysis_fs > 1 else 0
         self._fold_fits: dict[bytes, RollModel | None] = {}
+        # Method 1 on each held-out stretch: its own score and Method 2's k there
+        self.rls_folds: dict[Any, RollModel | None] = {}
         verdict = idf.assess(view, fit_dynamic=self._fit_fold, policy=policy,
                              skew_uncertainty=skew_uncertainty,
                              transient_fit=self._transient_fit,
@@ -371,18 +373,21 @@ def _fold_stretches(record: Record, policy: Policy) -> list[tuple[float, float, 
 
 
 def _held_out(record: Record, check: _Check, fit: Callable[[Record], RollModel | None],
-              policy: Policy) -> dict[str, Any]:
+              policy: Policy, on_view: bool = False) -> dict[str, Any]:
     """Score a method on blocks it never saw: ``fit`` runs the method on a sub-record and
-    returns its model in the record's a_y frame (or None)."""
+    returns its model in the record's a_y frame (or None).  The streaming methods get
+    stretches of the record at its own rate; an offline fit (``on_view``) stretches of
+    the analysis view."""
     view = check.view
+    src = view if on_view else record
     folds = []
     models = []
     for a, b, ta, tb in _fold_stretches(record, policy):
-        i0, i1 = np.searchsorted(record.t, [ta, tb])
+        i0, i1 = np.searchsorted(src.t, [ta, tb])
         m = None
         if i1 - i0 >= 50:
             try:
-                m = fit(record.slice(int(i0), int(i1) + 1))
+                m = fit(src.slice(int(i0), int(i1) + 1))
             except InputError:
                 m = None
         models.append(m)
@@ -404,19 +409,29 @@ def _rls_estimator(record: Record, config: str, options: dict[str, Any]
     return RecursiveLeastSquares(record.dt, **options)
 
 
-def _rls_model(record: Record, config: str, options: dict[str, Any]) -> RollModel | None:
+def _rls_model(record: Record, config: str, options: dict[str, Any],
+               cache: dict[Any, RollModel | None] | None = None) -> RollModel | None:
+    """Method 1's final model on a stretch; ``cache`` (the record's check keeps one) runs
+    it once per stretch when Method 2's held-out score needs Method 1's k there too."""
+    key = (float(record.t[0]), record.n, config, repr(sorted(options.items())))
+    if cache is not None and key in cache:
+        return cache[key]
     est = _rls_estimator(record, config, options)
     _, state = run_chunked(est, record.ay, record.roll_rate)   # the final state only
     model, _ = est.model(state)
-    return model if model is not None and not _plausibility(model) else None
+    out = model if model is not None and not _plausibility(model) else None
+    if cache is not None:
+        cache[key] = out
+    return out
 
 
 def _smo_model(record: Record, config: str, options: dict[str, Any], k: float | None,
-               rls_options: dict[str, Any]) -> RollModel | None:
+               rls_options: dict[str, Any],
+               cache: dict[Any, RollModel | None] | None = None) -> RollModel | None:
     from .estimators.observer import SlidingModeObserver
 
     if k is None:
-        m = _rls_model(record, config, rls_options)
+        m = _rls_model(record, config, rls_options, cache)
         if m is None or not m.k > 0:
             return None
         k = m.k
@@ -452,7 +467,8 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
         diag["k_covariance"] = float(cov[2, 2])
     held = None
     if check is not None and check.verdict.verdict == "dynamic" and model is not None:
-        held = _held_out(record, check, lambda r: _rls_model(r, config, options), policy)
+        held = _held_out(record, check, lambda r: _rls_model(r, config, options,
+                                                             check.rls_folds), policy)
     del out
     res = _finish("rls", config, record, model, reasons,
                   *(series.part(i) for i in range(len(RLS_SERIES))), diag, check, held,
@@ -521,7 +537,8 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
         # with k from Method 1, each fold takes k from Method 1 run on that fold alone
         k_fold = None if k_source == "rls" else float(k)
         held = _held_out(record, check, lambda r: _smo_model(r, config, options, k_fold,
-                                                             dict(rls_options or {})), policy)
+                                                             dict(rls_options or {}),
+                                                             check.rls_folds), policy)
     res = _finish("smo", config, record, model, reasons, series.part(0), series.part(1),
                   kh, phi, phid, diag, check, held, policy)
     if not res.valid:
@@ -1064,7 +1081,8 @@ def _run_smo_k_online(record: Record, config: str, rls_result: MethodResult,
     if check is not None and check.verdict.verdict == "dynamic" and model is not None:
         # held out: on each fold the observer takes k from Method 1 run on that fold alone
         held = _held_out(record, check, lambda r: _smo_model(r, config, options, None,
-                                                             dict(rls_options or {})), policy)
+                                                             dict(rls_options or {}),
+                                                             check.rls_folds), policy)
     return _finish("smo", config, record, model, reasons, k1, k2, kh, phi, phid, diag, check,
                    held, policy)
 
@@ -1081,24 +1099,31 @@ def _no_prior(record: Record, config: str, rls_result: MethodResult,
 # -- Method 3: the offline output-error fit (rollid.offline does the work) ----------------
 
 def _oe_fit(record: Record, config: str, options: dict[str, Any], start: RollModel | None,
-            check: _Check | None, policy: Policy) -> Any:
+            check: _Check | None, policy: Policy, folds: bool = True) -> Any:
     from .offline import fit_record
 
     if check is not None and "fit_fs" not in options:
-        # the check's view is the one the fit would make (same zero-phase FIR, ≤ 200 Hz)
-        q = max(1, int(record.fs // policy.analysis_fs))
+        # the check's view (rollid.signals.decimate, ≤ policy.analysis_fs) is what the fit
+        # would make of the record itself: fit on it, leaving the FIR's ends out
         v = check.view
         return fit_record(v.ay, v.roll_rate, v.dt, ay_frame=record.ay_frame, start=start,
-                          options=options, edge=10 if q > 1 else 0)
+                          options=options, edge=10 if check.decimation > 1 else 0,
+                          folds=folds)
     return fit_record(record.ay, record.roll_rate, record.dt, ay_frame=record.ay_frame,
-                      start=start, options=options)
+                      start=start, options=options, folds=folds)
 
 
 def _oe_model(record: Record, config: str, options: dict[str, Any],
-              start: RollModel | None) -> RollModel | None:
-    """Method 3 on a stretch of the record, for its held-out score."""
+              start: RollModel | None, view_q: int = 1) -> RollModel | None:
+    """Method 3 on a stretch of the record (or of its analysis view, decimated by
+    ``view_q``), for its held-out score: the fit alone, without its fold cross-check."""
+    from .offline import fit_record
+
     try:
-        res = _oe_fit(record, config, {**options}, start, None, DEFAULT_POLICY)
+        res = fit_record(record.ay, record.roll_rate, record.dt, ay_frame=record.ay_frame,
+                         start=start, options=options,
+                         edge=10 if view_q > 1 and "fit_fs" not in options else None,
+                         folds=False)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError):
         return None
     m = res.model_in_frame
@@ -1126,8 +1151,10 @@ def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollMod
     held = None
     if check is not None and check.verdict.verdict == "dynamic" and not res.reasons:
         # held out like the other methods: the fit re-run on stretches without the block
-        held = _held_out(record, check, lambda r: _oe_model(r, config, options, start),
-                         policy)
+        # (on the analysis view unless the user set the fit's own rate)
+        on_view = "fit_fs" not in options
+        held = _held_out(record, check, lambda r: _oe_model(
+            r, config, options, start, check.decimation if on_view else 1), policy, on_view)
     out = _finish("oe", config, record, model, list(res.reasons), *hist, phi, phid,
                   res.diagnostics, check, held, policy)
     if not out.valid:

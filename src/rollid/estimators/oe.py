@@ -435,8 +435,10 @@ class OEProblem:
             if q == 1:
                 segs.append(seg)
                 continue
-            u = decimate(seg.u, q)[0]
-            y = decimate(seg.y, q)[0]
+            # the start grid's own coarse view (scipy's FIR decimation, as the starts were
+            # tuned with; the fit itself runs on the analysis view)
+            u = scipy.signal.decimate(seg.u, q, ftype="fir", zero_phase=True)
+            y = scipy.signal.decimate(seg.y, q, ftype="fir", zero_phase=True)
             w = seg.w[::q][:u.size].copy()
             ne = min(u.size // 10, 5)
             w[:ne] = 0.0
