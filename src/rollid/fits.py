@@ -507,8 +507,10 @@ def fit_output_error(
     scale = ([] if fixed else [0.3, 0.3, abs(ks) or 1e-3]) + ([0.01] if skew else [])
     for p0 in starts:
         try:
+            # LSMR for the trust-region subproblem: the same steps to rounding for these
+            # 3-4 parameters, without an SVD of the n × p Jacobian in every iteration
             r = scipy.optimize.least_squares(resid, p0, jac=jacobian, bounds=(lo, hi),
-                                             x_scale=scale)
+                                             x_scale=scale, tr_solver="lsmr")
         except (ValueError, np.linalg.LinAlgError):
             continue
         if best is None or r.cost < best.cost:

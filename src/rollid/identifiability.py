@@ -50,7 +50,14 @@ from .frames import model_road_to_body
 from .model import G, RollModel
 from .policy import DEFAULT_POLICY, Policy
 from .record import Record
-from .signals import bandpass, coherent_shares, dominant_tone, interleaved_folds
+from .signals import (
+    Spectra,
+    bandpass,
+    coherent_shares,
+    dominant_tone,
+    interleaved_folds,
+    welch_spectra,
+)
 
 __all__ = [
     "GradientFit",
@@ -290,7 +297,8 @@ def _gradient_figures(gf: GradientFit, band: GradientFit, qs: GradientFit,
 
 
 def _excitation(record: Record, band: GradientFit, gf: GradientFit, fn_ref: float,
-                figs: dict[str, Any], policy: Policy) -> list[str]:
+                figs: dict[str, Any], policy: Policy, spectra: Spectra | None = None
+                ) -> list[str]:
     """Reasons for "none" before any model: too little a_y, roll not driven by a_y."""
     none: list[str] = []
     quasi = gf is not band
@@ -299,7 +307,7 @@ def _excitation(record: Record, band: GradientFit, gf: GradientFit, fn_ref: floa
         none.append(f"too little lateral excitation: a_y RMS {gf.ay_rms:.2f} m/s² in "
                     f"{lo}-{hi} Hz < {policy.min_ay_band_rms}")
     _, c_low, _ = coherent_shares(record.ay, record.roll_rate, record.fs, 0.5 * fn_ref,
-                                  policy.dynamic_band)
+                                  policy.dynamic_band, spectra)
     figs["coherence_low"] = c_low
     # A steady circle has almost no a_y power away from DC: its coherence is low although
     # the roll follows a_y statically (R² of the quasi-static fit), which then decides.
@@ -312,7 +320,8 @@ def _excitation(record: Record, band: GradientFit, gf: GradientFit, fn_ref: floa
 def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
                     fit_dynamic: Any, figs: dict[str, Any], policy: Policy,
                     skew_uncertainty: float = 0.0, transient_fit: Any = None,
-                    transient_skew: Any = None) -> tuple[list[str], RollModel | None]:
+                    transient_skew: Any = None, spectra: Spectra | None = None
+                    ) -> tuple[list[str], RollModel | None]:
     """Reasons the dynamic model is not identified (empty: it is), and the model."""
     fn_ref = f_n_hint or policy.f_n_default
     oe = fit_output_error(record, f_n_hint=f_n_hint, policy=policy)
@@ -344,7 +353,7 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
         dyn.append(f"regression ill-conditioned: CRB sd f_n {sd_fn:.0%}, zeta {sd_z:.0%} "
                    f"(cond {oe.cond:.0f})")
     share, _, c_up = coherent_shares(record.ay, record.roll_rate, record.fs, 0.5 * fn_ref,
-                                     policy.dynamic_band)
+                                     policy.dynamic_band, spectra)
     figs.update({"f_n_ref_Hz": fn_ref, "coherent_share_above_half_fn": share,
                  "coherence_above_half_fn": c_up})
     if share < policy.min_dynamic_share:
@@ -481,13 +490,15 @@ def assess(
     gf, band, qs = best_gradient(rec, policy)
     figs = _gradient_figures(gf, band, qs, rec)
     fn_ref = f_n_hint or policy.f_n_default
-    none = _excitation(rec, band, gf, fn_ref, figs, policy)
+    # the Welch spectra of (a_y, roll rate), once for both coherence questions
+    spectra = welch_spectra(rec.ay, rec.roll_rate, rec.fs)
+    none = _excitation(rec, band, gf, fn_ref, figs, policy, spectra)
     if none:
         return Identifiability("none", tuple(none), figs, gf, None)
     # First the dynamics (when they are identified, the gradient is the model's k/k1),
     # then the gradient alone.
     dyn, m = _dynamic_checks(rec, gf, f_n_hint, fit_dynamic, figs, policy, skew_uncertainty,
-                             transient_fit, transient_skew)
+                             transient_fit, transient_skew, spectra)
     tone = _single_tone(rec, figs, policy)
     if tone:
         dyn.append(tone)

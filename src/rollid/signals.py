@@ -8,6 +8,7 @@ above (fits, preprocess, identifiability, roll_angle, identify) takes them from 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import scipy.interpolate
@@ -15,10 +16,10 @@ import scipy.signal
 
 from .record import check_signal
 
-__all__ = ["ANTIALIAS_PASS", "ANTIALIAS_STOP_DB", "antialias_taps", "apparent_delay",
-           "bandpass", "blocked_folds", "coherent_shares", "decimate", "decimation_factor",
-           "dominant_tone", "integrate", "interleaved_folds", "mean_frequency", "sample_rate",
-           "shift"]
+__all__ = ["ANTIALIAS_PASS", "ANTIALIAS_STOP_DB", "Spectra", "antialias_taps",
+           "apparent_delay", "bandpass", "blocked_folds", "coherent_shares", "decimate",
+           "decimation_factor", "dominant_tone", "integrate", "interleaved_folds",
+           "mean_frequency", "sample_rate", "shift", "welch_nperseg", "welch_spectra"]
 
 
 # -- decimation: the one anti-alias filter of the analysis view --------------------------
@@ -46,7 +47,7 @@ def antialias_taps(q: int) -> np.ndarray:
     Kaiser-windowed sinc with its −6 dB point midway between the passband edge
     ``ANTIALIAS_PASS``·fs_out and the output Nyquist frequency, β and length from Kaiser's
     formulas for ``ANTIALIAS_STOP_DB`` (about 17·q taps: 181 for q = 10).  Normalised to a
-    DC gain of exactly 1.  Pure numpy (no scipy.signal at import time).
+    DC gain of exactly 1 (pure numpy).
     """
     q = int(q)
     if q < 1:
@@ -210,19 +211,71 @@ def mean_frequency(x: np.ndarray, fs: float) -> float:
     return float((f * X).sum() / tot) if tot > 0 else math.nan
 
 
+class Spectra(NamedTuple):
+    """Welch auto and cross spectral densities of an input u and an output y."""
+
+    f: np.ndarray
+    puu: np.ndarray
+    pyy: np.ndarray
+    puy: np.ndarray
+
+    @property
+    def coherence(self) -> np.ndarray:
+        """γ²(f) = |S_uy|²/(S_uu·S_yy); 0 where there is no power at all."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            coh = np.abs(self.puy) ** 2 / (self.puu * self.pyy)
+        return np.nan_to_num(coh, nan=0.0, posinf=0.0)
+
+
+def welch_nperseg(n: int, fs: float) -> int:
+    """Segment length of the coherence estimate: a quarter of the record, 64 to 4 s."""
+    return int(min(max(64, n // 4), 4 * fs))
+
+
+def welch_spectra(u: np.ndarray, y: np.ndarray, fs: float, nperseg: int | None = None
+                  ) -> Spectra:
+    """Welch's averaged periodograms of u, y and their cross spectrum (one-sided densities).
+
+    As ``scipy.signal.welch``/``csd`` with their defaults (periodic Hann window, half
+    overlap, each segment's mean removed, density scaling), in one pass of numpy FFTs:
+    the segments are strided views, not copies, and u and y share them.
+    """
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    nper = welch_nperseg(u.size, fs) if nperseg is None else int(nperseg)
+    nper = min(nper, u.size)
+    step = nper - nper // 2
+    win = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(nper) / nper)   # periodic Hann
+    scale = 1.0 / (fs * float(win @ win))
+    segs = []
+    for x in (u, y):
+        fr = np.lib.stride_tricks.sliding_window_view(x, nper)[::step]
+        fr = (fr - fr.mean(axis=1, keepdims=True)) * win
+        segs.append(np.fft.rfft(fr, axis=1))
+    fu, fy = segs
+    puu = np.mean(fu.real ** 2 + fu.imag ** 2, axis=0) * scale
+    pyy = np.mean(fy.real ** 2 + fy.imag ** 2, axis=0) * scale
+    puy = np.mean(np.conj(fu) * fy, axis=0) * scale
+    # one-sided: every bin but DC (and Nyquist for an even length) counts twice
+    last = None if nper % 2 else -1
+    for p in (puu, pyy, puy):
+        p[1:last] *= 2.0
+    return Spectra(np.fft.rfftfreq(nper, 1.0 / fs), puu, pyy, puy)
+
+
 def coherent_shares(ay: np.ndarray, rr: np.ndarray, fs: float, f_edge: float,
-                    band: tuple[float, float]) -> tuple[float, float, float]:
+                    band: tuple[float, float], spectra: Spectra | None = None
+                    ) -> tuple[float, float, float]:
     """(share of coherent a_y power at f ≥ f_edge, mean coherence below, above), Welch.
 
     Coherence γ²(f) = |S_uy|²/(S_uu·S_yy); a_y sensor noise is incoherent and does not
-    count (Bendat & Piersol, *Random Data*, ch. 9).
+    count (Bendat & Piersol, *Random Data*, ch. 9).  ``spectra``: :func:`welch_spectra`
+    of (ay, rr) computed once for several edges.
     """
-    nper = int(min(max(64, ay.size // 4), 4 * fs))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        f, coh = scipy.signal.coherence(ay, rr, fs, nperseg=nper)
+    sp = welch_spectra(ay, rr, fs) if spectra is None else spectra
+    f, paa = sp.f, sp.puu
     # a band with no power at all (noise-free straight driving) is not coherent
-    coh = np.nan_to_num(coh, nan=0.0)
-    _, paa = scipy.signal.welch(ay, fs, nperseg=nper)
+    coh = sp.coherence
     inb = (f >= band[0]) & (f <= band[1])
     pc = paa * coh
     tot = float(pc[inb].sum())

@@ -53,9 +53,26 @@ def _main_options(
     """Identify vehicle roll dynamics from lateral acceleration and roll rate."""
 
 
-def _register() -> None:
-    # Sub-commands live in their own modules; importing them registers them on ``app``.
-    from . import batch, demo, identify, live, simulate  # noqa: F401
+#: Sub-command name -> the module that registers it on ``app`` when imported.
+COMMANDS = {"identify": "identify", "batch": "batch", "demo": "demo", "live": "live",
+            "simulate": "simulate"}
+
+
+def _register(argv: list[str] | None = None) -> None:
+    """Import the sub-command modules (importing one registers it on ``app``).
+
+    With a command line that names one sub-command, only that module is imported: the
+    process start of ``rollid identify`` does not pay for dask (batch), python-can (live)
+    or the simulator.  Anything else (no command, ``--help``, a misspelt command) imports
+    them all, so that help and click's suggestions list every command.
+    """
+    import importlib
+
+    args = sys.argv[1:] if argv is None else argv
+    first = next((a for a in args if not a.startswith("-")), None)
+    names = [COMMANDS[first]] if first in COMMANDS else list(COMMANDS.values())
+    for name in names:
+        importlib.import_module(f"{__name__}.{name}")
 
 
 # Bidirectional overrides and line/paragraph separators reorder or break what a terminal
@@ -126,7 +143,7 @@ def _os_error_message(exc: OSError) -> str:
 
 def run(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); return the exit status."""
-    _register()
+    _register(argv)
     try:
         with _signals_raise():
             return _run(argv)

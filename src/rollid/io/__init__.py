@@ -7,33 +7,31 @@ and what looks wrong.  Writers put tables (with units) and identification
 results into files.  See ``docs/io.md``.
 """
 
-from .formats import FORMATS, RawData, open_raw
-from .reader import AY_MIN_STD, DEFAULT_MAX_GAP, check_excitation, read_record, read_records
-from .units import known_units, parse_unit
-from .writers import (
-    model_values,
-    results_dict,
-    results_document,
-    series_table,
-    write_results,
-    write_table,
-)
+import importlib
+from typing import Any
 
-__all__ = [
-    "AY_MIN_STD",
-    "DEFAULT_MAX_GAP",
-    "FORMATS",
-    "RawData",
-    "check_excitation",
-    "known_units",
-    "model_values",
-    "open_raw",
-    "parse_unit",
-    "read_record",
-    "read_records",
-    "results_dict",
-    "results_document",
-    "series_table",
-    "write_results",
-    "write_table",
-]
+#: Public name -> submodule. Imported on first use (PEP 562), so that ``rollid identify``
+#: and ``rollid.io.safe_write`` users do not pay for pandas or asammdf until a writer that
+#: needs them runs.
+_LAZY = {
+    "FORMATS": "formats", "RawData": "formats", "open_raw": "formats",
+    "AY_MIN_STD": "reader", "DEFAULT_MAX_GAP": "reader", "check_excitation": "reader",
+    "read_record": "reader", "read_records": "reader",
+    "known_units": "units", "parse_unit": "units",
+    "model_values": "writers", "results_dict": "writers", "results_document": "writers",
+    "series_table": "writers", "write_results": "writers", "write_table": "writers",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
