@@ -12,8 +12,8 @@
    collecting them. Target < 50 ms.
 3. `python -m rollid identify FILE.parquet --json OUT` as a new process (start to results
    written) on one hour at 1 kHz (3.6 M samples) with the identifiability check, in
-   samples per second. Target 2 M samples/s on one core (the check's speed is issue 14.6's
-   first point, worked on elsewhere; this only measures it).
+   samples per second of wall time and of the process's own CPU time (user + sys, from
+   os.wait4). Target 2 M samples/s on one core. `--identify-only` runs this part alone.
 
 The machine is shared: the load average before each part is printed with it.
 
@@ -97,12 +97,22 @@ def identify_end_to_end(folder: Path) -> dict:
            + os.pathsep + os.environ.get("PYTHONPATH", "")}
     before = load()
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "rollid", "identify", str(path), "--json",
-                           str(out)], env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0 or not out.exists():
-        raise SystemExit(f"rollid identify failed ({proc.returncode}): {proc.stderr[-500:]}")
-    return {"samples": n, "wall_s": wall, "rate": n / wall, "load": before}
+    with tempfile.TemporaryFile() as err:
+        proc = subprocess.Popen([sys.executable, "-m", "rollid", "identify", str(path),
+                                 "--json", str(out)], env=env, stdout=subprocess.DEVNULL,
+                                stderr=err)
+        # the child's own CPU time (user + sys): on a shared machine wall time also counts
+        # the other processes' turns
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        rc = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        tail = err.read().decode(errors="replace")[-500:]
+    if rc != 0 or not out.exists():
+        raise SystemExit(f"rollid identify failed ({rc}): {tail}")
+    cpu = usage.ru_utime + usage.ru_stime
+    return {"samples": n, "wall_s": wall, "rate": n / wall, "cpu_s": cpu,
+            "cpu_rate": n / cpu, "load": before}
 
 
 def main(argv=None):
@@ -112,7 +122,17 @@ def main(argv=None):
                     help="length of each drive [s] (default 30)")
     ap.add_argument("--skip-identify", action="store_true",
                     help="leave out the 1 h / 1 kHz identify run")
+    ap.add_argument("--identify-only", action="store_true",
+                    help="run only the 1 h / 1 kHz identify measurement (print, no table)")
     args = ap.parse_args(argv)
+    if args.identify_only:
+        with tempfile.TemporaryDirectory(prefix="rollid-bench-identify-") as tmp:
+            e2e = identify_end_to_end(Path(tmp))
+        print(f"identify 1 h at 1 kHz, new process to JSON written: wall {e2e['wall_s']:.2f} s"
+              f" ({e2e['rate'] / 1e6:.3f} M samples/s), CPU user+sys {e2e['cpu_s']:.2f} s "
+              f"({e2e['cpu_rate'] / 1e6:.3f} M samples per CPU-second; target 2.0), "
+              f"{e2e['load']}")
+        return 0
     with tempfile.TemporaryDirectory(prefix="rollid-bench-batch-") as tmp:
         folder = Path(tmp)
         print(f"simulating {args.drives} drives of {args.duration:g} s ...", flush=True)
@@ -129,7 +149,9 @@ def main(argv=None):
         e2e = None if args.skip_identify else identify_end_to_end(folder)
         if e2e:
             print(f"identify 1 h at 1 kHz: {e2e['wall_s']:.2f} s, "
-                  f"{e2e['rate'] / 1e6:.3f} M samples/s, {e2e['load']}", flush=True)
+                  f"{e2e['rate'] / 1e6:.3f} M samples/s, CPU {e2e['cpu_s']:.2f} s "
+                  f"({e2e['cpu_rate'] / 1e6:.3f} M samples per CPU-second), {e2e['load']}",
+                  flush=True)
     one, two = runs
     speedup = one["wall_s"] / two["wall_s"]
     rows = ["| workers | files (ok/failed) | wall s | files/s | samples/s | compute in tasks s "
@@ -169,11 +191,13 @@ def main(argv=None):
             "`python -m rollid identify hour.parquet --json out.json` in a new process "
             "(start to results written), 3.6 M samples (linear plant, noisy a_y and roll "
             "rate), the default methods with the identifiability check, one core.", "",
-            "| samples | wall s | M samples/s | target M samples/s | load before |",
-            "|---:|---:|---:|---:|---|",
-            f"| {e2e['samples']} | {e2e['wall_s']:.2f} | {e2e['rate'] / 1e6:.3f} | 2.0 | "
-            f"{e2e['load']} |", "",
-            f"Target ≥ 2 M samples/s: {'met' if e2e['rate'] >= 2e6 else 'NOT met'}.", ""]
+            "| samples | wall s | M samples/s (wall) | CPU s (user+sys) | M samples per "
+            "CPU-second | target M samples/s | load before |",
+            "|---:|---:|---:|---:|---:|---:|---|",
+            f"| {e2e['samples']} | {e2e['wall_s']:.2f} | {e2e['rate'] / 1e6:.3f} | "
+            f"{e2e['cpu_s']:.2f} | {e2e['cpu_rate'] / 1e6:.3f} | 2.0 | {e2e['load']} |", "",
+            f"Target ≥ 2 M samples/s on one core (judged by CPU time): "
+            f"{'met' if e2e['cpu_rate'] >= 2e6 else 'NOT met'}.", ""]
     text = "\n".join(lines)
     print("\n" + text)
     write(args, text)

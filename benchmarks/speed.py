@@ -3,8 +3,9 @@
 Samples per second (best of several repeats, one core) of: the bare
 4-parameter RLS update (eq. 18, compiled), the whole Method-1 chain, the
 observer, the implicit Levant differentiator, ``identify`` on a 100 s record
-at 1 kHz (both methods), a plain-Python loop of the same RLS with numpy 4×4
-operations, and padasip's ``FilterRLS`` on the same 4-parameter regression.
+at 1 kHz (both methods; and Method 3 alone, in CPU seconds), a plain-Python
+loop of the same RLS with numpy 4×4 operations, and padasip's ``FilterRLS`` on
+the same 4-parameter regression.
 
 Run:  python benchmarks/speed.py [--write] [--out PATH]
 """
@@ -36,6 +37,16 @@ def best(fn, repeats=5):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def best_cpu(fn, repeats=3):
+    """Least CPU time (this process, all threads) over ``repeats`` runs."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        times.append(time.process_time() - t0)
     return min(times)
 
 
@@ -144,6 +155,13 @@ def main(argv=None):
         best(lambda: identify(d1k.t, d1k.ay, d1k.roll_rate, check=False), 5))
     add("identify(), both methods, 100 s at 1 kHz, with identifiability check", d1k.t.size,
         best(lambda: identify(d1k.t, d1k.ay, d1k.roll_rate), 3))
+    # issue 11.4: Method 3 alone with the check, target < 0.3 s of compute; CPU time, as
+    # the machine may be shared
+    identify(d1k.t, d1k.ay, d1k.roll_rate, methods=("oe",))
+    add("identify(), oe only, 100 s at 1 kHz, with identifiability check (CPU s)",
+        d1k.t.size, best_cpu(lambda: identify(d1k.t, d1k.ay, d1k.roll_rate,
+                                              methods=("oe",)), 3),
+        "target < 0.3 s of compute")
 
     n_small = 50_000
     add("RLS update, plain Python loop with numpy 4x4", n_small,

@@ -318,6 +318,10 @@ class OutputErrorFit:
     static_gradient_in_frame: float
 
 
+#: Rows of the fit above which its trust-region steps use LSMR instead of an SVD.
+LSMR_ROWS = 50_000
+
+
 def _selection(w: np.ndarray) -> slice | np.ndarray:
     """The samples of mask ``w`` as a slice when they are one contiguous run (no copies
     when indexing), else as an index array."""
@@ -503,14 +507,17 @@ def fit_output_error(
         zz = min(max(start.damping_ratio, 0.021), 4.9)
         starts.insert(0, np.array([math.log(fz), math.log(zz), start.roll_gradient]
                                   + ([0.0] if skew else []), float))
+    n_fit = int(np.count_nonzero(w))
     best = None
     scale = ([] if fixed else [0.3, 0.3, abs(ks) or 1e-3]) + ([0.01] if skew else [])
     for p0 in starts:
         try:
-            # LSMR for the trust-region subproblem: the same steps to rounding for these
-            # 3-4 parameters, without an SVD of the n × p Jacobian in every iteration
+            # on long views LSMR for the trust-region subproblem: the same steps to rounding
+            # for these 3-4 parameters, without an SVD of the n × p Jacobian per iteration
+            # (on short ones the SVD is cheaper than LSMR's Python loop)
             r = scipy.optimize.least_squares(resid, p0, jac=jacobian, bounds=(lo, hi),
-                                             x_scale=scale, tr_solver="lsmr")
+                                             x_scale=scale,
+                                             tr_solver="lsmr" if n_fit > LSMR_ROWS else "exact")
         except (ValueError, np.linalg.LinAlgError):
             continue
         if best is None or r.cost < best.cost:
@@ -525,7 +532,6 @@ def fit_output_error(
                if v - a <= tol[nm] or b - v <= tol[nm])
     m_frame, tau = unpack(p)
     jac = np.asarray(best.jac, float)
-    n_fit = int(w.sum())
     n_eff = max(len(p) + 2.0, 2.0 * (band[1] - band[0]) * n_fit / fs)
     sigma2 = 2.0 * best.cost / max(n_eff - len(p), 1.0) * (n_eff / n_fit)
     try:

@@ -104,7 +104,9 @@ class Policy:
     block_s : [s] length of the interleaved blocks of the output-error structure test.
     gradient_band, dynamic_band : [Hz] band-passes of the gradient and dynamic fits.
     f_n_default : [Hz] roll eigenfrequency assumed when nothing better is known.
-    analysis_fs : [Hz] the model check runs at no more than this rate.
+    analysis_fs : [Hz] the analysis view's highest rate: the skew estimate, the model check,
+        the held-out scores and the oe fit run on the record decimated to at most this
+        (``rollid.signals.decimate``; 100 Hz keeps 20 Hz flat, roll dynamics are < 5 Hz).
     max_bias_bound : [rad/s] a roll-rate bias is taken from the record mean only when
         its error bound ((φ_end − φ_start)/T ≤ 3°/T) is below this.
 
