@@ -11,7 +11,9 @@ The low-pass has two effects that pull against each other:
   from the plain (unfiltered) output-error optimum.
 
 `"auto"` puts the cut-off at BAND_FACTOR × the frequency below which BAND_POWER of a_y's
-power lies, never below 5 Hz. This script scores candidate rules on two calibration sets:
+power lies (its white-noise floor taken off), never below 5 Hz, and at 5 Hz when the
+noise holds more than 1 − BAND_POWER of the power (the edge is then noise). This script
+scores candidate rules on two calibration sets:
 
 1. `slow sines`: the linear plant of `tests/test_joint.py` (k1 120, k2 7.5, k 0.95; 12 s
    sine steers at 0.3/0.45/0.6 Hz simulated 10× finer than sampled, 0.02 m/s² a_y and

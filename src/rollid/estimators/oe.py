@@ -113,27 +113,51 @@ LOWPASS_HZ = 5.0
 BAND_FACTOR = 4.0
 #: Fraction of a_y's power (mean removed) that defines its band for ``"auto"``.
 BAND_POWER = 0.999
+#: Multiple of the white-noise floor taken off the periodogram before the band is found.
+NOISE_FLOOR_FACTOR = 3.0
 
 
-def band_edge_hz(u: np.ndarray, dt: float, power: float | None = None) -> float:
-    """The frequency [Hz] below which ``power`` (default :data:`BAND_POWER`) of the
-    signal's power (mean removed) lies."""
+def band_edge_hz(u: np.ndarray, dt: float, power: float | None = None
+                 ) -> tuple[float, float]:
+    """(edge, noise): the frequency [Hz] below which ``power`` (default
+    :data:`BAND_POWER`) of the signal's power (mean removed) lies once its white-noise
+    floor is taken off, and the fraction of the power that floor holds.
+
+    The floor is the mean periodogram level of the upper half of the band (its median
+    / ln 2: a periodogram bin of white noise is exponentially distributed), which a
+    roll manoeuvre does not reach; three times it is taken off each bin before the edge
+    is found.
+    """
     power = BAND_POWER if power is None else power
     x = np.asarray(u, float) - float(np.mean(u))
     p = np.abs(scipy.fft.rfft(x)) ** 2
-    c = np.cumsum(p[1:])
-    if c.size == 0 or not c[-1] > 0:
-        return 0.0
+    total = float(np.sum(p[1:]))
+    if p.size < 8 or not total > 0:
+        return 0.0, 0.0
+    floor = float(np.median(p[p.size // 2:])) / math.log(2.0)
+    c = np.cumsum(np.maximum(p[1:] - NOISE_FLOOR_FACTOR * floor, 0.0))
+    if not c[-1] > 0:
+        return 0.0, 1.0
     i = int(np.searchsorted(c, power * c[-1]))
-    return float((i + 1) / (x.size * dt))
+    return float((i + 1) / (x.size * dt)), min(1.0, floor * (p.size - 1) / total)
 
 
 def lowpass_cutoff(u: np.ndarray, dt: float, lowpass_hz: float | str | None) -> float | None:
-    """The low-pass [Hz] :class:`OutputError` applies to a record (None: none)."""
+    """The low-pass [Hz] :class:`OutputError` applies to a record (None: none).
+
+    ``"auto"``: :data:`BAND_FACTOR` × the band edge, at least :data:`LOWPASS_HZ`; and
+    :data:`LOWPASS_HZ` itself when a_y's white noise holds more than 1 − BAND_POWER of
+    its power: then the tail that defines the edge is noise (a weakly excited record,
+    e.g. 0.5 m/s² against 0.02 m/s² noise), and the errors-in-variables bias it brings
+    is what the low-pass is for.
+    """
     if lowpass_hz is None:
         return None
     if lowpass_hz == "auto":
-        return max(LOWPASS_HZ, BAND_FACTOR * band_edge_hz(u, dt))
+        edge, noise = band_edge_hz(u, dt)
+        if noise > 1.0 - BAND_POWER:
+            return LOWPASS_HZ
+        return max(LOWPASS_HZ, BAND_FACTOR * edge)
     return float(lowpass_hz)
 
 
