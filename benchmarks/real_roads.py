@@ -166,9 +166,14 @@ def part_sim() -> list[str]:
                 be = rms(res.road.bank - truth) if res.road is not None else float("nan")
                 he = (rms(res.road.roll_horizontal - abs_truth) if res.road is not None
                       else float("nan"))
-                lines.append(f"| {car} | {sensor} | {bank} | {pct(m and m.k1, flat.k1)} | "
-                             f"{pct(m and m.k2, flat.k2)} | {pct(m and m.k, flat.k)} | "
-                             f"{be:.3f} | {he:.3f} |")
+                if m is None:
+                    # the verdict refused the dynamic model (the bank's rate in the roll
+                    # rate): say what was used instead of three empty cells
+                    ks = f"no dynamic model: {res['rls'].model_used} used | | "
+                else:
+                    ks = (f"{pct(m.k1, flat.k1)} | {pct(m.k2, flat.k2)} | "
+                          f"{pct(m.k, flat.k)} | ")
+                lines.append(f"| {car} | {sensor} | {bank} | {ks}{be:.3f} | {he:.3f} |")
     return lines
 
 

@@ -711,7 +711,7 @@ def road_step(record: Record, *, bank: str = "auto", reference_frame: str = "roa
         if not have:
             text = ("no speed and yaw rate: the road's bank cannot be separated from body "
                     "roll (a changing bank reaches the roll rate as its rate and biases the "
-                    "model: 16–20 % on the simulated banked paper drive, docs/real-roads.md)")
+                    "model: 7.5–20 % on the simulated banked paper drive, docs/real-roads.md)")
             if reference_frame == "horizontal" and record.roll_angle is not None:
                 text += "; the reference roll angle, to the horizontal, includes the bank"
             notes.append(text)
