@@ -213,6 +213,88 @@ def shared_options(
 SHARED = tuple(inspect.signature(shared_options).parameters)
 
 
+def identify_files(files: list[Path], opts: Options, *, joint: bool, keep: bool
+                   ) -> tuple[list[tuple[Any, dict[str, Any]]], list[Any], int]:
+    """Read and identify every segment of every file, printing each table as it comes.
+
+    Returns (results, records kept for --joint, files that could not be read); a result is
+    (identification or None, its results dict): the per-sample series are kept only when
+    ``keep`` (--series, --report), so that a long run over many files holds one record at
+    a time.  With one file a read error is raised; with several it is printed and counted.
+    """
+    identify_record = _common.identifier()
+    from ..io import read_records, results_dict
+
+    results: list[tuple[Any, dict[str, Any]]] = []
+    joint_records: list[Any] = []
+    failed = 0
+    for path in files:
+        try:
+            recs = read_records(path, **opts.read)
+        except InputError as exc:
+            if len(files) == 1:
+                raise
+            err.print(Text(error_message(exc), style="bold red"))
+            failed += 1
+            continue
+        if opts.longest and len(recs) > 1:
+            best = max(recs, key=lambda r: r.duration)
+            best.meta["notes"].append(f"--longest: segment {best.meta['segment'] + 1} of "
+                                      f"{len(recs)} kept")
+            recs = [best]
+        for rec in recs:
+            rec = apply_flips(apply_imu_frame(rec, opts.imu_frame), opts.flip)
+            print_record(rec)
+            if joint:
+                joint_records.append(rec)
+                continue
+            with progress(f"identifying {path.name}",
+                          stages=len(opts.identify["methods"]) + 2) as cb:
+                ident = identify_record(rec, **opts.identify, progress=cb)
+            data = results_dict(ident, **opts.results)
+            print_results(data)
+            out.print()
+            results.append((ident if keep else None, data))
+            del ident
+    return results, joint_records, failed
+
+
+def write_outputs(results: list[tuple[Any, dict[str, Any]]], files: list[Path], *,
+                  json_path: Path | None, series_path: Path | None, report: Path | None,
+                  settle: float | None, force: bool) -> list[Path]:
+    """Write the JSON, series and report outputs of ``results``; return the files written.
+
+    The outputs are checked again now that the segments are known (a file of several
+    segments gives numbered series and report folders).
+    """
+    from ..io import results_document, write_results
+
+    n = len(results)
+    written: list[Path] = []
+    if n:
+        outs, folders = planned_outputs([Path(data["source"]).stem for _, data in results],
+                                        json_path, series_path, report)
+        check_outputs(files, outs, folders=folders, force=force)
+    if json_path is not None and n:
+        # the very dicts the tables were printed from: one computation, three outputs
+        written.append(write_text(json_path, json.dumps(
+            results_document([d for _, d in results]), indent=2, allow_nan=False) + "\n"))
+    if series_path is not None:
+        for i, (ident, _) in enumerate(results):
+            written += write_results(ident, series_path=numbered(series_path, i, n))
+    if report is not None:
+        from ..report import write_report
+
+        for i, (ident, data) in enumerate(results):
+            rec = ident.record
+            d = report_folder(report, Path(rec.source).stem, i, n)
+            paths = write_report(ident, d, title=f"rollid: {Path(rec.source).name}",
+                                 settle=None if settle is None else float(rec.t[0] + settle),
+                                 force=force, data=data)
+            written.append(paths["index.html"])
+    return written
+
+
 @app.command("identify")
 def identify_cmd(
     files: Annotated[list[Path], typer.Argument(help="Measurement files: CSV (.csv, .csv.gz), "
@@ -347,72 +429,16 @@ def identify_cmd(
     outs, folders = planned_outputs([Path(f).stem for f in files], json_path, series_path,
                                     report)
     check_outputs(files, outs, folders=folders, force=force)
-    identify_record = _common.identifier()
-    from ..io import read_records, results_dict, results_document, write_results
-
-    results = []   # (identification, data)
-    joint_records = []
-    failed = 0
-    for path in files:
-        try:
-            recs = read_records(path, **opts.read)
-        except InputError as exc:
-            if len(files) == 1:
-                raise
-            err.print(Text(error_message(exc), style="bold red"))
-            failed += 1
-            continue
-        if opts.longest and len(recs) > 1:
-            best = max(recs, key=lambda r: r.duration)
-            best.meta["notes"].append(f"--longest: segment {best.meta['segment'] + 1} of "
-                                      f"{len(recs)} kept")
-            recs = [best]
-        for rec in recs:
-            rec = apply_flips(apply_imu_frame(rec, opts.imu_frame), opts.flip)
-            print_record(rec)
-            if joint:
-                joint_records.append(rec)
-                continue
-            with progress(f"identifying {path.name}",
-                          stages=len(opts.identify["methods"]) + 2) as cb:
-                ident = identify_record(rec, **opts.identify, progress=cb)
-            data = results_dict(ident, **opts.results)
-            print_results(data)
-            out.print()
-            # the per-sample series are needed only for --series and --report: without
-            # them a long run over many files keeps one record at a time
-            results.append((ident if series_path is not None or report is not None
-                            else None, data))
-            del ident
+    keep = series_path is not None or report is not None
+    results, joint_records, failed = identify_files(files, opts, joint=joint, keep=keep)
     if joint:
         from .joint import run_joint
 
         run_joint(joint_records, json_path=json_path, offsets=opts.identify["offsets"],
                   skew=opts.identify["skew"])
         return
-    n = len(results)
-    written: list[Path] = []
-    if n:
-        outs, folders = planned_outputs([Path(data["source"]).stem for _, data in results],
-                                        json_path, series_path, report)
-        check_outputs(files, outs, folders=folders, force=force)
-    if json_path is not None and n:
-        # the very dicts the tables were printed from: one computation, three outputs
-        written.append(write_text(json_path, json.dumps(
-            results_document([d for _, d in results]), indent=2, allow_nan=False) + "\n"))
-    if series_path is not None:
-        for i, (ident, _) in enumerate(results):
-            written += write_results(ident, series_path=numbered(series_path, i, n))
-    if report is not None:
-        from ..report import write_report
-
-        for i, (ident, data) in enumerate(results):
-            rec = ident.record
-            d = report_folder(report, Path(rec.source).stem, i, n)
-            paths = write_report(ident, d, title=f"rollid: {Path(rec.source).name}",
-                                 settle=None if settle is None else float(rec.t[0] + settle),
-                                 force=force, data=data)
-            written.append(paths["index.html"])
+    written = write_outputs(results, files, json_path=json_path, series_path=series_path,
+                            report=report, settle=settle, force=force)
     for p in written:
         out.print(Text(printable(f"wrote {p}")), soft_wrap=True)
     if failed:
