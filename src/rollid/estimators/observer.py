@@ -463,11 +463,16 @@ class SlidingModeObserver:
             "k1_nominal", "k2_nominal", "psi", "discretization", "drive", "solver", "align",
             "filter_regressors", "lowpass_hz", "lowpass_order", "T_u", "det_min",
             "forgetting", "gate", "warmup", "min_excited", "p0")}
+        from ..stream import run_chunked
+
         ends = []
         for sgn in (1.0, -1.0):
-            o = SlidingModeObserver(self.dt, self.k * (1.0 + sgn * rel), **settings).run(
-                ay, roll_rate)
-            ends.append(np.array([o["k1"][-1], o["k2"][-1]], float))
+            # only the final (k1, k2) is needed: in chunks, keeping no per-sample output
+            # (a whole-record run holds all eleven of them: ~1 GB per hour at 1 kHz)
+            obs = SlidingModeObserver(self.dt, self.k * (1.0 + sgn * rel), **settings)
+            kept, _ = run_chunked(obs, np.asarray(ay, float), np.asarray(roll_rate, float),
+                                  ("k1", "k2"), last=True)
+            ends.append(np.array([kept["k1"], kept["k2"]], float))
         return (ends[0] - ends[1]) / (2.0 * rel * self.k)
 
     def __repr__(self) -> str:
