@@ -91,6 +91,7 @@ import scipy.signal
 from ..record import InputError, check_signal
 from ..uncertainty import SMOOTH_HZ, spectral_meat
 from ._kernels import observer as _k
+from ._settings import FrozenSettings, checked_state
 
 __all__ = [
     "DEFAULT_DAMPING_RATIO",
@@ -151,7 +152,7 @@ def _choice(name: str, val: Any, options: tuple[str, ...]) -> str:
     return val
 
 
-class SlidingModeObserver:
+class SlidingModeObserver(FrozenSettings):
     """Super-twisting observer + uncertainty reconstruction: (a_y,m, φ̇) → (k1, k2).
 
     Parameters
@@ -187,6 +188,8 @@ class SlidingModeObserver:
     roll_rate_bound, uncertainty, roll_rate_noise : passed to :func:`auto_psi` when ``psi``
         is None (Ω1 [rad/s], ρ [-], σ of the roll-rate noise [rad/s], default 0.2 °/s).
     """
+
+    _noun = "observer"   # in the message that refuses a changed setting
 
     def __init__(
         self,
@@ -275,12 +278,6 @@ class SlidingModeObserver:
         # later would be silently ignored, so it is refused instead
         self._frozen = True
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        if getattr(self, "_frozen", False):
-            raise AttributeError(f"SlidingModeObserver: settings are fixed at construction, "
-                                 f"cannot set {name!r}; build a new observer")
-        object.__setattr__(self, name, value)
-
     # -- presets ------------------------------------------------------------------------
     @classmethod
     def paper(cls, dt: float, k: float, k1_nominal: float | None = None,
@@ -352,13 +349,8 @@ class SlidingModeObserver:
         from :meth:`initial_state` of an observer like this one (its exact shape — filter
         order and solver delay — and the layout tag, which changes whenever the layout
         does)."""
-        st = np.array(state, dtype=np.float64, copy=True)
-        size = _k.state_size(self._sos.shape[0], self._delay)
-        if st.shape != (size,) or st[_k.S_TAG] != _k.STATE_TAG:
-            raise InputError(f"{where}: state of shape {st.shape} does not come from "
-                             f"initial_state() of this observer (expected shape ({size},), "
-                             f"layout tag {_k.STATE_TAG:g})")
-        return st
+        return checked_state(state, _k.state_size(self._sos.shape[0], self._delay), _k.S_TAG,
+                             _k.STATE_TAG, where, "observer")
 
     def process(self, ay: Any, roll_rate: Any, state: np.ndarray, *,
                 dudt: Any = None) -> tuple[dict[str, np.ndarray], np.ndarray]:

@@ -52,6 +52,7 @@ from ..model import G, RollModel
 from ..record import InputError, check_signal
 from ..uncertainty import SMOOTH_HZ, spectral_meat
 from ._kernels import rls as K
+from ._settings import FrozenSettings, checked_state
 
 __all__ = [
     "DEFAULT_PRIOR",
@@ -115,7 +116,7 @@ class RLSOutput:
     forgetting: np.ndarray
 
 
-class RecursiveLeastSquares:
+class RecursiveLeastSquares(FrozenSettings):
     """Method 1 as a streaming estimator: one sample, a chunk or a whole record.
 
     Parameters
@@ -224,12 +225,6 @@ class RecursiveLeastSquares:
         self._cfg_array = self._build_cfg()
         self._frozen = True
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        if getattr(self, "_frozen", False):
-            raise AttributeError(f"RecursiveLeastSquares: settings are fixed at "
-                                 f"construction, cannot set {name!r}; build a new estimator")
-        object.__setattr__(self, name, value)
-
     @classmethod
     def paper(cls, dt: float, differentiator: Any = None, lam: float = 0.999,
               **kw: Any) -> RecursiveLeastSquares:
@@ -304,12 +299,8 @@ class RecursiveLeastSquares:
         """``state`` as a float64 copy; :class:`~rollid.record.InputError` unless it comes
         from :meth:`initial_state` of an estimator like this one (its exact shape and the
         layout tag, which changes whenever the layout does)."""
-        st = np.array(state, dtype=np.float64, copy=True)
-        if st.shape != (self._state_size(),) or st[K.S_TAG] != K.STATE_TAG:
-            raise InputError(f"{where}: state of shape {st.shape} does not come from "
-                             f"initial_state() of this estimator (expected shape "
-                             f"({self._state_size()},), layout tag {K.STATE_TAG:g})")
-        return st
+        return checked_state(state, self._state_size(), K.S_TAG, K.STATE_TAG, where,
+                             "estimator")
 
     def process(
         self, ay: np.ndarray, roll_rate: np.ndarray, state: np.ndarray
