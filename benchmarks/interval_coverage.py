@@ -55,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 import scipy.signal
+from _bench import write
 from peer import ceiling_of  # benchmarks/peer.py: the plain output-error peer
 
 from rollid.identify import identify_record
@@ -205,10 +206,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"--runs {args.runs} --first-seed {args.first_seed} --write`.\n\n"
                 + __doc__.split("\n\n", 1)[1].rsplit("\n\nRun:", 1)[0] + "\n\n"
                 + "\n".join(lines) + "\n")
-        tmp = args.out.with_name(args.out.name + ".tmp")
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(args.out)
-        print(f"wrote {args.out}")
+        write(args, text)
     return 0
 
 

@@ -31,7 +31,6 @@ import argparse
 import itertools
 import json
 import math
-import sys
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
@@ -39,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _bench import DOCS, write
 
 VEHICLES = ("compact_car", "midsize_sedan", "suv")
 MANOEUVRES = ("paper", "step", "sine", "random", "single_sine", "pseudo_random", "circle",
@@ -315,9 +315,9 @@ def main(argv: list[str] | None = None) -> int:
                           f"{r['note'][:110]}", flush=True)
     elapsed = time.perf_counter() - t0
     if args.save is not None:
-        tmp = args.save.with_name(args.save.name + ".tmp")
-        tmp.write_text(json.dumps(_jsonable(rows), indent=1, default=repr))
-        tmp.replace(args.save)
+        # the same atomic replace as a table (a temporary beside it, then os.replace)
+        write(argparse.Namespace(write=True, out=args.save),
+              json.dumps(_jsonable(rows), indent=1, default=repr))
     conf, st = confusion(rows)
     out = [f"# Verdicts against known truth ({args.subset} subset)", "",
            f"{len(cases)} simulated records, {st['n']} verdicts (one per record and method), "
@@ -374,11 +374,7 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(out)
     print(text)
     if args.write:
-        path = Path(__file__).resolve().parents[1] / "docs" / "benchmarks-verdicts.md"
-        tmp = path.with_suffix(".md.tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
-        print(f"wrote {path}", file=sys.stderr)
+        write(argparse.Namespace(write=True, out=DOCS / "benchmarks-verdicts.md"), text)
     return 0
 
 
