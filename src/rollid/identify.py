@@ -1123,7 +1123,7 @@ def _oe_model(record: Record, config: str, options: dict[str, Any],
         res = fit_record(record.ay, record.roll_rate, record.dt, ay_frame=record.ay_frame,
                          start=start, options=options,
                          edge=10 if view_q > 1 and "fit_fs" not in options else None,
-                         folds=False)
+                         folds=False, residual_test=False)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError):
         return None
     m = res.model_in_frame

@@ -66,14 +66,16 @@ def _sd(cov: np.ndarray) -> dict[str, float]:
 def fit_record(
     ay: np.ndarray, roll_rate: np.ndarray, dt: float, *, ay_frame: str = "body",
     start: RollModel | None = None, options: dict[str, Any] | None = None,
-    edge: int | None = None, folds: bool = True,
+    edge: int | None = None, folds: bool = True, residual_test: bool = True,
 ) -> OERecordFit:
     """Output-error fit of one record (signals in SI; a_y in ``ay_frame``).
 
     ``start`` (record frame, e.g. Method 1's candidate) joins the start grid;
     ``options`` are :class:`OutputError` settings; ``edge`` as for
     :meth:`OutputError.problem` when the signals are a view decimated by the caller;
-    ``folds`` adds the interleaved-fold refits to the diagnostics.
+    ``folds`` adds the interleaved-fold refits to the diagnostics; ``residual_test``
+    the residual-vs-a_y test and its warning (a held-out refit, whose model alone is
+    used, needs neither).
     """
     est = OutputError(**(options or {}))
     fit = est.fit(ay, roll_rate, dt, start=start, edge=edge)
@@ -95,7 +97,7 @@ def fit_record(
                         else fit.cov_white),
         "start": None if start is None else [start.k1, start.k2, start.k],
     }
-    if not reasons:
+    if residual_test and not reasons:
         # residual analysis: a residual correlated with a_y is response the linear model
         # misses (a nonlinear car at this level, a_y noise at a low one); the intervals,
         # which see it as noise, then cover the best linear fit of this record only

@@ -36,7 +36,7 @@ import numpy as np
 from .model import G, RollModel
 
 __all__ = ["CI_KEYS", "SMOOTH_HZ", "Z95", "figure_values", "intervals", "road_to_body_covariance",
-           "input_correlation", "sandwich", "spectral_meat"]
+           "input_correlation", "sandwich", "spectral_meat", "spectral_meat_blocks"]
 
 #: Two-sided 95 % quantile of the standard normal distribution.
 Z95 = 1.959963984540054
@@ -119,37 +119,55 @@ def intervals(model: RollModel, cov: np.ndarray, *, basis: str = "") -> dict[str
     return out
 
 
-def spectral_meat(x: np.ndarray, r: np.ndarray, dt: float, *, weights: np.ndarray | None = None,
-                  smooth_hz: float = SMOOTH_HZ) -> np.ndarray:
-    """Xᵀ·Σ·X for regressors/sensitivities ``x`` (n, p) and residual ``r`` (n,) on a
-    uniform time base ``dt`` [s], Σ the Toeplitz covariance of a stationary residual
-    with the smoothed periodogram of ``r`` as its spectrum (see the module doc).
+#: Length [s] of the segments :func:`spectral_meat` works in on a long record (Welch
+#: averaging: sine windows, half overlapping, so that the squared windows sum to one on
+#: every sample).  Long against the residual's correlation (a pair of samples l apart
+#: keeps the weight cos(π·l/segment) ≥ 0.995 for l ≤ 2 s) and against 1/``SMOOTH_HZ``;
+#: a record no longer than this is one segment, exactly the record-length form.
+SEGMENT_S = 64.0
 
-    ``weights`` (n,) ≥ 0 selects the samples that entered the fit (0: left out; they
-    must be zero in ``x`` and ``r`` too, or are zeroed here); the periodogram is
-    normalised by their number.  Zero-padded to ≥ 2n so the circular correlation is the
-    linear one.
-    """
-    x = np.asarray(x, float)
-    r = np.asarray(r, float)
-    if x.ndim == 1:
-        x = x[:, None]
-    n, p = x.shape
-    if weights is not None:
-        keep = np.asarray(weights, float) > 0
-        x = np.where(keep[:, None], x, 0.0)
-        r = np.where(keep, r, 0.0)
-        n_eff = int(keep.sum())
-    else:
-        n_eff = n
-    if n_eff < 2:
-        return np.full((p, p), np.nan)
+Block = Callable[[int, int], tuple[np.ndarray, np.ndarray]]
+
+
+def _segments(n: int, nseg: int):
+    """(a, b, window or None) covering samples [0, n): one rectangular segment when
+    n ≤ nseg, else sine windows of nseg samples every nseg/2 samples, started half a
+    segment before the record so that Σ window² = 1 on every sample."""
+    if n <= nseg:
+        yield 0, n, None
+        return
+    hop = nseg // 2
+    base = np.sin(np.pi * (np.arange(2 * hop) + 0.5) / (2 * hop))
+    for s0 in range(-hop, n, hop):
+        a, b = max(s0, 0), min(s0 + 2 * hop, n)
+        if b > a:
+            yield a, b, base[a - s0:b - s0]
+
+
+def _plan(n: int, dt: float, segment_s: float) -> tuple[int, int]:
+    """(segment length, FFT length) [samples]; the FFT is ≥ twice the segment, so that
+    the circular correlation within a segment is the linear one."""
     import scipy.fft
 
-    nf = scipy.fft.next_fast_len(2 * n, real=True)
-    rf = scipy.fft.rfft(r, nf)
-    xf = scipy.fft.rfft(x, nf, axis=0)
-    per = (rf.real ** 2 + rf.imag ** 2) / n_eff
+    nseg = max(2, int(round(segment_s / dt)) // 2 * 2)
+    nseg = n if n <= nseg else nseg
+    return nseg, scipy.fft.next_fast_len(2 * nseg, real=True)
+
+
+def _spectrum_weights(block: Block, n: int, n_eff: int, dt: float, smooth_hz: float,
+                      nseg: int, nf: int) -> np.ndarray:
+    """Per-bin weights w(f) of the half spectrum such that Σ_f w·|X̂(f)|² is xᵀ·Σ·x for
+    one segment's (windowed, zero-padded) x: the residual's periodogram, averaged over
+    the segments (Welch) and smoothed over ±smooth_hz (Daniell), normalised by the
+    number of samples that entered the fit."""
+    import scipy.fft
+
+    per = np.zeros(nf // 2 + 1)
+    for a, b, win in _segments(n, nseg):
+        r = block(a, b)[1]
+        rf = scipy.fft.rfft(r if win is None else r * win, nf)
+        per += rf.real ** 2 + rf.imag ** 2
+    per /= n_eff
     m = max(2, int(round(smooth_hz * nf * dt)))
     # Daniell window; the periodogram is even in f, so reflect it at 0 and at Nyquist
     ext = np.concatenate([per[1:m + 1][::-1], per, per[-m - 1:-1][::-1]])
@@ -160,9 +178,61 @@ def spectral_meat(x: np.ndarray, r: np.ndarray, dt: float, *, weights: np.ndarra
     mult[0] = 1.0
     if nf % 2 == 0:
         mult[-1] = 1.0
-    w = spec * mult / nf
-    meat = (xf.conj().T * w) @ xf
-    return np.ascontiguousarray(meat.real)
+    return spec * mult / nf
+
+
+def spectral_meat_blocks(block: Block, n: int, p: int, dt: float, *, n_eff: int | None = None,
+                         smooth_hz: float = SMOOTH_HZ, segment_s: float = SEGMENT_S
+                         ) -> np.ndarray:
+    """:func:`spectral_meat` of a record handed over in pieces: ``block(a, b)`` returns
+    (x[a:b] (m, p), r[a:b] (m,)) with the samples left out of the fit already zero.  No
+    more than a segment (``segment_s``) of transforms exists at a time, so the caller
+    can form its regressors piece by piece too (bounded memory on long records)."""
+    import scipy.fft
+
+    n_eff = n if n_eff is None else int(n_eff)
+    if n_eff < 2:
+        return np.full((p, p), np.nan)
+    nseg, nf = _plan(n, dt, segment_s)
+    w = _spectrum_weights(block, n, n_eff, dt, smooth_hz, nseg, nf)
+    meat = np.zeros((p, p))
+    for a, b, win in _segments(n, nseg):
+        x = np.asarray(block(a, b)[0], float).reshape(b - a, p)
+        xf = scipy.fft.rfft(x if win is None else x * win[:, None], nf, axis=0)
+        meat += ((xf.conj().T * w) @ xf).real
+    return meat
+
+
+def spectral_meat(x: np.ndarray, r: np.ndarray, dt: float, *, weights: np.ndarray | None = None,
+                  smooth_hz: float = SMOOTH_HZ, segment_s: float = SEGMENT_S) -> np.ndarray:
+    """Xᵀ·Σ·X for regressors/sensitivities ``x`` (n, p) and residual ``r`` (n,) on a
+    uniform time base ``dt`` [s], Σ the Toeplitz covariance of a stationary residual
+    with the smoothed periodogram of ``r`` as its spectrum (see the module doc).
+
+    ``weights`` (n,) ≥ 0 selects the samples that entered the fit (0: left out; they
+    must be zero in ``x`` and ``r`` too, or are zeroed here); the periodogram is
+    normalised by their number.  Zero-padded to ≥ 2× the segment so the circular
+    correlation is the linear one.  Records longer than ``segment_s`` are taken in
+    half-overlapping sine-windowed segments (:data:`SEGMENT_S`): the periodogram is
+    then their average (Welch) and the meat the sum of theirs, which drops only the
+    weight of sample pairs far apart against the segment.
+    """
+    x = np.asarray(x, float)
+    r = np.asarray(r, float)
+    if x.ndim == 1:
+        x = x[:, None]
+    n, p = x.shape
+    keep = None if weights is None else np.asarray(weights, float) > 0
+    n_eff = n if keep is None else int(keep.sum())
+
+    def block(a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+        if keep is None:
+            return x[a:b], r[a:b]
+        k = keep[a:b]
+        return np.where(k[:, None], x[a:b], 0.0), np.where(k, r[a:b], 0.0)
+
+    return spectral_meat_blocks(block, n, p, dt, n_eff=n_eff, smooth_hz=smooth_hz,
+                                segment_s=segment_s)
 
 
 def sandwich(x: np.ndarray, r: np.ndarray, dt: float, *, weights: np.ndarray | None = None,
@@ -185,30 +255,52 @@ MODEL_ERROR_P = 1e-3
 
 def input_correlation(u: np.ndarray, r: np.ndarray, dt: float, *,
                       weights: np.ndarray | None = None, lag_s: float = 2.0,
-                      step_s: float = 0.05) -> dict[str, float]:
+                      step_s: float = 0.05, segment_s: float = SEGMENT_S) -> dict[str, float]:
     """Is the residual correlated with the input?  (Ljung 1999, §16.6, residual analysis.)
 
     c = Σ_i r_i·u_{i−l} for lags l = 0, step, …, < lag_s, with its covariance under "r
-    independent of u" from the residual's spectrum (:func:`spectral_meat`), and
+    independent of u" from the residual's spectrum (as :func:`spectral_meat`), and
     χ² = cᵀ·cov⁻¹·c on the well-determined directions.  A fit makes r orthogonal to its
     sensitivities (filtered inputs), which only lowers χ²: the test is conservative.
     Returns ``{"chi2", "df", "p", "lag_s"}``.
-    """
-    import scipy.stats
 
+    The lagged inputs are formed a segment at a time (:func:`spectral_meat_blocks`): a
+    long record needs no (n × lags) matrix.  (The shortcut of one transform of u with the
+    lags as phase factors, a Toeplitz covariance, was tried and dropped: it misses the
+    windows' and the record's ends by a few samples per lag, which on a transient
+    manoeuvre halved χ² in the nearly collinear lag directions.)
+    """
     u = np.asarray(u, float)
     r = np.asarray(r, float)
-    keep = np.ones(u.size, bool) if weights is None else np.asarray(weights, float) > 0
-    if keep.sum() < 10:
+    n = u.size
+    keep = np.ones(n, bool) if weights is None else np.asarray(weights, float) > 0
+    n_eff = int(keep.sum())
+    if n_eff < 10:
         return {"chi2": math.nan, "df": 0, "p": math.nan, "lag_s": lag_s}
     uc = np.where(keep, u - float(np.mean(u[keep])), 0.0)
-    st = max(1, int(round(step_s / dt)))
-    lags = range(0, max(1, int(lag_s / dt)), st)
-    x = np.column_stack([np.r_[np.zeros(lg), uc[:u.size - lg]] for lg in lags])
-    x[~keep] = 0.0
     rr = np.where(keep, r, 0.0)
-    c = x.T @ rr
-    ev, vec = np.linalg.eigh(spectral_meat(x, rr, dt, weights=keep.astype(float)))
+    st = max(1, int(round(step_s / dt)))
+    lags = np.arange(0, max(1, int(lag_s / dt)), st)
+    lags = lags[lags < n]
+    c = np.array([float(rr[lg:] @ uc[:n - lg]) for lg in lags])
+
+    def block(a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+        # x[i, j] = u_{i − lag_j} on the kept rows i of [a, b)
+        x = np.zeros((b - a, lags.size))
+        for j, lg in enumerate(lags):
+            lo = max(a - lg, 0)
+            x[lo + lg - a:, j] = uc[lo:b - lg]
+        x[~keep[a:b]] = 0.0
+        return x, rr[a:b]
+
+    cov = spectral_meat_blocks(block, n, lags.size, dt, n_eff=n_eff, segment_s=segment_s)
+    return _chi2(c, cov, lag_s)
+
+
+def _chi2(c: np.ndarray, cov: np.ndarray, lag_s: float) -> dict[str, float]:
+    import scipy.stats
+
+    ev, vec = np.linalg.eigh(cov)
     ok = ev > ev.max() * 1e-10
     chi2 = float(((vec.T @ c)[ok] ** 2 / ev[ok]).sum())
     df = int(ok.sum())

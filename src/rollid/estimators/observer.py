@@ -89,7 +89,7 @@ import numpy as np
 import scipy.signal
 
 from ..record import InputError, check_signal
-from ..uncertainty import SMOOTH_HZ, spectral_meat
+from ..uncertainty import SMOOTH_HZ, spectral_meat_blocks
 from ._kernels import observer as _k
 from ._settings import FrozenSettings, checked_state
 
@@ -406,34 +406,56 @@ class SlidingModeObserver(FrozenSettings):
         Method 1 saw the same noise).
         """
         nan3 = np.full((3, 3), np.nan)
-        k1f = np.asarray(out["k1"], float)
-        k2f = np.asarray(out["k2"], float)
+        k1f = float(np.asarray(out["k1"], float)[-1])
+        k2f = float(np.asarray(out["k2"], float)[-1])
         diag: dict[str, Any] = {}
-        if self.solver != "rls" or not (math.isfinite(k1f[-1]) and math.isfinite(k2f[-1])):
+        if self.solver != "rls" or not (math.isfinite(k1f) and math.isfinite(k2f)):
             return nan3, diag
         om = self._omega
-        exc = np.asarray(out["excited"], float) > 0.5
-        phi = np.column_stack([np.asarray(out["z1_reg"], float),
-                               np.asarray(out["z2_reg"], float) / om])
-        y = -np.asarray(out["injection"], float)
-        ok = exc & np.all(np.isfinite(phi), axis=1) & np.isfinite(y)
-        th = np.array([k1f[-1] - self.k1_nominal, (k2f[-1] - self.k2_nominal) * om])
-        # weights: forgetting applies once per update, to every earlier update
-        n_after = np.concatenate([np.cumsum(ok[::-1])[::-1][1:], [0]])
-        w = np.where(ok, self.forgetting ** n_after, 0.0)
-        ph = np.where(ok[:, None], phi, 0.0)
-        e = np.where(ok, y - ph @ th, 0.0)
-        xw = ph * w[:, None]
-        diag["n_updates"] = int(ok.sum())
-        diag["residual_rms"] = float(np.sqrt(np.mean(e[ok] ** 2))) if ok.any() else math.nan
-        if ok.sum() < 4:
+        z1 = np.asarray(out["z1_reg"], float)
+        z2 = np.asarray(out["z2_reg"], float)
+        inj = np.asarray(out["injection"], float)
+        ok = ((np.asarray(out["excited"], float) > 0.5) & np.isfinite(z1) & np.isfinite(z2)
+              & np.isfinite(inj))
+        n = ok.size
+        th = np.array([k1f - self.k1_nominal, (k2f - self.k2_nominal) * om])
+        # weights: forgetting applies once per update, to every earlier update; the
+        # regression is formed piece by piece (a whole-record Φ, its weighted copy and
+        # the residual are ~150 MB per hour at 1 kHz), only the update count is kept whole
+        n_ok = int(ok.sum())
+        before = np.cumsum(ok, dtype=np.int32)
+
+        def block(a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+            k = ok[a:b]
+            ph = np.empty((b - a, 2))
+            ph[:, 0] = np.where(k, z1[a:b], 0.0)
+            ph[:, 1] = np.where(k, z2[a:b] / om, 0.0)
+            e = np.where(k, -inj[a:b] - ph @ th, 0.0)
+            if self.forgetting != 1.0:
+                ph *= np.where(k, self.forgetting ** (n_ok - before[a:b]), 0.0)[:, None]
+            return ph, e
+
+        def raw(a: int, b: int) -> np.ndarray:
+            k = ok[a:b]
+            return np.column_stack([np.where(k, z1[a:b], 0.0), np.where(k, z2[a:b] / om, 0.0)])
+
+        h = np.zeros((2, 2))
+        ss = 0.0
+        for a in range(0, n, 1 << 16):
+            b = min(a + (1 << 16), n)
+            xw, e = block(a, b)
+            h += xw.T @ raw(a, b)
+            ss += float(e @ e)
+        diag["n_updates"] = n_ok
+        diag["residual_rms"] = math.sqrt(ss / n_ok) if n_ok else math.nan
+        if n_ok < 4:
             return nan3, diag
         try:
-            hinv = np.linalg.inv(xw.T @ ph)
+            hinv = np.linalg.inv(h)
         except np.linalg.LinAlgError:
             return nan3, diag
-        cov_th = hinv @ spectral_meat(xw, e, self.dt, weights=ok.astype(float),
-                                      smooth_hz=smooth_hz) @ hinv
+        cov_th = hinv @ spectral_meat_blocks(block, n, 2, self.dt, n_eff=n_ok,
+                                             smooth_hz=smooth_hz) @ hinv
         d = np.diag([1.0, 1.0 / om])
         cov = np.zeros((3, 3))
         cov[:2, :2] = d @ cov_th @ d

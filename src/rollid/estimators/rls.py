@@ -116,6 +116,18 @@ class RLSOutput:
     forgetting: np.ndarray
 
 
+def _filtered_at(b: np.ndarray, a: np.ndarray, x: np.ndarray, q: int,
+                 chunk: int = 1 << 16) -> np.ndarray:
+    """lfilter(b, a, x) started at rest on x[0], at every q-th sample, in chunks."""
+    zi = scipy.signal.lfilter_zi(b, a) * x[0]
+    out = np.empty((x.size + q - 1) // q)
+    chunk = max(q, chunk // q * q)
+    for i in range(0, x.size, chunk):
+        y, zi = scipy.signal.lfilter(b, a, x[i:i + chunk], zi=zi)
+        out[i // q:i // q + (y.size + q - 1) // q] = y[::q]
+    return out
+
+
 class RecursiveLeastSquares(FrozenSettings):
     """Method 1 as a streaming estimator: one sample, a chunk or a whole record.
 
@@ -373,12 +385,11 @@ class RecursiveLeastSquares(FrozenSettings):
         cfg = self._cfg()
         b = cfg[[K.C_FB0, K.C_FB1, K.C_FB2]]
         a = np.r_[1.0, cfg[[K.C_FA1, K.C_FA2]]]
-        # the kernel starts both filters at rest on the first sample
-        zi = scipy.signal.lfilter_zi(b, a)
-        uf = scipy.signal.lfilter(b, a, u, zi=zi * u[0])[0]
-        yf = scipy.signal.lfilter(b, a, y, zi=zi * y[0])[0]
+        # the kernel starts both filters at rest on the first sample; filtered in pieces
+        # and kept only at the regression samples (no full-rate copies of the record)
         idx = np.arange(0, u.size, self.decimation)
-        ur, yr = uf[idx], yf[idx]
+        ur = _filtered_at(b, a, u, self.decimation)
+        yr = _filtered_at(b, a, y, self.decimation)
         T = self.regression_dt
         if self.differentiator is not None:
             if dudt is None:
