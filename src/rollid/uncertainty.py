@@ -199,7 +199,15 @@ def spectral_meat_blocks(block: Block, n: int, p: int, dt: float, *, n_eff: int 
     for a, b, win in _segments(n, nseg):
         x = np.asarray(block(a, b)[0], float).reshape(b - a, p)
         xf = scipy.fft.rfft(x if win is None else x * win[:, None], nf, axis=0)
-        meat += ((xf.conj().T * w) @ xf).real
+        # Re(X̂ᴴ·diag(w)·X̂); for a few columns by einsum, not a BLAS product: a tall,
+        # thin product wakes every BLAS thread for microseconds of work (measured: 10×
+        # this function's own CPU time on a loaded machine)
+        xw = xf * w[:, None]
+        if p <= 8:
+            meat += (np.einsum("fi,fj->ij", xw.real, xf.real)
+                     + np.einsum("fi,fj->ij", xw.imag, xf.imag))
+        else:
+            meat += xw.real.T @ xf.real + xw.imag.T @ xf.imag
     return meat
 
 
