@@ -13,13 +13,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 
 from .estimators._kernels.oe import foh_derivatives as _foh_derivatives
-from .estimators._kernels.oe import oe_simulate as _oe_simulate
 from .frames import gradient_road_to_body, model_road_to_body
+from .lti import foh_moments as _foh_moments
 from .lti import foh_prefilter as _correct
-from .lti import foh_simulate as _foh_simulate
 from .model import G, RollModel
 from .policy import DEFAULT_POLICY, Policy
 from .record import InputError, Record
@@ -318,17 +318,42 @@ class OutputErrorFit:
     static_gradient_in_frame: float
 
 
-#: Rows of the fit above which its trust-region steps use LSMR instead of an SVD.
-LSMR_ROWS = 50_000
-
-
-def _selection(w: np.ndarray) -> slice | np.ndarray:
-    """The samples of mask ``w`` as a slice when they are one contiguous run (no copies
-    when indexing), else as an index array."""
-    idx = np.flatnonzero(w)
-    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
-        return slice(int(idx[0]), int(idx[-1]) + 1)
-    return idx
+def _compress(gram: np.ndarray, grad: np.ndarray, rr: float
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """(f, J) with p + 1 rows standing for n residual rows r and their Jacobian jac
+    (n × p), given by gram = jacᵀjac, grad = jacᵀr and rr = |r|²: J = [R; 0] with
+    RᵀR = gram, f = [z; ρ] with Rᵀz = grad and ρ² = |r|² − |z|².  Then |f|² = |r|²,
+    Jᵀf = jacᵀr and |f + J·s|² = |r + jac·s|² for every step s: a trust-region solver
+    takes the same steps on (f, J) as on (r, jac) (to rounding), but on a (p + 1) × p
+    problem.  R is the Cholesky factor of the column-normalised Gram matrix, scaled
+    back; where that matrix is singular or nearly so, its eigen-decomposition (the
+    least-norm z in its range)."""
+    p = gram.shape[0]
+    d = np.sqrt(np.maximum(np.diag(gram), 0.0))
+    d = np.where(d > 0, d, 1.0)
+    gs = gram / np.outer(d, d)
+    R = None
+    if np.all(np.isfinite(gs)):
+        ev, vec = np.linalg.eigh(gs)
+        if ev[0] > 1e-10 * ev[-1]:
+            try:
+                R = np.linalg.cholesky(gs).T * d
+                z = scipy.linalg.solve_triangular(R, grad, trans="T")
+            except np.linalg.LinAlgError:
+                R = None
+        if R is None:
+            keep = ev > 1e-14 * max(ev[-1], 0.0)
+            sq = np.sqrt(np.where(keep, ev, 0.0))
+            R = (sq[:, None] * vec.T) * d
+            z = np.where(keep, vec.T @ (grad / d) / np.where(keep, sq, 1.0), 0.0)
+    else:
+        R, z = np.full((p, p), np.nan), np.full(p, np.nan)
+    f = np.empty(p + 1)
+    f[:p] = z
+    f[p] = math.sqrt(max(rr - float(z @ z), 0.0)) if math.isfinite(rr) else math.nan
+    J = np.zeros((p + 1, p))
+    J[:p] = R
+    return f, J
 
 
 def _column_cond(jac: np.ndarray) -> float:
@@ -449,51 +474,80 @@ def fit_output_error(
     # The skew moves the input by a sub-sample τ: one cubic spline through it, built once
     # per fit (its coefficients do not depend on τ), evaluated with its derivative.
     shifter = _Shifter(bu_c) if skew else None
-    sel = _selection(w)
-    by_sel = by[sel]
     cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
-    def evaluate(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Residuals and their exact Jacobian (the discrete model's sensitivities)."""
-        key = np.asarray(p, float).tobytes()
-        if key in cache:
-            return cache[key]
+    want = ([0, 1, 2] if not fixed else []) + ([3] if skew else [])
+    w_c = np.ascontiguousarray(w)
+    by_c = np.ascontiguousarray(by, dtype=np.float64)
+    yy = float(by[w] @ by[w])
+    no_s0 = np.zeros((3, 2))
+
+    def moments(p: np.ndarray, sens: bool) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Gram matrix and gradient of the residuals on the fitted samples by θ (exact:
+        the discrete model's sensitivities, :func:`rollid.lti.foh_moments`), Σr², Σr·y."""
         m, tau = unpack(p)
         if shifter is not None:
             u, du = shifter(tau / dt)
             du /= dt
         else:
-            u, du = bu_c, None
+            u, du = bu_c, bu_c
         k1, k2, k = m.k1, m.k2, m.k
         c, dc = _foh_derivatives(k1, k2, k, dt)
         u0 = float(u[0])
         # steady state at the first sample, x0 = (k/k1·u0, 0): a function of θ too
         x0 = np.array([k / k1 * u0, 0.0]) if k1 else np.zeros(2)
-        s0 = np.zeros((3, 2))
-        if k1:
+        s0 = no_s0
+        if k1 and sens and not fixed:
+            s0 = np.zeros((3, 2))
             s0[0, 0] = -k * u0 / (k1 * k1)
             s0[2, 0] = u0 / k1
-        x, dy, _ = _oe_simulate(c, dc, u, x0, s0, not fixed)
-        r = x[sel, 1] - by_sel
-        jac = np.empty((r.size, (0 if fixed else 3) + int(skew)))
+        use_skew = sens and skew
+        xs0 = np.array([m.roll_gradient * float(du[0]), 0.0]) if (use_skew and k1) \
+            else np.zeros(2)
+        g4, h4, rr, ry = _foh_moments(c, dc, u, x0, s0, du, xs0, by_c, w_c,
+                                      sens and not fixed, use_skew)
+        if not sens:
+            return g4[:0, :0], h4[:0], rr, ry
+        # θ = (ln ω_n, ln ζ, K0): k1 = ω_n², k2 = 2ζω_n, k = K0·ω_n²; J_θ = J_k·T
+        tr = np.eye(4)
         if not fixed:
-            # θ = (ln ω_n, ln ζ, K0): k1 = ω_n², k2 = 2ζω_n, k = K0·ω_n²
-            d0, d1, d2 = dy[sel, 0], dy[sel, 1], dy[sel, 2]
-            jac[:, 1] = k2 * d1
-            jac[:, 2] = k1 * d2
-            jac[:, 0] = 2.0 * k1 * d0 + jac[:, 1] + 2.0 * k * d2
-        if skew:
-            xs0 = np.array([m.roll_gradient * float(du[0]), 0.0]) if k1 else np.zeros(2)
-            jac[:, -1] = _foh_simulate(c, du, xs0)[sel, 1]
+            tr[:3, :3] = [[2.0 * k1, 0.0, 0.0], [k2, k2, 0.0], [2.0 * k, 0.0, k1]]
+        tr = tr[np.ix_(want, want)]
+        gram = tr.T @ g4[np.ix_(want, want)] @ tr
+        return gram, tr.T @ h4[want], rr, ry
+
+    def evaluate(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The fit's least-squares problem compressed to p + 1 rows (:func:`_compress`):
+        the solver sees the same cost, gradient and Gauss-Newton model as with the n
+        residual rows, and its steps cost nothing next to the simulation."""
+        key = np.asarray(p, float).tobytes()
+        if key in cache:
+            return cache[key]
+        gram, grad, rr, _ = moments(p, True)
+        out = _compress(gram, grad, rr)
         cache.clear()
-        cache[key] = (r, jac)
-        return r, jac
+        cache[key] = out
+        return out
 
     def resid(p: np.ndarray) -> np.ndarray:
         return evaluate(p)[0]
 
     def jacobian(p: np.ndarray) -> np.ndarray:
         return evaluate(p)[1]
+
+    def best_gain(p0: np.ndarray) -> np.ndarray:
+        """p0 with K0 at its least-squares value for p0's ω_n, ζ (and τ): the output is
+        linear in K0 (input and initial state both scale with k), so this is one
+        simulation; a cold start's trust region then no longer crawls from a gain that
+        is orders of magnitude off (measured: ~30 evaluations per start down to ~8)."""
+        q = p0.copy()
+        q[2] = 1.0
+        _, _, rr, ry = moments(q, False)
+        gy, gg = ry + yy, rr + 2.0 * ry + yy      # the unit-gain output g: g·y, g·g
+        if gg > 0 and math.isfinite(gg) and math.isfinite(gy):
+            q[2] = gy / gg
+            return q
+        return p0
 
     fn0 = f_n_hint or policy.f_n_default
     starts = []
@@ -502,6 +556,8 @@ def fit_output_error(
                                ks if ks else 1e-3]
         for tau0 in ((0.0,) if not skew else (0.0,)):
             starts.append(np.array(p0 + ([tau0] if skew else []), float))
+    if not fixed:
+        starts = [best_gain(p0) for p0 in starts]
     if start is not None and not fixed and start.is_stable:
         fz = min(max(start.natural_frequency, math.exp(lo[0]) * 1.01), math.exp(hi[0]) * 0.99)
         zz = min(max(start.damping_ratio, 0.021), 4.9)
@@ -512,12 +568,8 @@ def fit_output_error(
     scale = ([] if fixed else [0.3, 0.3, abs(ks) or 1e-3]) + ([0.01] if skew else [])
     for p0 in starts:
         try:
-            # on long views LSMR for the trust-region subproblem: the same steps to rounding
-            # for these 3-4 parameters, without an SVD of the n × p Jacobian per iteration
-            # (on short ones the SVD is cheaper than LSMR's Python loop)
             r = scipy.optimize.least_squares(resid, p0, jac=jacobian, bounds=(lo, hi),
-                                             x_scale=scale,
-                                             tr_solver="lsmr" if n_fit > LSMR_ROWS else "exact")
+                                             x_scale=scale, tr_solver="exact")
         except (ValueError, np.linalg.LinAlgError):
             continue
         if best is None or r.cost < best.cost:

@@ -184,6 +184,77 @@ def varying_simulate(u, k1h, k2h, kh, h, x0, prior):  # pragma: no cover - compi
     return x
 
 
+@nb.njit(cache=True)
+def foh_moments(c, dc, u, x0, s0, du, xs0, y, w, sens, skew):  # pragma: no cover - compiled
+    """The normal equations of an output-error fit of φ̇, without any n-row array.
+
+    Runs the FOH recursion of :func:`foh_simulate` (step ``c``, input ``u``, x[0] = x0)
+    and, with ``sens``, its sensitivities to (k1, k2, k) (``dc`` = ∂c/∂θ (3, 8), initial
+    sensitivities ``s0`` (3, 2); as :func:`rollid.estimators._kernels.oe.oe_simulate`),
+    with ``skew`` the response to ``du`` (x[0] = xs0: the sensitivity to a shift of the
+    input).  On the samples where ``w`` is true, with r = φ̇ − y and v = (∂φ̇/∂k1,
+    ∂φ̇/∂k2, ∂φ̇/∂k, skew response), it sums G = Σ v·vᵀ (4, 4), h = Σ v·r (4,),
+    Σ r² and Σ r·y.  Entries of parameters not asked for stay zero.
+    """
+    n = u.shape[0]
+    g = np.zeros((4, 4))
+    h = np.zeros(4)
+    v = np.zeros(4)
+    rr = 0.0
+    ry = 0.0
+    a = x0[0]
+    b = x0[1]
+    s = np.empty((3, 2))
+    for j in range(3):
+        s[j, 0] = s0[j, 0]
+        s[j, 1] = s0[j, 1]
+    za = xs0[0]
+    zb = xs0[1]
+    lo = 0 if sens else 3
+    hi = 4 if skew else 3
+    for i in range(n):
+        if w[i]:
+            r = b - y[i]
+            rr += r * r
+            ry += r * y[i]
+            if sens:
+                v[0] = s[0, 1]
+                v[1] = s[1, 1]
+                v[2] = s[2, 1]
+            if skew:
+                v[3] = zb
+            for p in range(lo, hi):
+                h[p] += v[p] * r
+                for q in range(p, hi):
+                    g[p, q] += v[p] * v[q]
+        if i == n - 1:
+            break
+        ui = u[i]
+        dui = u[i + 1] - ui
+        if sens:
+            for j in range(3):
+                d = dc[j]
+                p0 = s[j, 0]
+                q0 = s[j, 1]
+                s[j, 0] = (c[0] * p0 + c[1] * q0 + d[0] * a + d[1] * b + d[4] * ui
+                           + d[6] * dui)
+                s[j, 1] = (c[2] * p0 + c[3] * q0 + d[2] * a + d[3] * b + d[5] * ui
+                           + d[7] * dui)
+        if skew:
+            di = du[i]
+            ddi = du[i + 1] - di
+            nza = c[0] * za + c[1] * zb + c[4] * di + c[6] * ddi
+            zb = c[2] * za + c[3] * zb + c[5] * di + c[7] * ddi
+            za = nza
+        na = c[0] * a + c[1] * b + c[4] * ui + c[6] * dui
+        b = c[2] * a + c[3] * b + c[5] * ui + c[7] * dui
+        a = na
+    for p in range(4):
+        for q in range(p):
+            g[p, q] = g[q, p]
+    return g, h, rr, ry
+
+
 # -- numpy-facing wrappers ---------------------------------------------------------------
 
 def _check_dt(dt: float) -> float:
