@@ -14,11 +14,11 @@ import re
 
 import numpy as np
 
-from .fits import gradient_fit
+from .fits import gradient_regression
 from .model import G
 from .policy import DEFAULT_POLICY
 from .record import Record
-from .signals import bandpass
+from .signals import bandpass, integrate
 
 __all__ = ["ConventionCheck", "check_conventions", "convention_notes"]
 
@@ -60,14 +60,14 @@ def check_conventions(record: Record) -> ConventionCheck:
     lo, hi = DEFAULT_POLICY.gradient_band
     hi = min(hi, 0.4 * fs)
     x = bandpass(ay, fs, lo, hi, order=4)
-    theta = np.r_[0.0, np.cumsum(0.5 * (rr[1:] + rr[:-1]) / fs)]
-    y = bandpass(theta, fs, lo, hi, order=4)
+    y = bandpass(integrate(rr, 1.0 / fs), fs, lo, hi, order=4)
     den = math.sqrt(float(x @ x) * float(y @ y))
     rho = float(x @ y) / den if den > 0 else math.nan
-    fit = gradient_fit(t, ay, rr, ay_frame=record.ay_frame, band=(lo, hi))
-    # the gradient against the a_y as given: a unit mistake scales exactly this one
-    return ConventionCheck(rho, math.degrees(fit.value_in_frame) * G, float(np.std(x)),
-                           float(np.max(np.abs(ay))), fit.r2)
+    # the gradient against the a_y as given (a unit mistake scales exactly this one):
+    # gradient_fit's regression, on the same band-passed signals
+    _, _, k, _, _, r2 = gradient_regression(x, y, bandpass(t - t[0], fs, lo, hi, order=4))
+    return ConventionCheck(rho, math.degrees(k) * G, float(np.std(x)),
+                           float(np.max(np.abs(ay))), r2)
 
 
 def convention_notes(record: Record) -> list[str]:

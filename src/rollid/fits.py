@@ -26,7 +26,7 @@ from .record import InputError, Record
 from .signals import bandpass, integrate, interleaved_folds, mean_frequency
 
 __all__ = ["GradientFit", "OutputErrorFit", "as_record", "fit_output_error", "gradient_fit",
-           "plausible", "static_gradient_fit", "static_rate"]
+           "gradient_regression", "plausible", "static_gradient_fit", "static_rate"]
 
 
 def as_record(record: Record | None = None, t: np.ndarray | None = None,
@@ -117,6 +117,18 @@ def _lstsq2(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float, float]:
     return coef, float(coef[0]), float(coef[1])
 
 
+def gradient_regression(x: np.ndarray, y: np.ndarray, r: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, float, float, np.ndarray, float]:
+    """The regression of :func:`gradient_fit`, y = K·x + b·r on band-passed a_y ``x``,
+    integrated roll rate ``y`` and time ramp ``r``: (X, coefficients, K, b, residual,
+    R²); K nan where x carries no power."""
+    X = np.column_stack([x, r])
+    coef, k, b = _lstsq2(X, y)
+    e = y - X @ coef if np.all(np.isfinite(coef)) else y
+    r2 = 1.0 - float(e @ e) / float(y @ y) if float(y @ y) > 0 else math.nan
+    return X, coef, k, b, e, r2
+
+
 def gradient_fit(
     record: Record | np.ndarray, ay: np.ndarray | None = None,
     roll_rate: np.ndarray | None = None, *, ay_frame: str = "body",
@@ -142,11 +154,8 @@ def gradient_fit(
     # record of a few periods of the lower edge, so b is fitted as a second regressor
     # (SPEC §7: "a bias on the roll rate can be removed by a constant regressor").
     r = bandpass(t - t[0], fs, *band, order=4)
-    X = np.column_stack([x, r])
+    X, coef, k, b, e, r2 = gradient_regression(x, y, r)
     sxx = float(x @ x)
-    coef, k, b = _lstsq2(X, y)
-    e = y - X @ coef if np.all(np.isfinite(coef)) else y
-    r2 = 1.0 - float(e @ e) / float(y @ y) if float(y @ y) > 0 else math.nan
     fold = interleaved_folds(t.size, fs, block)
     ks = []
     for f in (0, 1):

@@ -197,61 +197,75 @@ def foh_moments(c, dc, u, x0, s0, du, xs0, y, w, sens, skew):  # pragma: no cove
     Σ r² and Σ r·y.  Entries of parameters not asked for stay zero.
     """
     n = u.shape[0]
-    g = np.zeros((4, 4))
-    h = np.zeros(4)
-    v = np.zeros(4)
-    rr = 0.0
-    ry = 0.0
+    c0, c1, c2, c3, c4, c5, c6, c7 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
     a = x0[0]
     b = x0[1]
-    s = np.empty((3, 2))
-    for j in range(3):
-        s[j, 0] = s0[j, 0]
-        s[j, 1] = s0[j, 1]
+    # the sensitivity states (p_j, q_j) = ∂(φ, φ̇)/∂θ_j and the skew response (za, zb),
+    # all scalars: registers, not a small array indexed in the loop
+    p0, q0, p1, q1, p2, q2 = s0[0, 0], s0[0, 1], s0[1, 0], s0[1, 1], s0[2, 0], s0[2, 1]
     za = xs0[0]
     zb = xs0[1]
-    lo = 0 if sens else 3
-    hi = 4 if skew else 3
+    g00 = g01 = g02 = g03 = g11 = g12 = g13 = g22 = g23 = g33 = 0.0
+    h0 = h1 = h2 = h3 = 0.0
+    rr = 0.0
+    ry = 0.0
+    d0, d1, d2 = dc[0], dc[1], dc[2]
     for i in range(n):
         if w[i]:
-            r = b - y[i]
+            yi = y[i]
+            r = b - yi
             rr += r * r
-            ry += r * y[i]
+            ry += r * yi
             if sens:
-                v[0] = s[0, 1]
-                v[1] = s[1, 1]
-                v[2] = s[2, 1]
+                h0 += q0 * r
+                h1 += q1 * r
+                h2 += q2 * r
+                g00 += q0 * q0
+                g01 += q0 * q1
+                g02 += q0 * q2
+                g11 += q1 * q1
+                g12 += q1 * q2
+                g22 += q2 * q2
+                if skew:
+                    g03 += q0 * zb
+                    g13 += q1 * zb
+                    g23 += q2 * zb
             if skew:
-                v[3] = zb
-            for p in range(lo, hi):
-                h[p] += v[p] * r
-                for q in range(p, hi):
-                    g[p, q] += v[p] * v[q]
+                h3 += zb * r
+                g33 += zb * zb
         if i == n - 1:
             break
         ui = u[i]
         dui = u[i + 1] - ui
         if sens:
-            for j in range(3):
-                d = dc[j]
-                p0 = s[j, 0]
-                q0 = s[j, 1]
-                s[j, 0] = (c[0] * p0 + c[1] * q0 + d[0] * a + d[1] * b + d[4] * ui
-                           + d[6] * dui)
-                s[j, 1] = (c[2] * p0 + c[3] * q0 + d[2] * a + d[3] * b + d[5] * ui
-                           + d[7] * dui)
+            np0 = c0 * p0 + c1 * q0 + d0[0] * a + d0[1] * b + d0[4] * ui + d0[6] * dui
+            q0 = c2 * p0 + c3 * q0 + d0[2] * a + d0[3] * b + d0[5] * ui + d0[7] * dui
+            p0 = np0
+            np1 = c0 * p1 + c1 * q1 + d1[0] * a + d1[1] * b + d1[4] * ui + d1[6] * dui
+            q1 = c2 * p1 + c3 * q1 + d1[2] * a + d1[3] * b + d1[5] * ui + d1[7] * dui
+            p1 = np1
+            np2 = c0 * p2 + c1 * q2 + d2[0] * a + d2[1] * b + d2[4] * ui + d2[6] * dui
+            q2 = c2 * p2 + c3 * q2 + d2[2] * a + d2[3] * b + d2[5] * ui + d2[7] * dui
+            p2 = np2
         if skew:
             di = du[i]
             ddi = du[i + 1] - di
-            nza = c[0] * za + c[1] * zb + c[4] * di + c[6] * ddi
-            zb = c[2] * za + c[3] * zb + c[5] * di + c[7] * ddi
+            nza = c0 * za + c1 * zb + c4 * di + c6 * ddi
+            zb = c2 * za + c3 * zb + c5 * di + c7 * ddi
             za = nza
-        na = c[0] * a + c[1] * b + c[4] * ui + c[6] * dui
-        b = c[2] * a + c[3] * b + c[5] * ui + c[7] * dui
+        na = c0 * a + c1 * b + c4 * ui + c6 * dui
+        b = c2 * a + c3 * b + c5 * ui + c7 * dui
         a = na
-    for p in range(4):
-        for q in range(p):
-            g[p, q] = g[q, p]
+    g = np.empty((4, 4))
+    g[0, 0], g[0, 1], g[0, 2], g[0, 3] = g00, g01, g02, g03
+    g[1, 1], g[1, 2], g[1, 3] = g11, g12, g13
+    g[2, 2], g[2, 3] = g22, g23
+    g[3, 3] = g33
+    for i in range(4):
+        for j in range(i):
+            g[i, j] = g[j, i]
+    h = np.empty(4)
+    h[0], h[1], h[2], h[3] = h0, h1, h2, h3
     return g, h, rr, ry
 
 
