@@ -9,10 +9,18 @@ method, the verdict the method gives (its ``model_used``) with the one the recor
 - **dynamic** when the method's dynamic model (its candidate, accepted or not) is within
   3 % in k1, k2 and k of the run's ground-truth linear model (``run.meta
   ["ground_truth_fit"]``: the least-squares roll model of the noise-free simulated motion,
-  the best any linear model can do on that run), *and* its roll angle beats the static
-  gradient model's against the true roll angle;
+  the best any linear model can do on that run), *and* it beats the static gradient model
+  on held-out data: on a second drive of the same car, manoeuvre, speed, a_y level and
+  sensor (another seed, aligned channels) that neither fit has seen, its roll angle is
+  closer to the true roll angle than the record's gradient fit times a_y;
 - **gradient** otherwise, when the record's gradient fit (``best_gradient``) is within
   5 % of that model's k/k1;
+- **tone** for a record whose a_y is at one frequency (the ISO 7401 continuous sine):
+  gain and phase at one frequency are two numbers for three unknowns and a skew, so what
+  it can honestly say is that gain and phase (issue 8, item 5), not a model or a
+  gradient that happens to be close.  Given "tone": no model and no gradient used, and
+  the verdict states the tone's gain and phase; it is right only if they are within
+  1 % and 1° of the truth there;
 - **none** otherwise.
 
 It prints the confusion matrix, the parameter and roll-angle errors per verdict given,
@@ -47,10 +55,18 @@ SPEEDS = (60.0, 80.0, 110.0)
 SENSORS = ("ideal", "mems", "ins")
 SKEWS = (0.0, 0.01, 0.02, 0.05)
 AY_TARGETS = (2.0, 4.0)
-VERDICTS = ("dynamic", "gradient", "none")
+VERDICTS = ("dynamic", "gradient", "tone", "none")
 #: manoeuvres at one steering frequency: gain and phase there, not three parameters
 SINGLE_TONE = ("sine", "single_sine")
+#: the one whose a_y is a single frequency (single_sine is one period: a broad pulse)
+TONE_MANOEUVRES = ("sine",)
 DYN_TOL, FALSE_DYN_TOL, GRAD_TOL = 0.03, 0.05, 0.05
+TONE_GAIN_TOL, TONE_PHASE_TOL_DEG = 0.01, 1.0
+#: seed offset of the held-out drive (the same case driven again, channels aligned)
+HELD_OUT_SEED = 100_000
+#: grid seed of the extra calibration records (--subset extra; seeds of the drives offset
+#: by EXTRA_SEED too, so that no drive repeats one of the standard grid's)
+EXTRA_SEED = 7_919
 
 
 def grid(n: int, seed: int = 2026) -> list[dict[str, Any]]:
@@ -66,7 +82,7 @@ def grid(n: int, seed: int = 2026) -> list[dict[str, Any]]:
             veh, spd, sen, skew, ay, ref = full[p]
             out.append({"vehicle": veh, "manoeuvre": man, "speed_kmh": spd, "sensor": sen,
                         "skew": skew, "ay_target": ay, "reference": ref,
-                        "seed": int(1000 * mi + j)})
+                        "seed": int(1000 * mi + j) + (0 if seed == 2026 else seed)})
     order = rng.permutation(len(out))
     return [dict(out[i], index=k) for k, i in enumerate(order[:n])]
 
@@ -162,35 +178,50 @@ def run_case(case: dict[str, Any]) -> list[dict[str, Any]]:
     try:
         res = identify_record(rec, policy=DEFAULT_POLICY.replace(**case.get("policy", {})))
     except InputError as exc:
-        return [dict(base, method=m, given="refused", deserved="none", note=exc.problem,
+        return [dict(base, method=m, given="refused", deserved="none", right=True,
+                     note=exc.problem,
                      model_error=math.nan, small_signal_error=math.nan, grad_error=math.nan,
                      roll_error_pct=math.nan,
                      seconds=time.perf_counter() - t0) for m in ("rls", "smo", "oe")]
     secs = time.perf_counter() - t0
     gf = best_gradient(analysis_view(res.record))[0]
     grad_err = abs(gf.value / eq.roll_gradient - 1) if math.isfinite(gf.value) else math.inf
-    # the static model's roll angle against the truth (what "gradient" would give)
-    e_static = _rms(gf.value * res.record.ay - phi_true) if math.isfinite(gf.value) \
-        else math.inf
     tone = _tone_check(res, eq, case["skew"])
+    tone_ok = tone is not None and abs(tone["gain_error"]) <= TONE_GAIN_TOL and \
+        abs(tone["phase_error_deg"]) <= TONE_PHASE_TOL_DEG
+    # held-out data for "beats the gradient": the same case driven again (another seed,
+    # aligned channels); neither the candidate nor the gradient fit has seen it
+    held = simulate(case["vehicle"], case["manoeuvre"], speed_kmh=case["speed_kmh"],
+                    fs=100.0, sensor=case["sensor"], seed=case["seed"] + HELD_OUT_SEED,
+                    ay_target=case["ay_target"], skew=0.0)
+    held_phi = held.table["roll_angle_true"].to_numpy()
+    e_static_held = _rms(gf.value * held.record.ay - held_phi) if math.isfinite(gf.value) \
+        else math.inf
     rows = []
     for name, r in res.methods.items():
         cand = r.diagnostics.get("candidate_in_record_frame")
         m_err = _model_error(cand, eq)
         deserved = "none"
-        if m_err <= DYN_TOL and cand is not None and cand.is_stable:
-            phi_dyn = roll_angle_offline(cand, res.record)[0]
-            if _rms(phi_dyn - phi_true) < e_static:
+        if case["manoeuvre"] in TONE_MANOEUVRES:
+            deserved = "tone"
+        elif m_err <= DYN_TOL and cand is not None and cand.is_stable:
+            phi_dyn = roll_angle_offline(cand, held.record)[0]
+            if _rms(phi_dyn - held_phi) < e_static_held:
                 deserved = "dynamic"
         if deserved == "none" and grad_err <= GRAD_TOL:
             deserved = "gradient"
         given = r.model_used if (r.valid or r.model_used == "gradient") else "none"
+        if given == "none" and tone is not None:
+            given = "tone"
+        right = given == deserved or (given in ("refused", "tone") and deserved == "none")
+        if deserved == "tone":
+            right = given == "tone" and tone_ok
         phi = r.roll_angle_final
         roll_err = (100 * float(np.max(np.abs(phi - phi_true))) / peak
                     if np.all(np.isfinite(phi)) else math.nan)
         used_grad_err = abs(r.gradient / eq.roll_gradient - 1) if math.isfinite(r.gradient) \
             else math.nan
-        rows.append(dict(base, method=name, given=given, deserved=deserved,
+        rows.append(dict(base, method=name, given=given, deserved=deserved, right=right,
                          verdict=res.identifiability.get("identifiable"), tone=tone,
                          detail=_detail(res, r, eq),
                          model_error=m_err if given == "dynamic" else math.nan,
@@ -211,12 +242,10 @@ def confusion(rows: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
         tot = sum(c[(d, g)] for g in given_cats)
         lines.append(f"| **{d}** | " + " | ".join(str(c[(d, g)]) for g in given_cats)
                      + f" | {tot} |")
-    ok = sum(1 for r in rows if r["given"] == r["deserved"]
-             or (r["given"] == "refused" and r["deserved"] == "none"))
+    ok = sum(1 for r in rows if r["right"])
     false_dyn = [r for r in rows if r["given"] == "dynamic" and r["model_error"] > FALSE_DYN_TOL]
     multi = [r for r in rows if r["manoeuvre"] not in SINGLE_TONE]
-    ok_multi = sum(1 for r in multi if r["given"] == r["deserved"]
-                   or (r["given"] == "refused" and r["deserved"] == "none"))
+    ok_multi = sum(1 for r in multi if r["right"])
     stats = {"n": len(rows), "right": ok, "share_right": ok / max(1, len(rows)),
              "n_multi": len(multi), "right_multi": ok_multi,
              "false_dynamic": len(false_dyn), "false_dynamic_rows": false_dyn}
@@ -244,18 +273,18 @@ def per_verdict(rows: list[dict[str, Any]]) -> list[str]:
 
 
 def by_manoeuvre(rows: list[dict[str, Any]]) -> list[str]:
-    lines = ["| manoeuvre | n | right | given dynamic / gradient / none | deserved dynamic / "
-             "gradient / none |", "|---|---|---|---|---|"]
+    lines = ["| manoeuvre | n | right | given dynamic / gradient / tone / none | deserved "
+             "dynamic / gradient / tone / none |", "|---|---|---|---|---|"]
     for man in MANOEUVRES:
         sel = [r for r in rows if r["manoeuvre"] == man]
         if not sel:
             continue
         g = Counter(r["given"] for r in sel)
         d = Counter(r["deserved"] for r in sel)
-        right = sum(r["given"] == r["deserved"] for r in sel)
+        right = sum(r["right"] for r in sel)
         lines.append(f"| {man} | {len(sel)} | {right} | {g['dynamic']} / {g['gradient']} / "
-                     f"{g['none'] + g['refused']} | {d['dynamic']} / {d['gradient']} / "
-                     f"{d['none']} |")
+                     f"{g['tone']} / {g['none'] + g['refused']} | {d['dynamic']} / "
+                     f"{d['gradient']} / {d['tone']} / {d['none']} |")
     return lines
 
 
@@ -263,9 +292,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=180, help="number of records (default 180)")
-    ap.add_argument("--subset", choices=("report", "calibration", "all"), default="report",
+    ap.add_argument("--subset", choices=("report", "calibration", "all", "extra"),
+                    default="report",
                     help="which records to evaluate: odd indices (report, default), even "
-                         "(calibration, used to choose the thresholds) or all")
+                         "(calibration, used to choose the thresholds), all, or extra: "
+                         "--n more records drawn with another seed, all for calibration "
+                         "(never reported)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--write", action="store_true",
                     help="write docs/benchmarks-verdicts.md (default: print only)")
@@ -291,8 +323,17 @@ def main(argv: list[str] | None = None) -> int:
             DEFAULT_POLICY.replace(**changes)
         except (TypeError, ValueError) as exc:
             ap.error(f"--policy {item!r}: {exc}")
-    cases = [dict(c, policy=changes) for c in grid(args.n)]
-    if args.subset != "all":
+    cases = [dict(c, policy=changes)
+             for c in grid(args.n, seed=EXTRA_SEED if args.subset == "extra" else 2026)]
+    if args.subset == "extra":
+        # a configuration (all but the seed) that is also in the report half is left out:
+        # a deterministic manoeuvre would drive the same truth again
+        def key(c: dict[str, Any]) -> tuple[Any, ...]:
+            return tuple(c[k] for k in ("vehicle", "manoeuvre", "speed_kmh", "sensor", "skew",
+                                        "ay_target", "reference"))
+        report = {key(c) for c in grid(180) if c["index"] % 2 == 1}
+        cases = [c for c in cases if key(c) not in report]
+    if args.subset in ("report", "calibration"):
         parity = 1 if args.subset == "report" else 0
         cases = [c for c in cases if c["index"] % 2 == parity]
     t0 = time.perf_counter()
@@ -326,10 +367,15 @@ def main(argv: list[str] | None = None) -> int:
            + "".join(f" --policy {k}={v}" for k, v in changes.items()) + "` "
            f"({elapsed:.0f} s). Deserved dynamic: the method's model within "
            f"{DYN_TOL:.0%} (k1, k2, k) of the run's ground-truth linear model (least squares on "
-           "the noise-free simulated motion) and its roll "
-           "angle better than the static gradient model's; deserved gradient: the record's "
-           f"gradient fit within {GRAD_TOL:.0%}; else none. Given: the method's "
-           "`model_used` (refused = the input gate refused the record).", "",
+           "the noise-free simulated motion) and its roll angle better than the static "
+           "gradient model's on held-out data (the same case driven again with another "
+           "seed, channels aligned); deserved gradient: the record's "
+           f"gradient fit within {GRAD_TOL:.0%}; deserved tone: a_y at one frequency "
+           f"({', '.join(TONE_MANOEUVRES)}): right when the result uses no model and no "
+           f"gradient and gives the tone's gain and phase within {TONE_GAIN_TOL:.0%} and "
+           f"{TONE_PHASE_TOL_DEG:.0f}° of the truth; else none. Given: the method's "
+           "`model_used` (tone = none, with the tone's gain and phase; refused = the input "
+           "gate refused the record).", "",
            "## Confusion matrix (rows: deserved, columns: given)", "", *conf, "",
            f"- right: {st['right']} of {st['n']} ({st['share_right']:.1%}); target ≥ 95 %",
            f"- right without the single-frequency manoeuvres ({', '.join(SINGLE_TONE)}): "
@@ -352,16 +398,16 @@ def main(argv: list[str] | None = None) -> int:
                 f"in the record): gain error median {100 * np.median(ge):.1f} %, max "
                 f"{100 * np.max(ge):.1f} %; phase error median {np.median(pe):.1f}°, max "
                 f"{np.max(pe):.1f}°. Their verdicts (per method): deserved dynamic / "
-                f"gradient / none {d['dynamic']} / {d['gradient']} / {d['none']}, given "
-                f"{g['dynamic']} / {g['gradient']} / {g['none'] + g['refused']}.", ""]
+                f"gradient / tone / none {d['dynamic']} / {d['gradient']} / {d['tone']} / "
+                f"{d['none']}, given {g['dynamic']} / {g['gradient']} / {g['tone']} / "
+                f"{g['none'] + g['refused']}.", ""]
     if st["false_dynamic_rows"]:
         out += ["## Judged dynamic with a model > 5 % off", ""]
         for r in st["false_dynamic_rows"]:
             out.append(f"- #{r['index']} {r['vehicle']} {r['manoeuvre']} {r['sensor']} skew "
                        f"{1e3 * r['skew']:.0f} ms {r['method']}: {100 * r['model_error']:.1f} %")
         out.append("")
-    wrong = [r for r in rows if r["given"] != r["deserved"] and not
-             (r["given"] == "refused" and r["deserved"] == "none")]
+    wrong = [r for r in rows if not r["right"]]
     if wrong:
         out += ["## Records not given the verdict they deserve", ""]
         for r in wrong:

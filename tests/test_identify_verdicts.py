@@ -6,6 +6,7 @@ the sampled signals are the continuous solution, not the discretisation under te
 """
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -388,3 +389,73 @@ def test_single_frequency_sine_gives_gain_and_phase_there_not_a_model():
     assert tone["gain_deg_per_g"] == pytest.approx(np.degrees(abs(g)) * 9.81, rel=0.02)
     assert tone["phase_deg"] == pytest.approx(np.degrees(np.angle(g)), abs=2.0)
     assert any("one frequency" in r for r in v["reasons"])
+
+
+# -- is the roll linear? ------------------------------------------------------------
+
+@functools.lru_cache(maxsize=4)
+def _digressive_drive(knee: float, slope: float, amplitude: float = 3.0, seed: int = 3,
+                      duration: float = 40.0, oversample: int = 10):
+    """The TRUTH car with dampers whose force rises with slope ``slope`` (of k2) beyond the
+    roll rate ``knee`` [rad/s] (a digressive valve), driven by band-limited random a_y,
+    RK4 on a grid ten times finer than the 100 Hz samples."""
+    rng = np.random.default_rng(seed)
+    n = int(round(duration * FS)) + 1
+    h = 1.0 / (FS * oversample)
+    tf = np.arange((n - 1) * oversample + 1) * h
+    import scipy.signal as ss
+    sos = ss.butter(2, 2.0, fs=1.0 / h, output="sos")
+    w = ss.sosfiltfilt(sos, rng.standard_normal(tf.size))
+    ayf = amplitude * w / np.std(w) * np.clip(tf / 2.0, 0, 1)
+
+    k1_, k2_, k_ = TRUTH.k1, TRUTH.k2, TRUTH.k
+
+    def acc(p: float, v: float, u: float) -> float:
+        a = abs(v)
+        d = a if a < knee else knee + slope * (a - knee)
+        return -k1_ * p - k2_ * math.copysign(d, v) + k_ * u
+
+    p = v = 0.0
+    phi, rr = np.empty(tf.size), np.empty(tf.size)
+    u = ayf.tolist()
+    for i in range(tf.size):
+        phi[i], rr[i] = p, v
+        if i + 1 < tf.size:
+            u0, u1 = u[i], u[i + 1]
+            um = 0.5 * (u0 + u1)
+            a1 = acc(p, v, u0)
+            a2 = acc(p + 0.5 * h * v, v + 0.5 * h * a1, um)
+            v2 = v + 0.5 * h * a1
+            a3 = acc(p + 0.5 * h * v2, v + 0.5 * h * a2, um)
+            v3 = v + 0.5 * h * a2
+            a4 = acc(p + h * v3, v + h * a3, u1)
+            v4 = v + h * a3
+            p += h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
+            v += h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+    s = slice(None, None, oversample)
+    return Record(t=tf[s].copy(), ay=ayf[s].copy(), roll_rate=rr[s].copy(),
+                  roll_angle=phi[s].copy())
+
+
+def test_damping_nonlinearity_is_zero_on_a_linear_roll_and_large_with_digressive_dampers():
+    from rollid.identifiability import damping_nonlinearity
+
+    linear = _digressive_drive(knee=1.0, slope=1.0)          # slope 1: viscous
+    assert abs(damping_nonlinearity(linear)) < 0.01
+    dig = _digressive_drive(knee=0.15, slope=0.3)
+    assert damping_nonlinearity(dig) < -0.1
+
+
+def test_digressive_dampers_refuse_the_dynamics_and_say_why():
+    from rollid.identifiability import assess
+
+    pol = DEFAULT_POLICY
+    assert assess(_digressive_drive(knee=1.0, slope=1.0)).verdict == "dynamic"
+    v = assess(_digressive_drive(knee=0.15, slope=0.3))
+    assert v.figures["damping_nonlinearity"] < -pol.max_damping_nonlinearity
+    assert v.verdict != "dynamic"
+    assert any("damping is not linear" in r for r in v.reasons)
+    # the same drive with the rule off: the check is what refuses it
+    off = assess(_digressive_drive(knee=0.15, slope=0.3),
+                 policy=pol.replace(max_damping_nonlinearity=1.0))
+    assert off.verdict == "dynamic"

@@ -55,6 +55,7 @@ from .signals import (
     bandpass,
     coherent_shares,
     dominant_tone,
+    integrate,
     interleaved_folds,
     welch_spectra,
 )
@@ -68,6 +69,7 @@ __all__ = [
     "assess_windows",
     "best_gradient",
     "cross_validate",
+    "damping_nonlinearity",
     "fit_output_error",
     "gradient_fit",
     "gradient_ok",
@@ -198,6 +200,43 @@ def score_held_out(
     ratio = (sse_d / sse_s if sse_s > 0 else math.inf) if n_scored else math.nan
     r2 = (1.0 - sse_d / sst if sst > 0 else math.nan) if n_scored else math.nan
     return {"cv_ratio": ratio, "r2": r2, "n_scored": n_scored, "n_without_model": n_missing}
+
+
+# -- is the roll linear? -------------------------------------------------------------
+
+def damping_nonlinearity(record: Record, policy: Policy = DEFAULT_POLICY) -> float:
+    """How much the roll damping changes over the roll rates of this record.
+
+    Equation-error fit of φ̈ = −k1·φ − k2·φ̇ − c3·φ̇³ + k·a_y (every term band-passed on
+    ``policy.dynamic_band`` alike, so the linear terms keep their relation; φ from the
+    integrated roll rate, φ̈ from its derivative), returned as c3·r90²/k2 with r90 the
+    90th percentile of |φ̇|: the relative change of the damping coefficient between small
+    roll rates and the record's large ones.  A linear roll (viscous dampers) gives ≈ 0;
+    digressive dampers driven past their knee give a negative value: the damping of a
+    linear model is then an average that depends on how the fit weights large and small
+    roll rates, not a property of the car.  nan when the record is too short.
+    """
+    fs, n = record.fs, record.n
+    ne = int(2 * fs)
+    if n < 3 * ne:
+        return math.nan
+    lo, hi = policy.dynamic_band
+    rr = record.roll_rate - float(np.mean(record.roll_rate))
+    rlp = bandpass(rr, fs, None, hi)          # the roll rate without sensor noise above hi
+
+    def band(x: np.ndarray) -> np.ndarray:
+        return bandpass(x, fs, lo, hi)
+
+    br = band(rr)
+    x = np.column_stack([-band(integrate(rr, 1.0 / fs)), -br, -band(rlp ** 3),
+                         band(record.ay)])[ne:n - ne]
+    y = np.gradient(br, 1.0 / fs)[ne:n - ne]
+    try:
+        th, *_ = np.linalg.lstsq(x, y, rcond=None)
+    except np.linalg.LinAlgError:
+        return math.nan
+    r90 = float(np.percentile(np.abs(rlp[ne:n - ne]), 90))
+    return float(th[2] * r90 ** 2 / th[1]) if th[1] > 0 else math.nan
 
 
 # -- the verdict -------------------------------------------------------------------
@@ -361,6 +400,14 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
                    f"coherent a_y power above {0.5 * fn_ref:.2f} Hz (< "
                    f"{policy.min_dynamic_share:.0%}); such data carry k/k1 but not k1, k2 "
                    "separately")
+    nl = damping_nonlinearity(record, policy)
+    figs["damping_nonlinearity"] = nl
+    if abs(nl) > policy.max_damping_nonlinearity:
+        dyn.append(f"the roll damping is not linear: it changes by {nl:+.0%} between small "
+                   f"roll rates and this record's large ones (> "
+                   f"{policy.max_damping_nonlinearity:.0%}; digressive dampers past their "
+                   "knee): a linear model's k2 is then an average that depends on the fit, "
+                   "not the car's")
     cv = cross_validate(record, f_n_hint=f_n_hint, fit_dynamic=fit_dynamic,
                         start=oe.model_in_frame, policy=policy)
     figs.update({"cv_ratio": cv["cv_ratio"], "cv_r2_static": cv["cv_r2_static"],

@@ -76,6 +76,14 @@ class Policy:
         count of right verdicts (242/270) and one more judged dynamic > 5 % off: skewed SUV
         steps at 4 m/s², compensated right, then have k2 5–9 % below the ground-truth
         linear model (the nonlinear dampers' best linear k2 depends on the fit).
+    max_damping_nonlinearity : relative change of the roll damping between small and the
+        record's large roll rates (:func:`rollid.identifiability.damping_nonlinearity`:
+        a cubic roll-rate term fitted beside the linear model) above which the dynamics
+        are refused: the roll is then not linear and the linear model's k2 depends on
+        how it is fitted.  Calibrated on the calibration half of
+        ``benchmarks/verdicts.py`` (run with the rule off, every threshold scored on the
+        saved figures): 0.04–0.06 give the most right verdicts (254/270) and none judged
+        dynamic > 5 % off (4 with the rule off; 0.07–0.09: 251, 2); 0.05 is inside.
     max_fn_spread, max_zeta_spread : relative fold disagreement of f_n and ζ (only
         where both folds carry dynamic excitation, see ``min_fold_share``).
     min_fold_share : share of the record's band-passed a_y energy a fold must hold
@@ -163,6 +171,7 @@ class Policy:
     max_zeta_sd: float = 0.25
     max_skew_k2: float = 0.12
     transient_skew: float = 0.0
+    max_damping_nonlinearity: float = 0.05
     max_fn_spread: float = 0.10
     max_zeta_spread: float = 0.25
     min_fold_share: float = 0.2
