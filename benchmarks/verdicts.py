@@ -6,30 +6,34 @@ the sensor presets' biases, half the records without the reference roll angle, s
 seeds), runs ``identify_record`` with its defaults on each, and compares, per record and
 method, the verdict the method gives (its ``model_used``) with the one the record deserves:
 
-- **dynamic** when the method's dynamic model (its candidate, accepted or not) is within
-  3 % in k1, k2 and k of the run's ground-truth linear model (``run.meta
+- **tone** for a record whose a_y is at one frequency (the ISO 7401 continuous sine),
+  whatever its models: gain and phase at one frequency are two numbers for three
+  unknowns and a skew, so what it can honestly say is that gain and phase (issue 8,
+  item 5), not a model or a gradient that happens to be close.  Given "tone": no model
+  and no gradient used, and the verdict states the tone's gain and phase; it is right
+  only if they are within 1 % and 1° of the truth there;
+- **dynamic** otherwise, when the method's dynamic model (its candidate, accepted or
+  not) is within 3 % in k1, k2 and k of the run's ground-truth linear model (``run.meta
   ["ground_truth_fit"]``: the least-squares roll model of the noise-free simulated motion,
   the best any linear model can do on that run), *and* it beats the static gradient model
   on held-out data: on a second drive of the same car, manoeuvre, speed, a_y level and
   sensor (another seed, aligned channels) that neither fit has seen, its roll angle is
-  closer to the true roll angle than the record's gradient fit times a_y;
+  closer to the true roll angle than the record's gradient fit times a_y (only random
+  steering draws its steering from the seed; for the deterministic manoeuvres the
+  motion repeats and the sensor noise is new);
 - **gradient** otherwise, when the record's gradient fit (``best_gradient``) is within
   5 % of that model's k/k1;
-- **tone** for a record whose a_y is at one frequency (the ISO 7401 continuous sine):
-  gain and phase at one frequency are two numbers for three unknowns and a skew, so what
-  it can honestly say is that gain and phase (issue 8, item 5), not a model or a
-  gradient that happens to be close.  Given "tone": no model and no gradient used, and
-  the verdict states the tone's gain and phase; it is right only if they are within
-  1 % and 1° of the truth there;
 - **none** otherwise.
 
 It prints the confusion matrix, the parameter and roll-angle errors per verdict given,
 and the two targets: no record judged dynamic whose model is > 5 % off; ≥ 95 % of the
 records get the verdict they deserve.  Records are split by index parity: the even
 ones ("calibration") were used to choose the thresholds of ``rollid.policy.Policy``, the
-odd ones ("report") were not; the docs quote the report half.
+odd ones ("report") were not; the docs quote the report half.  ``--subset extra``: --n
+more records from another grid seed (configurations of the report half left out), for
+calibration only.
 
-Run:  python benchmarks/verdicts.py [--n 180] [--subset report|calibration|all]
+Run:  python benchmarks/verdicts.py [--n 180] [--subset report|calibration|all|extra]
       [--jobs 1] [--write]       (--write: docs/benchmarks-verdicts.md)
 """
 
