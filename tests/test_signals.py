@@ -84,8 +84,8 @@ def test_streaming_chunks_equal_one_call(q):
         out.append(y)
         got = np.concatenate(out)
         assert got.size == whole.size
-        # the same products summed in the same order; BLAS may round the last bit apart
-        np.testing.assert_allclose(got, whole, rtol=0, atol=1e-14 * max(1.0, np.abs(x).max()))
+        # the same products summed in the same order: bit for bit
+        np.testing.assert_array_equal(got, whole)
 
 
 def test_state_of_another_factor_is_refused():

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba as nb
 import numpy as np
 import scipy.interpolate
 import scipy.signal
@@ -66,6 +67,22 @@ def antialias_taps(q: int) -> np.ndarray:
     return h / h.sum()
 
 
+@nb.njit(cache=True)
+def _fir_down(buf, h, q, m):  # pragma: no cover - compiled
+    """y[j] = Σ_k h[k]·buf[j·q + k] for j < m, the symmetric taps folded (h[k] = h[2L − k]):
+    only the kept outputs are computed, each summed in the same order whatever the
+    chunking (so chunked and whole-record outputs are bit-identical)."""
+    half = h.size // 2
+    y = np.empty(m)
+    for j in range(m):
+        o = j * q
+        acc = h[half] * buf[o + half]
+        for k in range(half):
+            acc += h[k] * (buf[o + k] + buf[o + 2 * half - k])
+        y[j] = acc
+    return y
+
+
 _STATE_HEADER = 3   # zf = [q, L, started (0/1), buffered input, left padding included ...]
 
 
@@ -87,8 +104,8 @@ def decimate(x: np.ndarray | None, q: int, zi: np.ndarray | None = None, *,
     (``x`` may be ``None`` or empty).  A zero-phase filter needs L = len(taps)//2 input
     samples after an output's centre, so a chunk's last outputs come with the next chunk
     (or the final call); the concatenated outputs of any chunking are bit-identical to
-    one call on the whole record.  The state is a small float64 array (it pickles; at
-    most 2·L + q + 3 values).
+    one call on the whole record (one compiled loop, the same sums in the same order).
+    The state is a small float64 array (it pickles; at most 2·L + q + 3 values).
     """
     q = int(q)
     h = antialias_taps(q)
@@ -112,19 +129,7 @@ def decimate(x: np.ndarray | None, q: int, zi: np.ndarray | None = None, *,
     if final and started:
         buf = np.concatenate([buf, np.full(half, buf[-1])])
     m = (buf.size - h.size) // q + 1 if buf.size >= h.size else 0
-    y = np.zeros(m)
-    if m:
-        # polyphase as matrix-vector products: the buffer seen as rows of q samples (no
-        # copy), the taps zero-padded to R whole rows; y = Σ_r rows[r:r+m] @ taps[r]
-        rows_h = -(-h.size // q)
-        taps = np.zeros(rows_h * q)
-        taps[:h.size] = h
-        taps = taps.reshape(rows_h, q)
-        need = (m - 1 + rows_h) * q
-        src = buf[:need] if buf.size >= need else np.concatenate([buf, np.zeros(need - buf.size)])
-        rows = src.reshape(-1, q)
-        for r in range(rows_h):
-            y += rows[r:r + m] @ taps[r]
+    y = _fir_down(buf, h, q, m) if m else np.zeros(0)
     rest = np.zeros(0) if final else buf[m * q:]
     zf = np.concatenate([[float(q), float(half), 1.0 if started and not final else 0.0],
                          rest])
