@@ -13,7 +13,9 @@
 3. `python -m rollid identify FILE.parquet --json OUT` as a new process (start to results
    written) on one hour at 1 kHz (3.6 M samples) with the identifiability check, in
    samples per second of wall time and of the process's own CPU time (user + sys, from
-   os.wait4). Target 2 M samples/s on one core. `--identify-only` runs this part alone.
+   os.wait4). Target 2 M samples/s on one core. Then the same steps (imports, read, each
+   stage of identify_record, scores, JSON) timed one by one in a second process: where
+   the CPU time goes. `--identify-only` runs this part alone.
 
 The machine is shared: the load average before each part is printed with it.
 
@@ -111,8 +113,51 @@ def identify_end_to_end(folder: Path) -> dict:
     if rc != 0 or not out.exists():
         raise SystemExit(f"rollid identify failed ({rc}): {tail}")
     cpu = usage.ru_utime + usage.ru_stime
+    stages = identify_stages(path, folder / "hour-stages.json", env)
     return {"samples": n, "wall_s": wall, "rate": n / wall, "cpu_s": cpu,
-            "cpu_rate": n / cpu, "load": before}
+            "cpu_rate": n / cpu, "load": before, "stages": stages}
+
+
+#: The CLI's steps, one after the other in a fresh process, each timed in CPU seconds:
+#: the same calls `rollid identify FILE --json OUT` makes (cli/identify.py), so the stages
+#: add up to about the end-to-end CPU time above.
+_STAGES = r"""
+import json, sys, time
+cpu = time.process_time
+c = cpu()
+import rollid.cli.identify  # noqa: F401  (what `python -m rollid identify` imports)
+from rollid.identify import identify_record
+from rollid.io import read_records, results_dict, results_document
+from rollid.io.safe_write import write_text
+out = {"imports": cpu() - c}
+c = cpu()
+rec, = read_records(sys.argv[1])
+out["read"] = cpu() - c
+marks = []
+ident = identify_record(rec, progress=lambda name: marks.append((name, cpu())))
+marks.append(("end", cpu()))
+for (name, a), (_, b) in zip(marks[:-1], marks[1:]):
+    out["identify: " + name] = b - a
+c = cpu()
+data = results_dict(ident)
+out["results (scores)"] = cpu() - c
+c = cpu()
+write_text(sys.argv[2], json.dumps(results_document([data]), indent=2, allow_nan=False))
+out["JSON written"] = cpu() - c
+print(json.dumps(out))
+"""
+
+
+def identify_stages(path: Path, out: Path, env: dict) -> dict[str, float]:
+    """CPU seconds per step of `rollid identify` (imports, read, each stage of
+    identify_record, the results' scores, the JSON) in a fresh process."""
+    res = subprocess.run([sys.executable, "-c", _STAGES, str(path), str(out)], env=env,
+                         capture_output=True, text=True, check=False)
+    if res.returncode != 0:
+        raise SystemExit(f"stage timing failed: {res.stderr[-500:]}")
+    import json
+
+    return json.loads(res.stdout.strip().splitlines()[-1])
 
 
 def main(argv=None):
@@ -132,6 +177,7 @@ def main(argv=None):
               f" ({e2e['rate'] / 1e6:.3f} M samples/s), CPU user+sys {e2e['cpu_s']:.2f} s "
               f"({e2e['cpu_rate'] / 1e6:.3f} M samples per CPU-second; target 2.0), "
               f"{e2e['load']}")
+        print("\n".join(_stage_lines(e2e["stages"])))
         return 0
     with tempfile.TemporaryDirectory(prefix="rollid-bench-batch-") as tmp:
         folder = Path(tmp)
@@ -197,10 +243,22 @@ def main(argv=None):
             f"| {e2e['samples']} | {e2e['wall_s']:.2f} | {e2e['rate'] / 1e6:.3f} | "
             f"{e2e['cpu_s']:.2f} | {e2e['cpu_rate'] / 1e6:.3f} | 2.0 | {e2e['load']} |", "",
             f"Target ≥ 2 M samples/s on one core (judged by CPU time): "
-            f"{'met' if e2e['cpu_rate'] >= 2e6 else 'NOT met'}.", ""]
+            f"{'met' if e2e['cpu_rate'] >= 2e6 else 'NOT met'}.", "",
+            "Where the CPU time goes: the same steps in a second fresh process, each timed "
+            "(CPU s; `identify:` rows are the stages of `identify_record`, named by its "
+            "progress callback; the run's own numba kernels come from the disk cache).", "",
+            *_stage_lines(e2e["stages"]), ""]
     text = "\n".join(lines)
     print("\n" + text)
     write(args, text)
+
+
+def _stage_lines(stages: dict[str, float]) -> list[str]:
+    total = sum(stages.values())
+    rows = ["| step | CPU s | share |", "|---|---:|---:|"]
+    rows += [f"| {k} | {v:.2f} | {v / total:.0%} |" for k, v in stages.items()]
+    rows.append(f"| total | {total:.2f} | 100% |")
+    return rows
 
 
 if __name__ == "__main__":
