@@ -138,9 +138,12 @@ def test_online_intervals_use_the_one_definition(drive):
     for m in ("rls", "smo"):
         r = res[m]
         assert r.uncertainty["basis"]
-        # the figures' intervals are the delta method of the (k1, k2, k) covariance alone
+        # the figures' intervals are the delta method of the (k1, k2, k) covariance
         cov = np.diag([r.uncertainty["sd"][n] ** 2 for n in ("k1", "k2", "k")])
-        again = intervals(r.model, cov)
+        # ... widened by the bootstrap bias the method reports
+        bias = r.diagnostics["covariance"]["bias"]
+        assert bias is not None and r.uncertainty["bias"]["k1"] == pytest.approx(bias[0])
+        again = intervals(r.model, cov, bias=np.array(bias))
         for n in ("k1", "k2", "k"):
             assert again[f"{n}_ci95"] == pytest.approx(r.uncertainty[f"{n}_ci95"])
     # smo's k is Method 1's: the same interval
@@ -170,3 +173,34 @@ def test_model_error_is_named_where_the_car_is_not_linear(drive):
     r = identify_record(Record(t=drive.t, ay=ay, roll_rate=rr, source="linear"),
                         methods=("oe",), check=False)["oe"]
     assert r.diagnostics["input_correlation"]["p"] > 0.01 and r.reasons == ("ok",)
+
+
+def test_interval_with_a_bias_holds_the_estimate_and_its_correction():
+    m = RollModel(120.0, 7.5, 0.95)
+    cov = np.diag([1.0, 0.01, 1e-4])
+    plain = intervals(m, cov)
+    wide = intervals(m, cov, bias=np.array([2.0, -0.1, 0.0]))
+    lo, hi = plain["k1_ci95"]
+    # k1 biased high by 2: the interval reaches 2 lower, its upper end stays
+    assert wide["k1_ci95"] == pytest.approx([lo - 2.0, hi])
+    assert wide["k2_ci95"] == pytest.approx([plain["k2_ci95"][0], plain["k2_ci95"][1] + 0.1])
+    assert wide["k_ci95"] == pytest.approx(plain["k_ci95"])
+    assert wide["bias"]["k1"] == pytest.approx(2.0) and wide["sd"] == plain["sd"]
+
+
+def test_bootstrap_bias_predicts_the_errors_in_variables_bias_of_oe(drive):
+    # a_y noise 0.3 m/s² (15× the benchmark's) biases the output-error fit's k low
+    # (errors in variables); the bootstrap bias, from one record each, predicts the
+    # mean error over the runs
+    errs, preds = [], []
+    for seed in range(600, 616):
+        rng = np.random.default_rng(seed)
+        rr = drive.roll_rate + math.radians(0.1) * rng.standard_normal(drive.t.size)
+        ay = drive.ay + 0.3 * rng.standard_normal(drive.t.size)
+        r = identify_record(Record(t=drive.t, ay=ay, roll_rate=rr, source="linear"),
+                            methods=("oe",), check=False)["oe"]
+        errs.append(r.model.k - TRUE.k)
+        preds.append(r.diagnostics["bias"][2])
+    se = np.std(errs, ddof=1) / math.sqrt(len(errs))
+    assert np.mean(preds) < -2 * se                               # a real bias, low, …
+    assert abs(np.mean(errs) - np.mean(preds)) < 2.5 * se          # … and predicted

@@ -446,7 +446,8 @@ def _smo_model(record: Record, config: str, options: dict[str, Any], k: float | 
 
 
 def _run_rls(record: Record, config: str, options: dict[str, Any],
-             check: _Check | None = None, policy: Policy = DEFAULT_POLICY) -> MethodResult:
+             check: _Check | None = None, policy: Policy = DEFAULT_POLICY,
+             bias: bool = True) -> MethodResult:
     est = _rls_estimator(record, config, options)
     # the result's series, and what the covariance needs once (then let go)
     out, state = run_chunked(est, record.ay, record.roll_rate,
@@ -474,27 +475,130 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
                   *(series.part(i) for i in range(len(RLS_SERIES))), diag, check, held,
                   policy)
     del rows
-    return _with_uncertainty(res, record, cov, RLS_BASIS)
+    b = None
+    if bias and cov is not None and np.all(np.isfinite(cov)):
+        # (not when Method 1 only gives another method its k or start)
+        b = _bootstrap_bias(record, model, lambda a, r: _rls_fit(record.dt, config,
+                                                                 options, a, r))
+        diag["covariance"]["bias"] = b
+    return _with_uncertainty(res, record, cov, RLS_BASIS, b)
 
 
 #: How the online methods' intervals are formed (``uncertainty["basis"]``).
 RLS_BASIS = ("recursive least squares: final P (the weighted least squares of its "
              "forgetting) scaled by the equation-error residual's smoothed spectrum; delta "
-             "method through the pole mapping")
+             "method through the pole mapping; widened to hold the estimate corrected for "
+             "its bootstrap bias (noise at the channels' noise floors)")
 SMO_BASIS = ("observer: its injection regression's covariance scaled by the residual's "
-             "smoothed spectrum, plus the prior k's variance through d(k1, k2)/dk")
+             "smoothed spectrum, plus the prior k's variance through d(k1, k2)/dk; widened "
+             "to hold the estimate corrected for its bootstrap bias (noise at the "
+             "channels' noise floors)")
 
 
 def _with_uncertainty(res: MethodResult, record: Record, cov: np.ndarray | None,
-                      basis: str) -> MethodResult:
+                      basis: str, bias: Any = None) -> MethodResult:
     """The method's intervals (body frame) from the covariance of its record-frame
-    (k1, k2, k), when its model is the valid answer."""
+    (k1, k2, k) and, when known, its estimated bias (record frame), when its model is
+    the valid answer."""
     if cov is None or not res.valid or res.model is None or not np.all(np.isfinite(cov)):
         return res      # no covariance (e.g. the paper's delayed solve): null intervals
+    from .model import G
     from .uncertainty import intervals, road_to_body_covariance
 
-    body_cov = road_to_body_covariance(cov) if record.ay_frame == "road" else cov
-    return res.replace(uncertainty=intervals(res.model, body_cov, basis=basis))
+    road = record.ay_frame == "road"
+    body_cov = road_to_body_covariance(cov) if road else cov
+    b = None
+    if bias is not None:
+        b = np.asarray(bias, float)
+        if road:
+            b = np.array([b[0] + G * b[2], b[1], b[2]])    # k1 = k1' + g·k, linear
+    return res.replace(uncertainty=intervals(res.model, body_cov, basis=basis, bias=b))
+
+
+#: The bootstrap bias (:func:`_bootstrap_bias`) simulates its synthetic truth at no
+#: less than ``BOOT_FINE_FS`` [Hz] and on at most ``BOOT_FINE_MAX`` fine samples (35 min of
+#: record): an errors-in-variables bias does not shrink with the record's length.
+BOOT_FINE_FS = 1000.0
+BOOT_FINE_MAX = 1 << 21
+#: Its noise seed: the same synthetic noise for every method and every run.
+BOOT_SEED = 2012
+#: Cut-off [Hz] of the zero-phase low-pass that makes its noise-free input from a_y.
+BOOT_INPUT_HZ = 10.0
+
+
+def _synthetic_rate(model: RollModel, ay: np.ndarray, dt: float) -> np.ndarray:
+    """The roll rate of ``model`` for a_y at the samples, simulated ``up``× finer than
+    sampled (a_y interpolated by a polyphase FIR) and started in steady state: a car's
+    a_y is smooth, not linear between samples, and a method's discretisation error
+    depends on which (at 100 Hz the observer's k1 moved by 4 sd between the two)."""
+    import scipy.signal
+
+    up = max(1, math.ceil(BOOT_FINE_FS * dt - 1e-9))
+    ayu = scipy.signal.resample_poly(ay, up, 1) if up > 1 else ay
+    n0 = max(1, min(ay.size, int(round(INITIAL_WINDOW / dt))))
+    x = (model.roll_gradient * float(np.mean(ay[:n0])), 0.0)
+    out = np.empty(ay.size)
+    step = up * (1 << 14)
+    for i in range(0, ay.size * up, step):
+        phi, rate = model.simulate(ayu[i:i + step + 1], dt / up, x)
+        out[i // up:(i + step) // up] = rate[:step:up][:out.size - i // up]
+        x = (float(phi[-1]), float(rate[-1]))
+    return out
+
+
+def _bootstrap_bias(record: Record, model: RollModel,
+                    fit: Callable[[np.ndarray, np.ndarray], np.ndarray | None]
+                    ) -> list[float] | None:
+    """A method's bias E[θ̂] − θ in record-frame (k1, k2, k), by a parametric bootstrap
+    with one antithetic pair (Efron & Tibshirani 1993, §10.6; Hammersley & Morton 1956).
+
+    The method's own model is taken as the truth: its roll rate for the measured a_y
+    (low-passed at ``BOOT_INPUT_HZ``, zero phase, as the noise-free input), simulated
+    finer than sampled (:func:`_synthetic_rate`); both channels then get white noise at
+    the level of their measured noise floors (:func:`rollid.uncertainty.noise_floor`),
+    once +n and once −n, and ``fit`` (the method, rerun) estimates from each.  The mean
+    of the two less the model is the bias; the pair cancels the part linear in the
+    noise (the estimate's scatter, which the covariance already holds), leaving the
+    part even in it — the errors-in-variables bias of noisy regressors (the roll rate
+    in an equation error, a_y in any fit), the gate's choice of samples, the curvature
+    of the map to (k1, k2, k) — and the method's discretisation error.  Not in it:
+    offsets, coloured disturbances, model error.  None when a noise floor or a refit
+    is missing."""
+    import scipy.signal
+
+    from .uncertainty import noise_floor
+
+    up = max(1, math.ceil(BOOT_FINE_FS * record.dt - 1e-9))
+    n = min(record.n, BOOT_FINE_MAX // up)
+    ay = np.ascontiguousarray(record.ay[:n], dtype=float)
+    var = (noise_floor(ay, record.dt), noise_floor(record.roll_rate[:n], record.dt))
+    if not all(math.isfinite(v) for v in var):
+        return None
+    sos = scipy.signal.butter(4, min(BOOT_INPUT_HZ, 0.4 / record.dt), fs=1.0 / record.dt,
+                              output="sos")
+    ay = scipy.signal.sosfiltfilt(sos, ay)
+    rr0 = _synthetic_rate(model, ay, record.dt)
+    rng = np.random.default_rng(BOOT_SEED)
+    na = math.sqrt(var[0]) * rng.standard_normal(n)
+    nr = math.sqrt(var[1]) * rng.standard_normal(n)
+    fits = []
+    for sgn in (1.0, -1.0):
+        try:
+            th = fit(ay + sgn * na, rr0 + sgn * nr)
+        except (InputError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            th = None
+        if th is None or not np.all(np.isfinite(th)):
+            return None
+        fits.append(np.asarray(th, float))
+    return (0.5 * (fits[0] + fits[1]) - np.array([model.k1, model.k2, model.k])).tolist()
+
+
+def _k_bias(rls_result: MethodResult | None) -> float | None:
+    """Method 1's bootstrap bias of k (record frame), None when it has none."""
+    if rls_result is None:
+        return None
+    b = (rls_result.diagnostics.get("covariance") or {}).get("bias")
+    return float(b[2]) if b is not None else None
 
 
 def _k_variance(rls_result: MethodResult | None, record: Record) -> float:
@@ -507,9 +611,10 @@ def _k_variance(rls_result: MethodResult | None, record: Record) -> float:
 
 def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
              k_source: str, check: _Check | None = None, policy: Policy = DEFAULT_POLICY,
-             rls_options: dict[str, Any] | None = None, k_var: float = 0.0) -> MethodResult:
-    """Method 2 with a fixed prior k; ``k_var`` its variance (Method 1's, or 0 for a k
-    the user gives, which is taken as exact) for the intervals."""
+             rls_options: dict[str, Any] | None = None, k_var: float = 0.0,
+             k_bias: float | None = None) -> MethodResult:
+    """Method 2 with a fixed prior k; ``k_var`` its variance and ``k_bias`` its bootstrap
+    bias (Method 1's; a k the user gives is taken as exact) for the intervals."""
     from .estimators.observer import SlidingModeObserver
 
     if config == "paper":
@@ -548,7 +653,42 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
     res = res.replace(diagnostics={**res.diagnostics, "covariance": cdiag})
     basis = SMO_BASIS + (" (k given: taken as exact)" if k_source == "user" else
                          " (k and its variance from Method 1)")
-    return _with_uncertainty(res, record, cov, basis)
+    bias = None
+    if np.all(np.isfinite(cov)):
+        bias = _bootstrap_bias(record, model, lambda a, r: _smo_fit(
+            record.dt, config, options, None if k_source == "rls" else float(k),
+            dict(rls_options or {}), a, r))
+        if bias is not None and k_source == "rls":
+            # k is Method 1's number: its bias (and so its interval) is Method 1's too
+            bias = None if k_bias is None else [bias[0], bias[1], k_bias]
+        cdiag["bias"] = bias
+    return _with_uncertainty(res, record, cov, basis, bias)
+
+
+def _rls_fit(dt: float, config: str, options: dict[str, Any], ay: np.ndarray,
+             rr: np.ndarray) -> np.ndarray | None:
+    """Method 1's final (k1, k2, k) on signals (for the bootstrap bias)."""
+    est = (RecursiveLeastSquares.paper(dt, **options) if config == "paper"
+           else RecursiveLeastSquares(dt, **options))
+    _, state = run_chunked(est, ay, rr)
+    m, _ = est.model(state)
+    return None if m is None else np.array([m.k1, m.k2, m.k])
+
+
+def _smo_fit(dt: float, config: str, options: dict[str, Any], k: float | None,
+             rls_options: dict[str, Any], ay: np.ndarray, rr: np.ndarray
+             ) -> np.ndarray | None:
+    """Method 2's final (k1, k2, k) on signals, k from Method 1 on them when None."""
+    from .estimators.observer import SlidingModeObserver
+
+    if k is None:
+        th = _rls_fit(dt, config, rls_options, ay, rr)
+        if th is None or not th[2] > 0:
+            return None
+        k = float(th[2])
+    cls = SlidingModeObserver.paper if config == "paper" else SlidingModeObserver
+    out, _ = run_chunked(cls(dt, k, **options), ay, rr, ("k1", "k2"), last=True)
+    return np.array([out["k1"], out["k2"], k], float)
 
 
 # -- preprocessing ------------------------------------------------------------------------
@@ -1026,7 +1166,8 @@ def _run_methods(record: Record, methods: tuple[str, ...], config: str,
     if "rls" in methods or k_user is None:
         if progress:
             progress("rls")
-        rls_result = _run_rls(record, config, rls, chk, policy)
+        rls_result = _run_rls(record, config, rls, chk, policy,
+                              bias="rls" in methods or "smo" in methods)
         if "rls" in methods:
             results["rls"] = rls_result
     if "smo" in methods:
@@ -1045,7 +1186,8 @@ def _run_methods(record: Record, methods: tuple[str, ...], config: str,
                 # k is the same in both a_y frames; the candidate is used even where the
                 # dynamic model is not identifiable, so the observer's answer is judged too
                 results["smo"] = _run_smo(record, config, cand.k, smo, "rls", chk, policy,
-                                          rls, k_var=_k_variance(rls_result, record))
+                                          rls, k_var=_k_variance(rls_result, record),
+                                          k_bias=_k_bias(rls_result))
         else:
             results["smo"] = _run_smo(record, config, k_user, smo, "user", chk, policy, rls)
     if "oe" in methods:
@@ -1163,7 +1305,32 @@ def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollMod
     if warn:
         out = out.replace(reasons=tuple(x for x in out.reasons if x != "ok")
                           + (f"warning: {warn}",))
-    return out.replace(uncertainty=res.uncertainty)
+    # the intervals, widened to hold the fit corrected for its bootstrap bias (a_y noise
+    # enters an output-error fit as errors in variables)
+    src, edge = (check.view, 10 if check.decimation > 1 else 0) \
+        if check is not None and "fit_fs" not in options else (record, None)
+    bias = _bootstrap_bias(src, model, lambda a, r: _oe_refit(options, a, r, src.dt, edge,
+                                                              model))
+    if bias is None:
+        return out.replace(uncertainty=res.uncertainty)
+    out = out.replace(diagnostics={**out.diagnostics, "bias": bias})
+    return _with_uncertainty(out, record, res.fit.cov, res.uncertainty["basis"] + OE_BIAS,
+                             bias)
+
+
+OE_BIAS = ("; widened to hold the fit corrected for its bootstrap bias (noise at the "
+           "channels' noise floors)")
+
+
+def _oe_refit(options: dict[str, Any], ay: np.ndarray, rr: np.ndarray, dt: float,
+              edge: int | None, start: RollModel) -> np.ndarray | None:
+    """Method 3's (k1, k2, k) on signals, from ``start`` (for the bootstrap bias)."""
+    from .estimators.oe import OutputError
+
+    fit = OutputError(**options).fit_segments([(ay, rr, dt, None, edge)], start=start,
+                                             search=False, covariance=False)
+    m = fit.model
+    return np.array([m.k1, m.k2, m.k]) if fit.success else None
 
 
 def identify(

@@ -117,7 +117,7 @@ def fit_record(
         for f in (0, 1):
             try:
                 ff = est.fit_segments([(ay, roll_rate, dt, fold == f, edge)],
-                                     start=fit.model, search=False)
+                                     start=fit.model, search=False, covariance=False)
                 ok = ff.success and ff.model.is_stable
             except (ValueError, np.linalg.LinAlgError):
                 ok = False

@@ -36,7 +36,7 @@ import numpy as np
 from .model import G, RollModel
 
 __all__ = ["CI_KEYS", "SMOOTH_HZ", "Z95", "figure_values", "intervals", "road_to_body_covariance",
-           "input_correlation", "sandwich", "spectral_meat", "spectral_meat_blocks"]
+           "input_correlation", "noise_floor", "sandwich", "spectral_meat", "spectral_meat_blocks"]
 
 #: Two-sided 95 % quantile of the standard normal distribution.
 Z95 = 1.959963984540054
@@ -90,13 +90,28 @@ def road_to_body_covariance(cov_road: np.ndarray) -> np.ndarray:
     return t @ np.asarray(cov_road, float) @ t.T
 
 
-def intervals(model: RollModel, cov: np.ndarray, *, basis: str = "") -> dict[str, Any]:
+def intervals(model: RollModel, cov: np.ndarray, *, basis: str = "",
+              bias: np.ndarray | None = None) -> dict[str, Any]:
     """``{"k1_ci95": [lo, hi], ..., "basis": basis}`` for a body-frame model and the
-    covariance of its (k1, k2, k); ``sd`` holds the standard deviations."""
+    covariance of its (k1, k2, k); ``sd`` holds the standard deviations.
+
+    ``bias``: an estimate b of the estimator's bias E[θ̂] − θ in (k1, k2, k) (body
+    frame), e.g. the errors-in-variables bias of an equation-error fit from the
+    channels' noise floors.  The interval of each figure is then widened on that side
+    to also hold the bias-corrected value: [min(f(θ̂), f(θ̂ − b)) − z·sd,
+    max(f(θ̂), f(θ̂ − b)) + z·sd] — the estimate stays the method's own, the interval
+    covers it and its correction (``bias`` in the output: f(θ̂) − f(θ̂ − b) per figure).
+    """
     cov = np.asarray(cov, float)
     theta = np.array([model.k1, model.k2, model.k])
+    corr = None
+    if bias is not None:
+        b = np.asarray(bias, float)
+        if b.shape == (3,) and np.all(np.isfinite(b)) and theta[0] - b[0] > 0:
+            corr = theta - b
     out: dict[str, Any] = {}
     sds: dict[str, float] = {}
+    biases: dict[str, float] = {}
     ok = cov.shape == (3, 3) and bool(np.all(np.isfinite(cov)))
     for key, f in _FIG.items():
         if not ok or model.k1 <= 0:
@@ -113,8 +128,15 @@ def intervals(model: RollModel, cov: np.ndarray, *, basis: str = "") -> dict[str
         val = f(*theta)
         sd = math.sqrt(max(float(grad @ cov @ grad), 0.0))
         sds[key] = sd
-        out[f"{key}_ci95"] = [float(val - Z95 * sd), float(val + Z95 * sd)]
+        lo = hi = val
+        if corr is not None:
+            vc = f(*corr)
+            biases[key] = float(val - vc)
+            lo, hi = min(val, vc), max(val, vc)
+        out[f"{key}_ci95"] = [float(lo - Z95 * sd), float(hi + Z95 * sd)]
     out["sd"] = sds
+    if corr is not None:
+        out["bias"] = biases
     out["basis"] = basis
     return out
 
@@ -255,6 +277,37 @@ def sandwich(x: np.ndarray, r: np.ndarray, dt: float, *, weights: np.ndarray | N
     return hinv @ spectral_meat(x, r, dt, weights=weights, smooth_hz=smooth_hz) @ hinv
 
 
+#: Band of the spectrum, as fractions of the Nyquist frequency, whose level
+#: :func:`noise_floor` takes as a channel's white measurement noise: far above roll
+#: dynamics (< 5 Hz) at any rate a record has (≥ 20 Hz).
+FLOOR_BAND = (0.55, 0.95)
+
+
+def noise_floor(x: np.ndarray, dt: float, band: tuple[float, float] = FLOOR_BAND) -> float:
+    """Variance per sample of a channel's white measurement noise, from its spectrum's
+    level in ``band`` (fractions of Nyquist): the median over that band of the Welch
+    spectrum (segments of 256 samples; at most 8 stretches of 2¹⁴ samples spread over a
+    long record), σ² = PSD·fs/2.  Signal in that band (vibration) counts as noise, so a
+    bias estimated from it errs on the large side; noise filtered before sampling counts
+    less than it is.
+    """
+    import scipy.signal
+
+    x = np.asarray(x, float)
+    n = x.size
+    if n < 512:
+        return math.nan
+    chunk = 1 << 14
+    starts = [0] if n <= chunk else np.linspace(0, n - chunk, min(8, n // chunk)).astype(int)
+    psd = None
+    for s0 in starts:
+        f, p = scipy.signal.welch(x[s0:s0 + chunk], fs=1.0 / dt, nperseg=256)
+        psd = p if psd is None else psd + p
+    nyq = 0.5 / dt
+    sel = (f >= band[0] * nyq) & (f <= band[1] * nyq)
+    return float(np.median(psd[sel]) / len(starts) * nyq)
+
+
 #: p-value below which :func:`input_correlation` says the model misses part of the
 #: response.  Chosen on calibration seeds 1000-1007 of the coverage benchmark's cases: the
 #: linear plant gave p ≥ 0.19, the simulator at 0.5 m/s² p ≥ 0.002, at 4 m/s² p < 10⁻¹⁰.
@@ -301,7 +354,10 @@ def input_correlation(u: np.ndarray, r: np.ndarray, dt: float, *,
         x[~keep[a:b]] = 0.0
         return x, rr[a:b]
 
-    cov = spectral_meat_blocks(block, n, lags.size, dt, n_eff=n_eff, segment_s=segment_s)
+    # one segment while its lag columns are ≤ 16 MB (≤ 8.7 min at 100 Hz): segments cost
+    # more transforms, and below that size memory is no concern
+    seg = max(segment_s, (1 << 21) / lags.size * dt)
+    cov = spectral_meat_blocks(block, n, lags.size, dt, n_eff=n_eff, segment_s=seg)
     return _chi2(c, cov, lag_s)
 
 

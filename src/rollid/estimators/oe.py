@@ -618,11 +618,13 @@ class OutputError:
     def fit_segments(
         self, data: Sequence[tuple], *,
         start: RollModel | None = None, reweight: bool = True, search: bool = True,
+        covariance: bool = True,
     ) -> OEFit:
         """Fit several records with shared (k1, k2, k); each keeps its own nuisances and
         is weighted by 1/σ of its own residual (a second pass, when ``reweight``).
 
-        ``search=False`` starts from ``start`` alone (no grid), e.g. for refits.
+        ``search=False`` starts from ``start`` alone (no grid), e.g. for refits;
+        ``covariance=False`` leaves ``cov`` nan (a refit whose estimate alone is used).
         """
         prob = self.problem(data)
         p0 = self._start(prob, start, search)
@@ -632,7 +634,7 @@ class OutputError:
             prob.scale = 1.0 / np.where(sig > 0, sig, 1.0)
             prob._cache = None
             res = self._solve(prob, res.x)
-        return self._finish(prob, res, start)
+        return self._finish(prob, res, start, covariance)
 
     # -- internals ----------------------------------------------------------------------
     def _start(self, prob: OEProblem, start: RollModel | None, search: bool = True
@@ -678,13 +680,13 @@ class OutputError:
         return np.array(out)
 
     def _finish(self, prob: OEProblem, res: scipy.optimize.OptimizeResult,
-                start: RollModel | None) -> OEFit:
+                start: RollModel | None, covariance: bool = True) -> OEFit:
         # a singular problem (no roll dynamics in the data) gives inf/nan intervals, quietly
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-            return self._finish_fit(prob, res, start)
+            return self._finish_fit(prob, res, start, covariance)
 
     def _finish_fit(self, prob: OEProblem, res: scipy.optimize.OptimizeResult,
-                    start: RollModel | None) -> OEFit:
+                    start: RollModel | None, covariance: bool = True) -> OEFit:
         p = res.x
         r = prob.residuals(p)
         j = prob.jacobian(p)
@@ -698,9 +700,9 @@ class OutputError:
         # (the nuisances are then accounted for, whatever their number), and per segment
         # (independent records) the residual's own smoothed spectrum as its covariance.
         proj = hinv[:3, :].T
-        meat = np.zeros((3, 3))
+        meat = np.zeros((3, 3)) if covariance else np.full((3, 3), np.nan)
         i = 0
-        for seg in prob.segments:
+        for seg in prob.segments if covariance else ():
             n = seg.u.size
             xs = j[i:i + n] @ proj
             meat += spectral_meat(xs, r[i:i + n], seg.dt, weights=seg.w,
