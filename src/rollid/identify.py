@@ -516,10 +516,11 @@ def _with_uncertainty(res: MethodResult, record: Record, cov: np.ndarray | None,
 
 
 #: The bootstrap bias (:func:`_bootstrap_bias`) simulates its synthetic truth at no
-#: less than ``BOOT_FINE_FS`` [Hz] and on at most ``BOOT_FINE_MAX`` fine samples (35 min of
-#: record): an errors-in-variables bias does not shrink with the record's length.
+#: less than ``BOOT_FINE_FS`` [Hz] and on at most ``BOOT_FINE_MAX`` fine samples (the
+#: first 8.7 min of a record; ~4 MB per synthetic signal): an errors-in-variables bias
+#: does not shrink with the record's length.
 BOOT_FINE_FS = 1000.0
-BOOT_FINE_MAX = 1 << 21
+BOOT_FINE_MAX = 1 << 19
 #: Its noise seed: the same synthetic noise for every method and every run.
 BOOT_SEED = 2012
 #: Cut-off [Hz] of the zero-phase low-pass that makes its noise-free input from a_y.
