@@ -268,6 +268,7 @@ class _Check:
         self.policy = policy
         self._edge = 10 if record.fs // policy.analysis_fs > 1 else 0
         self._fold_fits: dict[bytes, RollModel | None] = {}
+        self._cv: dict[str, Any] | None = None
         # Method 1 on each held-out stretch: its own score and Method 2's k there
         self.rls_folds: dict[Any, RollModel | None] = {}
         verdict = idf.assess(view, fit_dynamic=self._fit_fold, policy=policy,
@@ -351,9 +352,13 @@ class _Check:
                 + "; ".join(self.verdict.reasons),
                 f"static gradient model used for the roll angle: {gf.deg_per_g:.2f} deg/g "
                 "(body frame)"))
+        if self._cv is None:
+            # the same cross-validation for every method's choice: made once
+            self._cv = idf.cross_validate(self.view, fit_dynamic=self._fit_fold,
+                                          policy=self.policy)
         return choose_model(self.view, dynamic=body, gradient=self.verdict.gradient,
                             fit_dynamic=self._fit_fold, held_out=held_out,
-                            reference=self.verdict.model, policy=self.policy)
+                            reference=self.verdict.model, policy=self.policy, cv=self._cv)
 
 
 # -- held out: each method fitted on stretches that exclude the block it is scored on ------

@@ -202,7 +202,7 @@ def choose_model(
     dynamic: RollModel | None = None, gradient: GradientFit | None = None,
     ay_frame: str = "body", fit_dynamic: Any = None, f_n_hint: float | None = None,
     held_out: dict[str, Any] | None = None, reference: RollModel | None = None,
-    policy: Policy = DEFAULT_POLICY,
+    policy: Policy = DEFAULT_POLICY, cv: dict[str, Any] | None = None,
 ) -> ModelChoice:
     """Choose between a dynamic model and the static gradient model, honestly.
 
@@ -225,6 +225,10 @@ def choose_model(
 
     Its own covariance plays no part.  Otherwise the gradient model is used if it is
     reproducible and explains the roll; else "none".
+
+    ``cv``: :func:`~rollid.identifiability.cross_validate` of this record with these
+    ``fit_dynamic`` and ``f_n_hint`` when the caller has it already (the identify check
+    makes it once per record for all methods); computed here otherwise.
     """
     rec = as_record(record if isinstance(record, Record) else None,
                     None if isinstance(record, Record) else record, ay, roll_rate,
@@ -233,7 +237,8 @@ def choose_model(
     reasons: list[str] = []
     figs: dict[str, Any] = {"gradient_deg_per_g": gf.deg_per_g, "gradient_r2": gf.r2,
                             "gradient_fold_spread": gf.spread}
-    cv = cross_validate(rec, f_n_hint=f_n_hint, fit_dynamic=fit_dynamic, policy=policy)
+    if cv is None:
+        cv = cross_validate(rec, f_n_hint=f_n_hint, fit_dynamic=fit_dynamic, policy=policy)
     figs["cv_ratio"] = cv["cv_ratio"]
     figs["cv_r2_static"] = cv["cv_r2_static"]
     if dynamic is not None and held_out is None:
