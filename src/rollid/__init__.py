@@ -5,9 +5,17 @@ arrays in, values out, no I/O, no global state.  Outer layers (``io``, ``sim``,
 ``report``, ``cli``) depend on it, never the other way round.
 """
 
-from .model import G, RollModel, StepInfo
-from .record import InputError, Record
-from .result import ErrorFigures, Identification, MethodResult
+import importlib
+from typing import Any
+
+#: Public name -> submodule, imported on first use (PEP 562): ``import rollid.record`` (the
+#: CLI's error types, ``--help``, a refused input's exit 2) does not pay for numba and
+#: scipy.optimize, which ``rollid.model`` needs.
+_LAZY = {
+    "G": "model", "RollModel": "model", "StepInfo": "model",
+    "InputError": "record", "Record": "record",
+    "ErrorFigures": "result", "Identification": "result", "MethodResult": "result",
+}
 
 __all__ = [
     "G",
@@ -20,3 +28,15 @@ __all__ = [
     "StepInfo",
 ]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

@@ -15,7 +15,6 @@ from rich.text import Text
 from ..io.orientation import FLIPPABLE, apply_flips, apply_imu_frame
 from ..io.safe_write import check_outputs, table_outputs, write_text
 from ..record import InputError
-from ..road import check_imu_height
 from . import EXIT_INPUT, _common, app, error_message, printable
 from ._common import (
     err,
@@ -168,7 +167,10 @@ def shared_options(
     the keywords of read_records, identify_record and results_dict; raises InputError."""
     units = parse_units(unit)
     skew_s = parse_skew(skew)
-    check_imu_height(imu_height)   # here too, so that batch refuses it before any work
+    if imu_height is not None:
+        from ..road import check_imu_height  # (road imports scipy.signal: only when needed)
+
+        check_imu_height(imu_height)   # here too, so that batch refuses it before any work
     rls, k = method_settings(None if forgetting is None else str(forgetting), lam, rate,
                              observer_k)
     if j_xs is not None and not j_xs > 0:
@@ -222,8 +224,7 @@ def identify_files(files: list[Path], opts: Options, *, joint: bool, keep: bool
     ``keep`` (--series, --report), so that a long run over many files holds one record at
     a time.  With one file a read error is raised; with several it is printed and counted.
     """
-    identify_record = _common.identifier()
-    from ..io import read_records, results_dict
+    from ..io import read_records
 
     results: list[tuple[Any, dict[str, Any]]] = []
     joint_records: list[Any] = []
@@ -242,6 +243,9 @@ def identify_files(files: list[Path], opts: Options, *, joint: bool, keep: bool
             best.meta["notes"].append(f"--longest: segment {best.meta['segment'] + 1} of "
                                       f"{len(recs)} kept")
             recs = [best]
+        # imported once a file has been read: a refused file exits without them
+        identify_record = _common.identifier()
+        from ..io import results_dict
         for rec in recs:
             rec = apply_flips(apply_imu_frame(rec, opts.imu_frame), opts.flip)
             print_record(rec)
