@@ -179,15 +179,18 @@ def test_simulated_step_steer_with_aligned_channels_is_dynamic_from_the_full_ban
     gt = run.meta["ground_truth_fit"]
     truth = RollModel(gt["k1"], gt["k2"], gt["k"])
     # "auto": the band-passed skew estimate (sd ~4 ms) cannot exclude a 10 ms skew, so
-    # by default the dynamics are refused; with policy.transient_skew the full-band fit
-    # of the transient pins it near 0 and the bound lets it through
-    auto = identify_record(run.record, methods=("oe",))
-    assert auto.identifiability["identifiable"] == "gradient"
-    for skew, pol in ((0, DEFAULT_POLICY), ("auto", DEFAULT_POLICY.replace(transient_skew=1))):
-        res = identify_record(run.record, skew=skew, methods=("oe",), policy=pol)
+    # without the transient fit the dynamics are refused; with it (default) the full-band
+    # fit of the transient pins it near 0 and the bound lets it through
+    off = identify_record(run.record, methods=("oe",),
+                          policy=DEFAULT_POLICY.replace(transient_skew=0))
+    assert off.identifiability["identifiable"] == "gradient"
+    assert any("skew not pinned down" in r for r in off.identifiability["reasons"])
+    for skew in (0, "auto"):
+        res = identify_record(run.record, skew=skew, methods=("oe",))
         v = res.identifiability
         assert v["identifiable"] == "dynamic", (skew, v["reasons"])
     assert abs(v["figures"]["transient_skew_s"]) < 0.001
+    assert v["figures"]["transient_skew_sd_s"] <= DEFAULT_POLICY.skew_max_sd
     assert v["figures"]["transient_fit"].startswith("oe")
     oe = res["oe"]
     assert oe.model_used == "dynamic"
@@ -214,12 +217,16 @@ def test_step_steer_skew_is_pinned_by_the_full_band_fit_or_the_dynamics_refused(
     assert v.verdict == "gradient", v.reasons
     assert any("skew not pinned down" in r for r in v.reasons)
     assert abs(v.gradient.value / TRUTH.roll_gradient - 1) < 0.03
-    assert identify(t, ay, rr, roll_angle=phi, methods=("oe",)
-                    ).identifiability["identifiable"] == "gradient"
-    # ... and with policy.transient_skew the full-band fit of the one transient pins it
-    # (a_y 8 ms ahead, i.e. −8 ms behind), it is compensated and the dynamics identified
+    # ... by default the full-band fit of the one transient pins it (a_y 8 ms ahead, i.e.
+    # −8 ms behind) and the reasons name it for the user to give; the dynamics stay refused
+    dflt = identify(t, ay, rr, roll_angle=phi, methods=("oe",)).identifiability
+    assert dflt["identifiable"] == "gradient"
+    assert abs(dflt["figures"]["transient_skew_s"] + 0.008) < 0.001
+    assert any("give it as the skew" in r for r in dflt["reasons"])
+    # ... and with policy.transient_skew_compensate it is compensated and the dynamics
+    # identified
     res = identify(t, ay, rr, roll_angle=phi, methods=("oe",),
-                   policy=DEFAULT_POLICY.replace(transient_skew=1))
+                   policy=DEFAULT_POLICY.replace(transient_skew_compensate=1))
     sk = res.identifiability["preprocessing"]["skew"]
     assert sk["method"] == "transient fit" and not sk["band_estimate"]["identifiable"]
     assert abs(sk["delay_s"] + 0.008) < 0.001 and sk["std_s"] < 0.001
@@ -459,3 +466,19 @@ def test_digressive_dampers_refuse_the_dynamics_and_say_why():
     off = assess(_digressive_drive(knee=0.15, slope=0.3),
                  policy=pol.replace(max_damping_nonlinearity=1.0))
     assert off.verdict == "dynamic"
+
+
+def test_the_transient_skew_fit_bounds_the_skew_only_where_it_pins_it():
+    # a step with aligned channels; the band-passed estimate leaves 15 ms possible (the
+    # bound refuses the dynamics). The full-band fit's answer is used only with sd ≤
+    # policy.skew_max_sd: a claimed 0 ± 3 ms is not a bound (a noisy one-period sine
+    # claimed +0.4 ± 3.4 ms against a true −10 ms).
+    from rollid.identifiability import assess
+
+    t, ay, phi, rr = _fine(lambda t: _smooth_step(t, 1.0, 0.3, 4.0), 8.0)
+    rec = Record(t=t, ay=ay, roll_rate=rr, roll_angle=phi)
+    pinned = assess(rec, skew_uncertainty=0.015, transient_skew=lambda: (0.0, 0.0005))
+    assert pinned.verdict == "dynamic", pinned.reasons
+    loose = assess(rec, skew_uncertainty=0.015, transient_skew=lambda: (0.0, 0.003))
+    assert loose.verdict == "gradient"
+    assert any("skew not pinned down" in r for r in loose.reasons)

@@ -468,7 +468,11 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
         # fit with the skew as a parameter may pin it (what is left: |τ̂| + 2 sd).
         tau, sd = transient_skew()
         figs.update({"transient_skew_s": tau, "transient_skew_sd_s": sd})
-        if math.isfinite(tau) and abs(tau) + 2.0 * sd < skew_uncertainty:
+        # it bounds the skew only where it pins it: sd ≤ skew_max_sd, the same criterion as
+        # for the band-passed estimate (on a noisy one-period sine it claimed +0.4 ± 3.4 ms
+        # against a true −10 ms and let a model 8 % off through)
+        if math.isfinite(tau) and sd <= policy.skew_max_sd and \
+                abs(tau) + 2.0 * sd < skew_uncertainty:
             skew_uncertainty = abs(tau) + 2.0 * sd
         if math.isfinite(tau) and abs(tau) > 2.0 * sd and abs(tau) >= policy.skew_min:
             dyn.append(f"the full-band fit of the transient finds a_y {1e3 * tau:+.1f} ± "

@@ -1028,11 +1028,12 @@ def identify_record(
     beyond ``policy.max_clipped_share`` makes every result invalid and the verdict "none";
     less is named in the notes and in each method's reasons.
 
-    With ``skew="auto"`` and ``policy.transient_skew`` on, a record with one transient (a
-    step steer) whose skew the band-passed estimate cannot separate but the full-band fit
-    of the transient pins (sd ≤ ``policy.skew_max_sd``, |delay| ≥ ``policy.skew_min``) is
-    identified again with that skew compensated (``_skew_found`` carries it into that
-    second run: internal).
+    With ``skew="auto"`` and ``policy.transient_skew_compensate`` on (off by default), a
+    record with one transient (a step steer) whose skew the band-passed estimate cannot
+    separate but the full-band fit of the transient pins (sd ≤ ``policy.skew_max_sd``,
+    |delay| ≥ ``policy.skew_min``) is identified again with that skew compensated
+    (``_skew_found`` carries it into that second run: internal); by default such a skew
+    is named in the verdict's reasons and the dynamics refused.
     """
     methods = tuple(methods)
     k_user = _check_arguments(methods, config, k, windows)
@@ -1135,7 +1136,8 @@ def _transient_skew_found(skew: Any, figs: dict[str, Any], chk: _Check, policy: 
     transient pinned a skew the band-passed estimate could not (None: nothing to do)."""
     sk = figs.get("skew", {})
     f = chk.verdict.figures
-    if skew != "auto" or sk.get("compensated") or "transient_skew_s" not in f:
+    if not policy.transient_skew_compensate or skew != "auto" or sk.get("compensated") \
+            or "transient_skew_s" not in f:
         return None
     tau, sd = f["transient_skew_s"], f["transient_skew_sd_s"]
     if not (math.isfinite(tau) and sd <= policy.skew_max_sd and abs(tau) >= policy.skew_min

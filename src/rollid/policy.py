@@ -69,13 +69,19 @@ class Policy:
         half of ``benchmarks/verdicts.py``: every value in 0.09–0.18 gives the same, best
         count of right verdicts there (0.25, the old ``max_zeta_sd``, let a step steer with
         a 10 ms skew through as dynamic with k2 4 % off); 0.12 is inside that plateau.
-    transient_skew : 1 — on a record with one transient whose skew the band-passed
-        estimate cannot pin, ask Method 3's full-band fit with the skew fitted: what it
-        leaves bounds the skew, and a skew it pins is compensated (the record identified
-        again); 0 — off (default).  Off because on the calibration half it gave the same
-        count of right verdicts (242/270) and one more judged dynamic > 5 % off: skewed SUV
-        steps at 4 m/s², compensated right, then have k2 5–9 % below the ground-truth
-        linear model (the nonlinear dampers' best linear k2 depends on the fit).
+    transient_skew : 1 (default) — on a record with one transient whose skew the
+        band-passed estimate cannot pin, ask Method 3's full-band fit with the skew
+        fitted; where it pins the skew (sd ≤ ``skew_max_sd``) what it leaves (|τ̂| + 2 sd)
+        bounds the skew left; 0 — off.  A skew-0 step steer is then no longer refused
+        because the band-passed estimate cannot exclude ~10 ms.
+    transient_skew_compensate : 1 — a skew that fit pins (|τ̂| ≥ ``skew_min``, > 2 sd) is
+        compensated and the record identified again; 0 (default) — the dynamics are
+        refused with a reason naming the skew to give.  Off because with it the
+        one-transient fits at 4 m/s² (compensated right) are 3–8 % off the ground-truth
+        linear model (nonlinear springs and dampers on one event): on the calibration
+        half and the extra records of ``benchmarks/verdicts.py`` compensating gave 254/270
+        and 494/519 right with 1 and 3 judged dynamic > 5 % off; bounding only, with the
+        sd criterion, scored on the same runs' saved figures: 257/270 and 500/519, none.
     max_damping_nonlinearity : relative change of the roll damping between small and the
         record's large roll rates (:func:`rollid.identifiability.damping_nonlinearity`:
         a cubic roll-rate term fitted beside the linear model) above which the dynamics
@@ -170,7 +176,8 @@ class Policy:
     max_fn_sd: float = 0.10
     max_zeta_sd: float = 0.25
     max_skew_k2: float = 0.12
-    transient_skew: float = 0.0
+    transient_skew: float = 1.0
+    transient_skew_compensate: float = 0.0
     max_damping_nonlinearity: float = 0.05
     max_fn_spread: float = 0.10
     max_zeta_spread: float = 0.25
