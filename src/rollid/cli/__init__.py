@@ -236,6 +236,32 @@ def _print_error(text: str) -> None:
     Console(stderr=True, highlight=False, soft_wrap=True).print(Text(text, style="bold red"))
 
 
+#: glibc malloc settings of the ``rollid`` process (``mallopt``): freed blocks up to 32 MiB
+#: (a float64 channel of 4 M samples) stay in the heap and up to 256 MiB of free heap top
+#: is kept.  By default glibc serves such blocks by mmap and unmaps them when freed, so
+#: every temporary array of a long record is paged in afresh: on 1 h at 1 kHz that was
+#: ~0.9 M page faults and ~4 s of the run's CPU (sys time), for the same peak RSS
+#: (measured: 19.3-19.8 s -> 15.4-16.4 s CPU, max RSS 859 -> 862 MB).
+_MALLOC = ((-3, 32 << 20), (-1, 256 << 20))      # (M_MMAP_THRESHOLD, M_TRIM_THRESHOLD)
+
+
+def _tune_malloc() -> None:
+    """Apply ``_MALLOC`` on glibc (nothing elsewhere, nor when the environment already
+    sets malloc tunables: the user's choice wins)."""
+    if not sys.platform.startswith("linux") or "malloc" in os.environ.get("GLIBC_TUNABLES", "") \
+            or any(k.startswith("MALLOC_") for k in os.environ):
+        return
+    try:
+        import ctypes
+
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return      # not glibc (musl has no mallopt)
+    for param, value in _MALLOC:
+        mallopt(param, value)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``rollid`` script."""
+    _tune_malloc()
     sys.exit(run(argv))
