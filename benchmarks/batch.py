@@ -125,6 +125,8 @@ _STAGES = r"""
 import json, sys, time
 cpu = time.process_time
 c = cpu()
+import rollid.cli
+rollid.cli._tune_malloc()   # as rollid.cli.main does
 import rollid.cli.identify  # noqa: F401  (what `python -m rollid identify` imports)
 from rollid.identify import identify_record
 from rollid.io import read_records, results_dict, results_document
