@@ -530,31 +530,37 @@ BOOT_FINE_MAX = 1 << 19
 BOOT_SEED = 2012
 #: Cut-off [Hz] of the zero-phase low-pass that makes its noise-free input from a_y.
 BOOT_INPUT_HZ = 10.0
+#: Pre-roll [s] of its synthetic truth (a car's roll transient lasts ~1/(ζ·ω_n) < 1 s).
+BOOT_PRE_S = 5.0
 
 
 def _synthetic_rate(model: RollModel, ay: np.ndarray, dt: float) -> np.ndarray:
     """The roll rate of ``model`` for a_y at the samples, simulated ``up``× finer than
-    sampled (a_y interpolated by a polyphase FIR) and started in steady state: a car's
+    sampled (a_y interpolated by a polyphase FIR) after a pre-roll: a car's
     a_y is smooth, not linear between samples, and a method's discretisation error
     depends on which (at 100 Hz the observer's k1 moved by 4 sd between the two)."""
     import scipy.signal
 
     up = max(1, math.ceil(BOOT_FINE_FS * dt - 1e-9))
+    # a pre-roll (the first BOOT_PRE_S mirrored in time, continuous at the join) lets the
+    # start from steady state die out before the record: no transient the model's own
+    # trajectory would not have (the record's own start state is unknown)
+    pre = min(ay.size - 1, int(round(BOOT_PRE_S / dt)))
+    ay = np.concatenate([ay[pre:0:-1], ay])
     ayu = scipy.signal.resample_poly(ay, up, 1) if up > 1 else ay
-    n0 = max(1, min(ay.size, int(round(INITIAL_WINDOW / dt))))
-    x = (model.roll_gradient * float(np.mean(ay[:n0])), 0.0)
+    x = (model.roll_gradient * float(ay[0]), 0.0)
     out = np.empty(ay.size)
     step = up * (1 << 14)
     for i in range(0, ay.size * up, step):
         phi, rate = model.simulate(ayu[i:i + step + 1], dt / up, x)
         out[i // up:(i + step) // up] = rate[:step:up][:out.size - i // up]
         x = (float(phi[-1]), float(rate[-1]))
-    return out
+    return out[pre:]
 
 
 def _bootstrap_bias(record: Record, model: RollModel,
-                    fit: Callable[[np.ndarray, np.ndarray], np.ndarray | None]
-                    ) -> list[float] | None:
+                    fit: Callable[[np.ndarray, np.ndarray], np.ndarray | None],
+                    var: tuple[float, float] | None = None) -> list[float] | None:
     """A method's bias E[θ̂] − θ in record-frame (k1, k2, k), by a parametric bootstrap
     with one antithetic pair (Efron & Tibshirani 1993, §10.6; Hammersley & Morton 1956).
 
@@ -562,14 +568,17 @@ def _bootstrap_bias(record: Record, model: RollModel,
     (low-passed at ``BOOT_INPUT_HZ``, zero phase, as the noise-free input), simulated
     finer than sampled (:func:`_synthetic_rate`); both channels then get white noise at
     the level of their measured noise floors (:func:`rollid.uncertainty.noise_floor`),
-    once +n and once −n, and ``fit`` (the method, rerun) estimates from each.  The mean
-    of the two less the model is the bias; the pair cancels the part linear in the
-    noise (the estimate's scatter, which the covariance already holds), leaving the
-    part even in it — the errors-in-variables bias of noisy regressors (the roll rate
-    in an equation error, a_y in any fit), the gate's choice of samples, the curvature
-    of the map to (k1, k2, k) — and the method's discretisation error.  Not in it:
-    offsets, coloured disturbances, model error.  None when a noise floor or a refit
-    is missing."""
+    once +n and once −n, and ``fit`` (the method, rerun) estimates from each and from
+    the noise-free synthetic record.  The mean of the pair less the noise-free refit
+    is the bias the noise causes; the pair cancels the part linear in the noise (the
+    estimate's scatter, which the covariance already holds), leaving the part even in
+    it — the errors-in-variables bias of noisy regressors (the roll rate in an
+    equation error, a_y in any fit), the gate's choice of samples, the curvature of the
+    map to (k1, k2, k).  Not in it: the method's discretisation error, offsets,
+    coloured disturbances, model error.  ``var``: the noise variances per
+    sample of ``record`` when known better than from its own floor (a decimated view,
+    whose anti-alias filter hides the floor).  None when a noise floor or a refit is
+    missing."""
     import scipy.signal
 
     from .uncertainty import noise_floor
@@ -577,7 +586,8 @@ def _bootstrap_bias(record: Record, model: RollModel,
     up = max(1, math.ceil(BOOT_FINE_FS * record.dt - 1e-9))
     n = min(record.n, BOOT_FINE_MAX // up)
     ay = np.ascontiguousarray(record.ay[:n], dtype=float)
-    var = (noise_floor(ay, record.dt), noise_floor(record.roll_rate[:n], record.dt))
+    if var is None:
+        var = (noise_floor(ay, record.dt), noise_floor(record.roll_rate[:n], record.dt))
     if not all(math.isfinite(v) for v in var):
         return None
     sos = scipy.signal.butter(4, min(BOOT_INPUT_HZ, 0.4 / record.dt), fs=1.0 / record.dt,
@@ -588,7 +598,7 @@ def _bootstrap_bias(record: Record, model: RollModel,
     na = math.sqrt(var[0]) * rng.standard_normal(n)
     nr = math.sqrt(var[1]) * rng.standard_normal(n)
     fits = []
-    for sgn in (1.0, -1.0):
+    for sgn in (1.0, -1.0, 0.0):
         try:
             th = fit(ay + sgn * na, rr0 + sgn * nr)
         except (InputError, ValueError, ArithmeticError, np.linalg.LinAlgError):
@@ -596,7 +606,11 @@ def _bootstrap_bias(record: Record, model: RollModel,
         if th is None or not np.all(np.isfinite(th)):
             return None
         fits.append(np.asarray(th, float))
-    return (0.5 * (fits[0] + fits[1]) - np.array([model.k1, model.k2, model.k])).tolist()
+    # less the noise-free refit: the noise's bias only (the method's error on the
+    # synthetic truth itself depends on how that truth is interpolated between samples
+    # and did not reproduce the real one: observer k1 on the linear plant, oe on a 1 kHz
+    # record with a broadband a_y)
+    return (0.5 * (fits[0] + fits[1]) - fits[2]).tolist()
 
 
 def _k_bias(rls_result: MethodResult | None) -> float | None:
@@ -1315,10 +1329,25 @@ def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollMod
                           + (f"warning: {warn}",))
     # the intervals, widened to hold the fit corrected for its bootstrap bias (a_y noise
     # enters an output-error fit as errors in variables)
-    src, edge = (check.view, 10 if check.decimation > 1 else 0) \
-        if check is not None and "fit_fs" not in options else (record, None)
-    bias = _bootstrap_bias(src, model, lambda a, r: _oe_refit(options, a, r, src.dt, edge,
-                                                              model))
+    src, edge, var = record, None, None
+    if check is not None and "fit_fs" not in options:
+        src, q = check.view, check.decimation
+        edge = 10 if q > 1 else 0
+        if q > 1:
+            # the view's noise, white at the record's floor, in the view's band: σ²/q
+            from .uncertainty import noise_floor
+
+            var = (noise_floor(record.ay, record.dt) / q,
+                   noise_floor(record.roll_rate, record.dt) / q)
+    # the refits keep the fit's own low-pass (an "auto" cut-off found anew on synthetic
+    # data would change the criterion, not show its bias)
+    from .estimators.oe import OutputError, decimated_view, lowpass_cutoff
+
+    est = OutputError(**options)
+    u, _, h, _ = decimated_view(src.ay, src.roll_rate, src.dt, est.fit_fs)
+    fixed = {**options, "lowpass_hz": lowpass_cutoff(u, h, est.lowpass_hz)}
+    bias = _bootstrap_bias(src, model, lambda a, r: _oe_refit(fixed, a, r, src.dt, edge,
+                                                              model), var)
     if bias is None:
         return out.replace(uncertainty=res.uncertainty)
     out = out.replace(diagnostics={**out.diagnostics, "bias": bias})
