@@ -285,27 +285,26 @@ FLOOR_BAND = (0.55, 0.95)
 
 def noise_floor(x: np.ndarray, dt: float, band: tuple[float, float] = FLOOR_BAND) -> float:
     """Variance per sample of a channel's white measurement noise, from its spectrum's
-    level in ``band`` (fractions of Nyquist): the median over that band of the Welch
-    spectrum (segments of 256 samples; at most 8 stretches of 2¹⁴ samples spread over a
-    long record), σ² = PSD·fs/2.  Signal in that band (vibration) counts as noise, so a
-    bias estimated from it errs on the large side; noise filtered before sampling counts
-    less than it is.
+    level in ``band`` (fractions of Nyquist): the median over that band of the averaged
+    periodogram of up to 512 Hann-windowed segments of 256 samples spread over the
+    record (mean removed each), σ² = ⟨|X(f)|²⟩ / Σw².  Signal in that band (vibration)
+    counts as noise, so a bias estimated from it errs on the large side; noise filtered
+    before sampling counts less than it is.
     """
-    import scipy.signal
-
     x = np.asarray(x, float)
-    n = x.size
-    if n < 512:
+    n, m = x.size, 256
+    if n < 2 * m:
         return math.nan
-    chunk = 1 << 14
-    starts = [0] if n <= chunk else np.linspace(0, n - chunk, min(8, n // chunk)).astype(int)
-    psd = None
-    for s0 in starts:
-        f, p = scipy.signal.welch(x[s0:s0 + chunk], fs=1.0 / dt, nperseg=256)
-        psd = p if psd is None else psd + p
-    nyq = 0.5 / dt
-    sel = (f >= band[0] * nyq) & (f <= band[1] * nyq)
-    return float(np.median(psd[sel]) / len(starts) * nyq)
+    starts = np.linspace(0, n - m, min(512, n // m)).astype(np.int64)
+    seg = x[starts[:, None] + np.arange(m)]
+    seg -= seg.mean(axis=1, keepdims=True)
+    w = np.hanning(m + 2)[1:-1]
+    p = (np.abs(np.fft.rfft(seg * w, axis=1)) ** 2).mean(axis=0) / float(w @ w)
+    f = np.arange(p.size) / m          # cycles per sample: Nyquist is 0.5
+    sel = (f >= 0.5 * band[0]) & (f <= 0.5 * band[1])
+    # a bin of the average is σ²·χ²_k/k, k = 2·segments: its median is (1 − 2/(9k))³·σ²
+    k = 2.0 * starts.size
+    return float(np.median(p[sel]) / (1.0 - 2.0 / (9.0 * k)) ** 3)
 
 
 #: p-value below which :func:`input_correlation` says the model misses part of the
