@@ -112,3 +112,78 @@ def test_lazy_parts_share_one_computation():
     del a, b
     assert r.roll_angle[1] == 1.0                # nobody held it: computed again
     assert len(calls) == 2
+
+
+# -- whole-record figures by blocks: the same numbers as the one-array formulas -----------
+
+def _ref_last_outside(t, outside):
+    if not outside.any():
+        return float(t[0])
+    last = int(np.flatnonzero(outside)[-1])
+    return float(t[last + 1]) if last + 1 < t.size else float("nan")
+
+
+def _ref_figures(t, ref, est, dref, dest, t_from):
+    sel = t >= t_from
+    if not sel.any():
+        return (np.nan,) * 4
+    e = ref[sel] - est[sel]
+    peak = float(np.max(np.abs(ref)))
+    max_e = float(np.max(np.abs(e)))
+    max_ed = np.degrees(float(np.max(np.abs(dref[sel] - dest[sel]))))
+    return (np.degrees(max_e), 100 * max_e / peak, np.degrees(np.sqrt(np.mean(e * e))), max_ed)
+
+
+@pytest.mark.parametrize("block", [1, 7, 1000, 10**6])
+def test_block_reductions_equal_whole_array_formulas(monkeypatch, block):
+    import rollid.result as res
+    import rollid.scores as sc
+
+    monkeypatch.setattr(res, "BLOCK", block)
+    monkeypatch.setattr(sc, "BLOCK", block)
+    rng = np.random.default_rng(3)
+    n = 5003
+    t = np.arange(n) * 0.01
+    final = np.sin(0.01 * np.arange(n)) + 0.1 * rng.standard_normal(n)
+    online = final + np.exp(-np.arange(n) / 900.0) * rng.standard_normal(n)
+    online[:40] = np.nan                       # not yet defined: not settled
+    hist = 2.0 + np.exp(-np.arange(n) / 700.0) * rng.standard_normal(n)
+    # settle times
+    want = _ref_last_outside(t, ~(np.abs(hist - hist[-1]) <= 0.05 * abs(hist[-1])))
+    assert res.settle_time(t, hist, 0.05) == want
+    peak = float(np.max(np.abs(final)))
+    want = _ref_last_outside(t, ~(np.abs(online - final) <= 0.05 * peak))
+    assert res.roll_settle_time(t, online, final, 0.05) == want
+    bad = final.copy()
+    bad[17] = np.nan
+    assert np.isnan(res.roll_settle_time(t, online, bad, 0.05))
+    # error figures (rounding of the sum of squares aside: summed by blocks)
+    d_ref, d_est = np.gradient(final), np.gradient(online)
+    for t_from in (0.0, 12.345, t[-1], t[-1] + 1, np.nan):
+        got = res.error_figures(t, final, online, d_ref, d_est, t_from)
+        exp = _ref_figures(t, final, online, d_ref, d_est, t_from)
+        np.testing.assert_allclose(
+            [got.max_phi_deg, got.max_phi_pct, got.rms_phi_deg, got.max_phidot_dps], exp,
+            rtol=1e-12)
+    # the roll-rate residual of method_scores: nan ignored, nan when nothing is finite
+    with np.errstate(invalid="ignore"):
+        e = np.abs(d_ref - d_est)
+    for t0 in (0.0, 30.0):
+        sel = t >= t0
+        assert sc._max_abs_difference(d_ref, d_est, t, t0) == \
+            np.degrees(np.nanmax(e[sel]))
+    assert np.isnan(sc._max_abs_difference(d_ref, np.full(n, np.nan), t, 0.0))
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 1000, 10**6])
+def test_final_roll_angle_in_chunks_equals_one_simulation(drive, chunk):
+    from rollid.identify import _offline_rows
+    from rollid.record import Record
+
+    d = drive
+    n = 700 if chunk == 1 else d.t.size
+    rec = Record(t=d.t[:n], ay=d.ay[:n], roll_rate=d.roll_rate[:n])
+    phi, phid = roll_angle_offline(TRUTH, rec)
+    rows = _offline_rows(TRUTH, rec, chunk=chunk)
+    np.testing.assert_array_equal(rows[0], phi)
+    np.testing.assert_array_equal(rows[1], phid)

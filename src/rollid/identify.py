@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from . import identifiability as idf
+from . import lti
 from . import preprocess as pre
 from . import road as rd
 from .conventions import convention_notes
@@ -40,11 +41,10 @@ from .result import (
     MethodResult,
     constant_series,
     settle_times,
-    stack_rows,
 )
 from .roll_angle import ModelChoice, choose_model, fuse_reference
 from .signals import decimate, decimation_factor
-from .stream import run_chunked
+from .stream import CHUNK, run_chunked
 
 __all__ = ["METHODS", "identify", "identify_record", "preprocess_record", "roll_angle_offline",
            "roll_angle_online"]
@@ -71,10 +71,7 @@ def roll_angle_offline(model: RollModel, record: Record) -> tuple[np.ndarray, np
     The initial state is taken from the first INITIAL_WINDOW seconds averaged, not the
     first sample alone: one noisy a_y sample would put K0·noise into φ̂ at the start.
     """
-    n0 = max(1, min(record.n, int(round(INITIAL_WINDOW / record.dt))))
-    x0 = (model.roll_gradient * float(np.mean(record.ay[:n0])),
-          float(np.mean(record.roll_rate[:n0])))
-    return model.simulate(record.ay, record.dt, x0)
+    return model.simulate(record.ay, record.dt, _offline_x0(model, record))
 
 
 def roll_angle_online(
@@ -82,13 +79,18 @@ def roll_angle_online(
     prior: RollModel = DEFAULT_PRIOR,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Causal φ̂, φ̂̇ driven by a_y,m with parameter histories (last valid value held)."""
+    x = _online_states(record, k1, k2, k, prior)
+    return x[:, 0].copy(), x[:, 1].copy()
+
+
+def _online_states(record: Record, k1: np.ndarray, k2: np.ndarray, k: np.ndarray,
+                   prior: RollModel = DEFAULT_PRIOR) -> np.ndarray:
     u = np.ascontiguousarray(record.ay)
     x0 = np.array([prior.roll_gradient * u[0], 0.0])
-    x = varying_simulate(u, np.ascontiguousarray(k1, dtype=float),
-                         np.ascontiguousarray(k2, dtype=float),
-                         np.ascontiguousarray(k, dtype=float), record.dt, x0,
-                         np.array([prior.k1, prior.k2, prior.k]))
-    return x[:, 0].copy(), x[:, 1].copy()
+    return varying_simulate(u, np.ascontiguousarray(k1, dtype=float),
+                            np.ascontiguousarray(k2, dtype=float),
+                            np.ascontiguousarray(k, dtype=float), record.dt, x0,
+                            np.array([prior.k1, prior.k2, prior.k]))
 
 
 def _plausibility(model: RollModel) -> list[str]:
@@ -205,13 +207,35 @@ def _smo_rows(obs: Any, record: Record) -> np.ndarray:
     return run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2"))[0]["k1"].base
 
 
-def _offline_rows(model: RollModel, record: Record) -> np.ndarray:
-    return stack_rows(*roll_angle_offline(model, record))
+def _offline_x0(model: RollModel, record: Record) -> tuple[float, float]:
+    n0 = max(1, min(record.n, int(round(INITIAL_WINDOW / record.dt))))
+    return (model.roll_gradient * float(np.mean(record.ay[:n0])),
+            float(np.mean(record.roll_rate[:n0])))
+
+
+def _offline_rows(model: RollModel, record: Record, chunk: int = CHUNK) -> np.ndarray:
+    """:func:`roll_angle_offline` as two rows, simulated in chunks straight into them
+    (the same recursion, each chunk started from the previous chunk's last state): no
+    (n, 2) state array and column copies beside the rows (116 MB per hour at 1 kHz)."""
+    u = record.ay
+    n = u.size
+    out = np.empty((2, n))
+    x0 = _offline_x0(model, record)
+    buf = lti.step_buffer(model.k1, model.k2, model.k, record.dt)
+    out[:, 0] = x0
+    for a in range(1, max(n, 2), chunk):
+        b = min(n, a + chunk)
+        x = lti.foh_simulate(buf, np.ascontiguousarray(u[a - 1:b]), out[:, a - 1].copy())
+        out[:, a:b] = x[1:].T
+    return out
 
 
 def _online_rows(record: Record, k1: np.ndarray, k2: np.ndarray, k: np.ndarray
                  ) -> np.ndarray:
-    return stack_rows(*roll_angle_online(record, k1, k2, k))
+    x = _online_states(record, k1, k2, k)
+    out = np.empty((2, x.shape[0]))
+    out[0], out[1] = x[:, 0], x[:, 1]      # no column copies beside the rows
+    return out
 
 
 def _fusion_run(fusion: Any, record: Record) -> np.ndarray:
@@ -454,38 +478,41 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
              check: _Check | None = None, policy: Policy = DEFAULT_POLICY,
              bias: bool = True) -> MethodResult:
     est = _rls_estimator(record, config, options)
-    # the result's series, and what the covariance needs once (then let go)
-    out, state = run_chunked(est, record.ay, record.roll_rate,
-                             (*RLS_SERIES, "updated", "forgetting"))
+    # the result's series, held until _finish is done (then computed again when read)
+    out, state = run_chunked(est, record.ay, record.roll_rate, RLS_SERIES)
     series = Lazy(_rls_rows, est, record)
-    rows = series.known(out["k1"].base[:len(RLS_SERIES)])   # held until _finish is done
+    rows = series.known(out["k1"].base)
+    del out
     model, why = est.model(state)
     reasons = [] if model is not None else [why]
     diag = {"updates": est.n_updates(state), "regression_dt": est.regression_dt,
             "theta": est.theta(state).tolist(),
             "trace_P": float(np.trace(est.covariance(state)))}
-    cov = None
-    if model is not None:
-        flags = SimpleNamespace(updated=out["updated"] > 0.5, forgetting=out["forgetting"])
-        cov, cdiag = est.estimate_covariance(record.ay, record.roll_rate, flags, state)
-        del flags
-        diag["covariance"] = cdiag
-        diag["k_covariance"] = float(cov[2, 2])
     held = None
     if check is not None and check.verdict.verdict == "dynamic" and model is not None:
         held = _held_out(record, check, lambda r: _rls_model(r, config, options,
                                                              check.rls_folds), policy)
-    del out
     res = _finish("rls", config, record, model, reasons,
                   *(series.part(i) for i in range(len(RLS_SERIES))), diag, check, held,
                   policy)
     del rows
+    if model is None:
+        return res
+    # the covariance's flags from a second run (the same numbers): not held beside the
+    # series above (two rows instead of seven at full rate)
+    flag_rows, _ = run_chunked(est, record.ay, record.roll_rate, ("updated", "forgetting"))
+    flags = SimpleNamespace(updated=flag_rows["updated"] > 0.5,
+                            forgetting=flag_rows["forgetting"])
+    cov, cdiag = est.estimate_covariance(record.ay, record.roll_rate, flags, state)
+    del flags, flag_rows
     b = None
-    if bias and cov is not None and np.all(np.isfinite(cov)):
+    if bias and np.all(np.isfinite(cov)):
         # (not when Method 1 only gives another method its k or start)
         b = _bootstrap_bias(record, model, lambda a, r: _rls_fit(record.dt, config,
                                                                  options, a, r))
-        diag["covariance"]["bias"] = b
+        cdiag["bias"] = b
+    res = res.replace(diagnostics={**res.diagnostics, "covariance": cdiag,
+                                   "k_covariance": float(cov[2, 2])})
     return _with_uncertainty(res, record, cov, RLS_BASIS, b)
 
 
@@ -641,11 +668,11 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
         obs = SlidingModeObserver.paper(record.dt, k, **options)
     else:
         obs = SlidingModeObserver(record.dt, k, **options)
-    # k1, k2 (the result's series) and what the covariance needs once (then let go)
-    out, _ = run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2", *SMO_COVARIANCE))
+    # k1, k2 (the result's series), held until _finish is done
+    out, _ = run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2"))
     k1, k2 = out["k1"], out["k2"]
     series = Lazy(_smo_rows, obs, record)
-    rows = series.known(k1.base[:2])      # held until _finish is done
+    rows = series.known(k1.base)
     kh = constant_series(float(k), record.n)
     online = Lazy(_online_rows, record, series.part(0), series.part(1), kh)
     phi, phid = online.part(0), online.part(1)
@@ -666,10 +693,14 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
                                                              check.rls_folds), policy)
     res = _finish("smo", config, record, model, reasons, series.part(0), series.part(1),
                   kh, phi, phid, diag, check, held, policy)
+    del rows, out, k1, k2
     if not res.valid:
         return res
+    # what the covariance needs, from a second run (the same numbers): not held beside
+    # the series during the held-out runs and _finish
+    out, _ = run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2", *SMO_COVARIANCE))
     cov, cdiag = obs.estimate_covariance(record.ay, record.roll_rate, out, k_var=k_var)
-    del rows, out, k1, k2
+    del out
     res = res.replace(diagnostics={**res.diagnostics, "covariance": cdiag})
     basis = SMO_BASIS + (" (k given: taken as exact)" if k_source == "user" else
                          " (k and its variance from Method 1)")
@@ -730,7 +761,7 @@ def _offsets(record: Record, notes: list[str], figs: dict[str, Any], policy: Pol
     else:
         bias, bound, _ = pre.roll_rate_bias(record.t, rr)
         if bound <= policy.max_bias_bound:
-            rr = rr - bias
+            rr = pre.readonly(rr - bias)
             notes.append(f"no standstill: roll-rate bias taken as the record mean, "
                          f"{math.degrees(bias):+.4f} deg/s (error ≤ "
                          f"{math.degrees(bound):.3f} deg/s)")
@@ -834,12 +865,12 @@ def _preprocess(
         figs["skew"]["time_base"] = time_base
         if time_base == "ay":
             # a_y late by `delay` against the roll rate: delay the roll rate alike
-            rr = pre.shift(rr, record.dt, delay)
+            rr = pre.readonly(pre.shift(rr, record.dt, delay))
             moved = "the roll-rate channel delayed by it (outputs on a_y's time stamps)"
         else:
-            ay = pre.shift(ay, record.dt, -delay)
+            ay = pre.readonly(pre.shift(ay, record.dt, -delay))
             if ref is not None:
-                ref = pre.shift(ref, record.dt, -delay)
+                ref = pre.readonly(pre.shift(ref, record.dt, -delay))
             moved = "a_y and the reference advanced by it (outputs on the roll rate's stamps)"
         how = "estimated" if figs["skew"]["method"] != "given" else "given"
         notes.append(f"channel skew {how}: a_y {1e3 * delay:+.1f} ms behind the roll rate; "

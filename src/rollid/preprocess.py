@@ -349,8 +349,15 @@ def remove_offsets(
     rr = check_signal(roll_rate, "roll_rate", n=ay.size)
     ra = None
     if roll_angle is not None:
-        ra = check_signal(roll_angle, "roll_angle", n=ay.size) - offsets.roll_angle
-    return ay - offsets.ay, rr - offsets.roll_rate, ra
+        ra = readonly(check_signal(roll_angle, "roll_angle", n=ay.size) - offsets.roll_angle)
+    return readonly(ay - offsets.ay), readonly(rr - offsets.roll_rate), ra
+
+
+def readonly(x: np.ndarray) -> np.ndarray:
+    """``x`` (a new array nobody else holds) made read-only, so that a :class:`Record`
+    takes it as it is instead of copying it (29 MB per signal per hour at 1 kHz)."""
+    x.setflags(write=False)
+    return x
 
 
 def roll_rate_bias(

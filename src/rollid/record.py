@@ -12,6 +12,8 @@ Units inside a Record are SI: s, m/s², rad, rad/s, m/s.
 from __future__ import annotations
 
 import dataclasses
+import math
+import weakref
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -72,23 +74,36 @@ def check_signal(
     return arr
 
 
+#: Time bases that passed :func:`check_time` (by identity; read-only arrays nobody can
+#: change): ``Record.replace`` keeps the time base, and is called for every preprocessing
+#: step, so the same 3.6 M stamps of a 1 h record are not checked again each time.
+_CHECKED_TIME: weakref.WeakValueDictionary[int, np.ndarray] = weakref.WeakValueDictionary()
+
+
 def check_time(t: Any, *, source: str | None = None, name: str = "time") -> np.ndarray:
     """Check a time base: finite, strictly increasing, uniform, long enough."""
+    if isinstance(t, np.ndarray) and _CHECKED_TIME.get(id(t)) is t and _frozen(t):
+        return t
     t = check_signal(t, name, source=source)
     if t.size < MIN_SAMPLES:
         raise InputError(f"too short: {t.size} samples, at least {MIN_SAMPLES} needed",
                          source=source, channel=name)
+    # one full-length temporary (the steps), reordered in place by the median: a 1 h
+    # record at 1 kHz is 29 MB per signal, and a Record is made for every stretch
     dt = np.diff(t)
-    if np.any(dt <= 0):
-        i = int(np.flatnonzero(dt <= 0)[0])
+    if not dt.min() > 0:
+        i = int(np.argmax(dt <= 0))
         raise InputError(f"time is not strictly increasing at sample {i + 1} "
                          f"({t[i]!r} -> {t[i + 1]!r})", source=source, channel=name)
-    ts = float(np.median(dt))
-    dev = float(np.max(np.abs(dt - ts))) / ts
+    lo, hi = float(dt.min()), float(dt.max())
+    ts = float(np.median(dt, overwrite_input=True))
+    del dt
+    dev = max(hi - ts, ts - lo) / ts      # max |dt - ts| / ts, without |dt - ts| arrays
     if dev > UNIFORM_TOLERANCE:
         raise InputError(f"time base is not uniform (sample interval varies by {dev:.1%}); "
                          "resample it first (the file readers do this)", source=source,
                          channel=name)
+    _CHECKED_TIME[id(t)] = t
     return t
 
 
@@ -181,13 +196,28 @@ class Record:
                                for r in ("t", *SIGNAL_ROLES)})
 
 
+#: Samples per block of the whole-record reductions below (0.5 MB per temporary).
+BLOCK = 1 << 16
+
+
 def rms_about_mean(x: np.ndarray) -> float:
     """Standard deviation that cannot overflow: computed on ``x`` scaled to at most 1
-    (``np.std`` of a constant 1e308 is inf or NaN, which would pass any ``<`` test)."""
-    scale = float(np.max(np.abs(x))) if x.size else 0.0
+    (``np.std`` of a constant 1e308 is inf or NaN, which would pass any ``<`` test).
+    Summed by blocks (two passes: mean, then squares about it), so that no copy of a long
+    signal is made."""
+    n = x.size
+    scale = max(float(np.max(x)), -float(np.min(x))) if n else 0.0
     if scale == 0.0 or not np.isfinite(scale):
         return 0.0 if scale == 0.0 else float("nan")
-    return float(np.std(x / scale)) * scale
+    total = 0.0
+    for i in range(0, n, BLOCK):
+        total += float(np.sum(x[i:i + BLOCK] / scale))
+    mean = total / n
+    ss = 0.0
+    for i in range(0, n, BLOCK):
+        d = x[i:i + BLOCK] / scale - mean
+        ss += float(np.dot(d, d))
+    return math.sqrt(ss / n) * scale
 
 
 def check_excitation(record: Record) -> None:

@@ -33,11 +33,35 @@ SETTLE_ROLL_ERROR = DEFAULT_POLICY.settle_roll_error
 SETTLE_MARGIN = DEFAULT_POLICY.settle_margin
 
 
-def _last_outside(t: np.ndarray, outside: np.ndarray) -> float:
-    if not outside.any():
+#: Samples per block of the reductions below: a figure over a 1 h record at 1 kHz makes
+#: no full-length temporary (each would be 29 MB), only 0.5 MB ones.
+BLOCK = 1 << 16
+
+
+def _blocks(n: int, start: int = 0):
+    return ((i, min(i + BLOCK, n)) for i in range(start, n, BLOCK))
+
+
+def _last_outside(t: np.ndarray, outside: Callable[[int, int], np.ndarray]) -> float:
+    """The time after the last sample for which ``outside(i, j)`` (a mask of samples
+    ``i:j``) is True: ``t[0]`` when there is none, nan when it is the last sample."""
+    n = t.size
+    last = -1
+    for i, j in reversed(list(_blocks(n))):
+        hit = np.flatnonzero(outside(i, j))
+        if hit.size:
+            last = i + int(hit[-1])
+            break
+    if last < 0:
         return float(t[0])
-    last = int(np.flatnonzero(outside)[-1])
-    return float(t[last + 1]) if last + 1 < t.size else math.nan
+    return float(t[last + 1]) if last + 1 < n else math.nan
+
+
+def _peak_abs(x: np.ndarray, start: int = 0) -> float:
+    """max |x[start:]| without an |x| copy (nan if any sample is nan)."""
+    peaks = [max(float(np.max(x[i:j])), -float(np.min(x[i:j])))
+             for i, j in _blocks(x.size, start)]
+    return float(np.max(peaks)) if peaks else math.nan
 
 
 def settle_time(t: np.ndarray, history: np.ndarray, band: float = SETTLE_BAND) -> float:
@@ -45,23 +69,25 @@ def settle_time(t: np.ndarray, history: np.ndarray, band: float = SETTLE_BAND) -
 
     ``nan`` if the final value is not finite or the history never settles.
     """
+    history = np.asarray(history)
     final = history[-1]
     if not np.isfinite(final) or final == 0:
         return math.nan
-    return _last_outside(t, ~(np.abs(history - final) <= band * abs(final)))
+    tol = band * abs(final)
+    return _last_outside(t, lambda i, j: ~(np.abs(history[i:j] - final) <= tol))
 
 
 def roll_settle_time(t: np.ndarray, online: np.ndarray, final: np.ndarray,
                      error: float = SETTLE_ROLL_ERROR) -> float:
     """First time [s] after which the online roll angle stays within ``error`` · max|final|
     of the final model's roll angle ``final`` (``nan`` without a final roll angle)."""
-    if not np.all(np.isfinite(final)):
-        return math.nan
+    online, final = np.asarray(online), np.asarray(final)
     # an online roll angle not yet defined (nan before the first estimate) is not settled
-    peak = float(np.max(np.abs(final)))
-    if not peak > 0:
+    peak = _peak_abs(final)       # nan when any final sample is not finite
+    if not peak > 0 or not math.isfinite(peak):
         return math.nan
-    return _last_outside(t, ~(np.abs(online - final) <= error * peak))
+    tol = error * peak
+    return _last_outside(t, lambda i, j: ~(np.abs(online[i:j] - final[i:j]) <= tol))
 
 
 def settle_times(t: np.ndarray, histories: dict[str, np.ndarray], online: np.ndarray,
@@ -215,22 +241,29 @@ def error_figures(
 
     The % figure is relative to max |φ| over the whole record, as in the paper.
     """
-    sel = t >= t_from
-    if not sel.any():
+    t, phi_ref, phi_est = np.asarray(t), np.asarray(phi_ref), np.asarray(phi_est)
+    if phidot_ref is not None and phidot_est is not None:
+        phidot_ref, phidot_est = np.asarray(phidot_ref), np.asarray(phidot_est)
+    # t increases: the window is a suffix of the record, taken by blocks (no copies)
+    i0 = int(np.searchsorted(t, t_from, side="left")) if t_from == t_from else t.size
+    if i0 >= t.size:
         nan = math.nan
         return ErrorFigures(t_from, nan, nan, nan, nan)
-    e = phi_ref[sel] - phi_est[sel]
-    peak = float(np.max(np.abs(phi_ref)))
-    max_e = float(np.max(np.abs(e)))
-    if phidot_ref is not None and phidot_est is not None:
-        max_ed = math.degrees(float(np.max(np.abs(phidot_ref[sel] - phidot_est[sel]))))
-    else:
-        max_ed = math.nan
+    peak = _peak_abs(phi_ref)
+    emax, ss, edmax = [], 0.0, []
+    for i, j in _blocks(t.size, i0):
+        e = phi_ref[i:j] - phi_est[i:j]
+        emax.append(float(np.max(np.abs(e))))
+        ss += float(np.dot(e, e))
+        if phidot_ref is not None and phidot_est is not None:
+            edmax.append(float(np.max(np.abs(phidot_ref[i:j] - phidot_est[i:j]))))
+    max_e = float(np.max(emax))
+    max_ed = math.degrees(float(np.max(edmax))) if edmax else math.nan
     return ErrorFigures(
         t_from=float(t_from),
         max_phi_deg=math.degrees(max_e),
         max_phi_pct=100.0 * max_e / peak if peak > 0 else math.nan,
-        rms_phi_deg=math.degrees(float(np.sqrt(np.mean(e * e)))),
+        rms_phi_deg=math.degrees(math.sqrt(ss / (t.size - i0))),
         max_phidot_dps=max_ed,
     )
 

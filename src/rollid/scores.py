@@ -15,6 +15,7 @@ import numpy as np
 
 from .record import InputError
 from .result import (
+    BLOCK,
     SETTLE_BAND,
     SETTLE_MARGIN,
     SETTLE_ROLL_ERROR,
@@ -69,7 +70,7 @@ def used_roll_angle(r: MethodResult) -> UsedRollAngle:
     if r.model_used == "dynamic" and r.valid:
         return UsedRollAngle("dynamic", "dynamic model (final k1, k2, k) driven by a_y",
                              "roll_angle_final")
-    if r.model_used == "gradient" and np.isfinite(r.roll_angle_final).any():
+    if r.model_used == "gradient" and _any_finite(r.roll_angle_final):
         return UsedRollAngle("gradient", f"roll gradient {r.gradient_deg_per_g:.3g} deg/g "
                              "fused with the roll rate", "roll_angle_final")
     return UsedRollAngle("none", "none: the record identifies nothing to compute it from",
@@ -102,7 +103,24 @@ class MethodScores:
 
 
 def _finite(x: np.ndarray | None) -> bool:
-    return x is not None and bool(np.isfinite(x).all())
+    return x is not None and all(bool(np.isfinite(x[i:i + BLOCK]).all())
+                                 for i in range(0, x.size, BLOCK))
+
+
+def _any_finite(x: np.ndarray) -> bool:
+    return any(bool(np.isfinite(x[i:i + BLOCK]).any()) for i in range(0, x.size, BLOCK))
+
+
+def _max_abs_difference(a: np.ndarray, b: np.ndarray, t: np.ndarray, t0: float) -> float:
+    """max |a − b| [deg/s from rad/s] over ``t >= t0``, ignoring nan (nan when no sample is
+    finite); by blocks, without full-length temporaries."""
+    i0 = int(np.searchsorted(t, t0, side="left")) if t0 == t0 else t.size
+    peak, finite = 0.0, False
+    for i in range(i0, t.size, BLOCK):
+        e = np.abs(a[i:i + BLOCK] - b[i:i + BLOCK])
+        finite = finite or bool(np.isfinite(e).any())
+        peak = max(peak, float(np.max(e, where=~np.isnan(e), initial=0.0)))
+    return math.degrees(peak) if finite else math.nan
 
 
 def method_scores(r: MethodResult, ident: Identification, t_from: float | None = None
@@ -111,7 +129,7 @@ def method_scores(r: MethodResult, ident: Identification, t_from: float | None =
     rec = ident.record
     used = used_roll_angle(r)
     notes: list[str] = []
-    ran = bool(np.isfinite(r.k).any())
+    ran = _any_finite(r.k)
     if not r.valid and ran:
         notes.append("online estimate: no valid dynamic model (reasons above), so it and "
                      "its figures are not results")
@@ -122,14 +140,12 @@ def method_scores(r: MethodResult, ident: Identification, t_from: float | None =
     elif r.diagnostics.get("k_source") == "rls-online" and ran:
         notes.append("observer's k taken from Method 1's estimate as it evolved (causal)")
     t0 = r.error_start(t_from)
-    sel = r.t >= t0
-    e = rec.roll_rate[sel] - r.roll_rate[sel]
-    resid = math.degrees(float(np.nanmax(np.abs(e)))) if np.isfinite(e).any() else math.nan
+    resid = _max_abs_difference(rec.roll_rate, r.roll_rate, r.t, t0)
     extra = {"roll_rate_residual_dps": resid, "residual_from": t0}
     if rec.roll_angle is None:
         return MethodScores(used, online_valid=bool(r.valid), notes=tuple(notes), **extra)
     online = (r.errors(rec.roll_angle, rec.roll_rate, r.error_start(t_from))
-              if np.isfinite(r.roll_angle).any() else None)
+              if _any_finite(r.roll_angle) else None)
     fused = None
     if used.model_used == "dynamic" and _finite(r.roll_angle_fused):
         fused = r.errors(rec.roll_angle, rec.roll_rate, r.error_start(t_from), fused=True)

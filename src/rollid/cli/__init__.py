@@ -143,6 +143,9 @@ def _os_error_message(exc: OSError) -> str:
 
 def run(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    from ..heap import fix_malloc_thresholds
+
+    fix_malloc_thresholds()     # long records: freed temporaries go back to the system
     _register(argv)
     try:
         with _signals_raise():
