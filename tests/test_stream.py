@@ -140,7 +140,6 @@ def test_block_reductions_equal_whole_array_formulas(monkeypatch, block):
     import rollid.scores as sc
 
     monkeypatch.setattr(res, "BLOCK", block)
-    monkeypatch.setattr(sc, "BLOCK", block)
     rng = np.random.default_rng(3)
     n = 5003
     t = np.arange(n) * 0.01
@@ -187,3 +186,67 @@ def test_final_roll_angle_in_chunks_equals_one_simulation(drive, chunk):
     rows = _offline_rows(TRUTH, rec, chunk=chunk)
     np.testing.assert_array_equal(rows[0], phi)
     np.testing.assert_array_equal(rows[1], phid)
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 1000, 10**6])
+def test_streamed_series_equal_the_whole_ones(ident, chunk):
+    """Every series with a streaming twin gives, block by block, the array it computes."""
+    n = ident.record.n
+    for r in ident.methods.values():
+        for name in ("k1", "k2", "k", "roll_angle", "roll_rate", "roll_angle_final",
+                     "roll_rate_final", "roll_angle_fused"):
+            src = r.source(name)
+            if not isinstance(src, Lazy):
+                continue
+            if chunk == 1 and name not in ("roll_angle_final", "roll_angle_fused"):
+                continue        # one sample at a time through an estimator: slow, above
+            whole = np.asarray(getattr(r, name))
+            got = np.concatenate(list(src.iter_blocks(chunk)))
+            assert got.shape == (n,)
+            np.testing.assert_array_equal(got, whole, err_msg=f"{r.method} {name}")
+
+
+def test_figures_from_streams_equal_figures_from_arrays(ident):
+    """Settle times and error figures read the Lazy series by blocks: the same numbers as
+    from the series computed whole."""
+    from rollid.result import error_figures, settle_times
+    from rollid.scores import method_scores
+
+    rec = ident.record
+    for r in ident.methods.values():
+        arrays = {k: np.array(getattr(r, k)) for k in ("k1", "k2", "k", "roll_angle",
+                                                        "roll_rate", "roll_angle_final",
+                                                        "roll_rate_final")}
+        want = settle_times(r.t, {k: arrays[k] for k in ("k1", "k2", "k")},
+                            arrays["roll_angle"], arrays["roll_angle_final"])
+        assert want == r.settle or all(
+            (np.isnan(a) and np.isnan(b)) or a == b
+            for a, b in zip(want.values(), r.settle.values(), strict=True))
+        sc = method_scores(r, ident)
+        if sc.final is not None:
+            ref = error_figures(r.t, rec.roll_angle, arrays["roll_angle_final"], rec.roll_rate,
+                                arrays["roll_rate_final"], r.error_start(final=True))
+            assert sc.final == ref
+        if sc.online is not None:
+            ref = error_figures(r.t, rec.roll_angle, arrays["roll_angle"], rec.roll_rate,
+                                arrays["roll_rate"], r.error_start())
+            assert sc.online == ref
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 1000, 10**6])
+def test_online_roll_angle_in_chunks_equals_one_simulation(drive, chunk):
+    """The observer's online roll angle (parameters as they evolve, step rebuilt when they
+    move) simulated in chunks: the same numbers as one call."""
+    from rollid.identify import _online_blocks, _online_rows
+    from rollid.record import Record
+
+    d = drive
+    n = 900 if chunk == 1 else d.t.size
+    rec = Record(t=d.t[:n], ay=d.ay[:n], roll_rate=d.roll_rate[:n])
+    obs = SlidingModeObserver(1.0 / 200.0, TRUTH.k)
+    kept, _ = run_chunked(obs, rec.ay, rec.roll_rate, ("k1", "k2"))
+    kh = constant_series(TRUTH.k, n)
+    whole = _online_rows(rec, kept["k1"], kept["k2"], kh)
+    got = np.concatenate(list(_online_blocks(rec, kept["k1"], kept["k2"], kh, chunk=chunk)),
+                         axis=1)
+    np.testing.assert_array_equal(got, whole)

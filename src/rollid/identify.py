@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from types import SimpleNamespace
 from typing import Any
 
@@ -40,9 +40,11 @@ from .result import (
     Lazy,
     MethodResult,
     constant_series,
+    series_blocks,
     settle_times,
+    streams,
 )
-from .roll_angle import ModelChoice, choose_model, fuse_reference
+from .roll_angle import TAU_DYNAMIC, ModelChoice, RollAngleFusion, choose_model, fuse_reference
 from .signals import decimate, decimation_factor
 from .stream import CHUNK, run_chunked
 
@@ -170,8 +172,8 @@ def _finish(
         fused = phi_f
     else:
         fused = nan
-    hist = {"k1": _value(k1), "k2": _value(k2), "k": _value(k)}
-    settle = settle_times(record.t, hist, _value(phi), _value(phi_f),
+    # streamed by blocks where the series are (rollid.result.Lazy.iter_blocks)
+    settle = settle_times(record.t, {"k1": k1, "k2": k2, "k": k}, phi, phi_f,
                           band=policy.settle_band, error=policy.settle_roll_error)
     return MethodResult(
         method=method, config=config, model=body if valid else None, valid=valid,
@@ -185,16 +187,30 @@ def _finish(
     )
 
 
-def _value(x: Any) -> Any:
-    return x() if isinstance(x, Lazy) else x
-
-
 # The per-sample series a result gives are recomputed when read (rollid.result.Lazy): a
 # chunked estimator run costs 0.1-0.5 s CPU per hour at 1 kHz, a simulation less, while
 # keeping them costs 29 MB per series per hour.
 RLS_SERIES = ("k1", "k2", "k", "roll_angle", "roll_rate")
 
 
+def _rls_blocks(est: RecursiveLeastSquares, record: Record, chunk: int = CHUNK
+                ) -> Iterator[np.ndarray]:
+    yield from _estimator_blocks(est, record, RLS_SERIES, chunk)
+
+
+def _estimator_blocks(est: Any, record: Record, keep: tuple[str, ...], chunk: int
+                      ) -> Iterator[np.ndarray]:
+    st = est.initial_state()
+    for i in range(0, record.n, chunk):
+        out, st = est.process(record.ay[i:i + chunk], record.roll_rate[i:i + chunk], st)
+        yield np.vstack([_output(out, name) for name in keep])
+
+
+def _output(out: Any, name: str) -> np.ndarray:
+    return out[name] if isinstance(out, dict) else getattr(out, name)
+
+
+@streams(_rls_blocks)
 def _rls_rows(est: RecursiveLeastSquares, record: Record) -> np.ndarray:
     return run_chunked(est, record.ay, record.roll_rate, RLS_SERIES)[0]["k1"].base
 
@@ -203,6 +219,11 @@ def _rls_rows(est: RecursiveLeastSquares, record: Record) -> np.ndarray:
 SMO_COVARIANCE = ("excited", "z1_reg", "z2_reg", "injection")
 
 
+def _smo_blocks(obs: Any, record: Record, chunk: int = CHUNK) -> Iterator[np.ndarray]:
+    yield from _estimator_blocks(obs, record, ("k1", "k2"), chunk)
+
+
+@streams(_smo_blocks)
 def _smo_rows(obs: Any, record: Record) -> np.ndarray:
     return run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2"))[0]["k1"].base
 
@@ -213,6 +234,25 @@ def _offline_x0(model: RollModel, record: Record) -> tuple[float, float]:
             float(np.mean(record.roll_rate[:n0])))
 
 
+def _offline_blocks(model: RollModel, record: Record, chunk: int = CHUNK
+                    ) -> Iterator[np.ndarray]:
+    """:func:`_offline_rows` by blocks of ``chunk`` samples (the same recursion)."""
+    u = record.ay
+    buf = lti.step_buffer(model.k1, model.k2, model.k, record.dt)
+    x = np.array(_offline_x0(model, record), dtype=np.float64)
+    for i in range(0, u.size, chunk):
+        j = min(u.size, i + chunk)
+        if i == 0:
+            xs = lti.foh_simulate(buf, np.ascontiguousarray(u[:j]), x)
+            block = xs.T
+        else:
+            xs = lti.foh_simulate(buf, np.ascontiguousarray(u[i - 1:j]), x)
+            block = xs[1:].T
+        x = xs[-1].copy()
+        yield block
+
+
+@streams(_offline_blocks)
 def _offline_rows(model: RollModel, record: Record, chunk: int = CHUNK) -> np.ndarray:
     """:func:`roll_angle_offline` as two rows, simulated in chunks straight into them
     (the same recursion, each chunk started from the previous chunk's last state): no
@@ -230,6 +270,34 @@ def _offline_rows(model: RollModel, record: Record, chunk: int = CHUNK) -> np.nd
     return out
 
 
+def _online_blocks(record: Record, k1: Any, k2: Any, k: Any, chunk: int = CHUNK
+                   ) -> Iterator[np.ndarray]:
+    """:func:`_online_rows` by blocks (each block simulated from the previous block's
+    last sample, state and step: :func:`rollid.lti.varying_simulate_from`)."""
+    prior = DEFAULT_PRIOR
+    u = record.ay
+    x = np.array([prior.roll_gradient * u[0], 0.0])
+    step = np.array([prior.k1, prior.k2, prior.k])
+    prev: tuple[np.ndarray, ...] | None = None
+    for i, hist in series_blocks([k1, k2, k], record.n, chunk):
+        j = i + hist[0].size
+        if prev is None:
+            xs, step = lti.varying_simulate_from(
+                np.ascontiguousarray(u[:j]), *(np.ascontiguousarray(h, dtype=float)
+                                               for h in hist), record.dt, x, step)
+            block = xs.T
+        else:
+            xs, step = lti.varying_simulate_from(
+                np.ascontiguousarray(u[i - 1:j]),
+                *(np.concatenate(([p[-1]], h)).astype(float) for p, h in
+                  zip(prev, hist, strict=True)), record.dt, x, step)
+            block = xs[1:].T
+        x = xs[-1].copy()
+        prev = hist
+        yield block
+
+
+@streams(_online_blocks)
 def _online_rows(record: Record, k1: np.ndarray, k2: np.ndarray, k: np.ndarray
                  ) -> np.ndarray:
     x = _online_states(record, k1, k2, k)
@@ -238,10 +306,27 @@ def _online_rows(record: Record, k1: np.ndarray, k2: np.ndarray, k: np.ndarray
     return out
 
 
+def _fusion_blocks(fusion: Any, record: Record, chunk: int = CHUNK) -> Iterator[np.ndarray]:
+    st = fusion.initial_state()
+    for i in range(0, record.n, chunk):
+        out, st = fusion.process(record.ay[i:i + chunk], record.roll_rate[i:i + chunk], st)
+        yield out
+
+
+@streams(_fusion_blocks)
 def _fusion_run(fusion: Any, record: Record) -> np.ndarray:
     return fusion.run(record.ay, record.roll_rate)
 
 
+def _fuse_blocks(phi: Any, record: Record, chunk: int = CHUNK) -> Iterator[np.ndarray]:
+    fusion = RollAngleFusion(record.dt, gradient=1.0, tau=TAU_DYNAMIC)   # fuse_reference's
+    st = fusion.initial_state()
+    for _, (p, rr) in series_blocks([phi, record.roll_rate], record.n, chunk):
+        out, st = fusion.process(p, rr, st)
+        yield out
+
+
+@streams(_fuse_blocks)
 def _fuse(phi: np.ndarray, record: Record) -> np.ndarray:
     return fuse_reference(phi, record.roll_rate, record.dt)
 
@@ -478,11 +563,10 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
              check: _Check | None = None, policy: Policy = DEFAULT_POLICY,
              bias: bool = True) -> MethodResult:
     est = _rls_estimator(record, config, options)
-    # the result's series, held until _finish is done (then computed again when read)
-    out, state = run_chunked(est, record.ay, record.roll_rate, RLS_SERIES)
+    # the final state only: the result's series are streamed when a figure needs them
+    # (settle times, error figures) and computed whole only for an output that reads them
+    _, state = run_chunked(est, record.ay, record.roll_rate)
     series = Lazy(_rls_rows, est, record)
-    rows = series.known(out["k1"].base)
-    del out
     model, why = est.model(state)
     reasons = [] if model is not None else [why]
     diag = {"updates": est.n_updates(state), "regression_dt": est.regression_dt,
@@ -495,7 +579,6 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     res = _finish("rls", config, record, model, reasons,
                   *(series.part(i) for i in range(len(RLS_SERIES))), diag, check, held,
                   policy)
-    del rows
     if model is None:
         return res
     # the covariance's flags from a second run (the same numbers): not held beside the
@@ -668,18 +751,18 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
         obs = SlidingModeObserver.paper(record.dt, k, **options)
     else:
         obs = SlidingModeObserver(record.dt, k, **options)
-    # k1, k2 (the result's series), held until _finish is done
-    out, _ = run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2"))
-    k1, k2 = out["k1"], out["k2"]
+    # the final k1, k2 only: the result's series are streamed when a figure needs them
+    # (settle times, error figures) and computed whole only for an output that reads them
+    last, _ = run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2"), last=True)
+    k1f, k2f = last["k1"], last["k2"]
     series = Lazy(_smo_rows, obs, record)
-    rows = series.known(k1.base)
     kh = constant_series(float(k), record.n)
     online = Lazy(_online_rows, record, series.part(0), series.part(1), kh)
     phi, phid = online.part(0), online.part(1)
     model = None
     reasons: list[str] = []
-    if math.isfinite(k1[-1]) and math.isfinite(k2[-1]):
-        model = RollModel(float(k1[-1]), float(k2[-1]), float(k))
+    if math.isfinite(k1f) and math.isfinite(k2f):
+        model = RollModel(float(k1f), float(k2f), float(k))
     else:
         reasons.append("the observer produced no estimate (injection never solvable)")
     diag = {"k_source": k_source, "k": float(k), "k1_nominal": float(obs.k1_nominal),
@@ -693,12 +776,12 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
                                                              check.rls_folds), policy)
     res = _finish("smo", config, record, model, reasons, series.part(0), series.part(1),
                   kh, phi, phid, diag, check, held, policy)
-    del rows, out, k1, k2
     if not res.valid:
         return res
-    # what the covariance needs, from a second run (the same numbers): not held beside
-    # the series during the held-out runs and _finish
-    out, _ = run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2", *SMO_COVARIANCE))
+    # what the covariance needs, from a second run (the same numbers): not held during
+    # the held-out runs and _finish; of k1, k2 it reads the final values only
+    out, _ = run_chunked(obs, record.ay, record.roll_rate, SMO_COVARIANCE)
+    out.update(k1=np.array([k1f]), k2=np.array([k2f]))
     cov, cdiag = obs.estimate_covariance(record.ay, record.roll_rate, out, k_var=k_var)
     del out
     res = res.replace(diagnostics={**res.diagnostics, "covariance": cdiag})

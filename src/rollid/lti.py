@@ -156,12 +156,21 @@ def varying_simulate(u, k1h, k2h, kh, h, x0, prior):  # pragma: no cover - compi
     sample, and rebuilding at every sample of a 1 kHz record would cost more than the
     simulation itself.
     """
+    return varying_simulate_from(u, k1h, k2h, kh, h, x0, prior)[0]
+
+
+@nb.njit(cache=True)
+def varying_simulate_from(u, k1h, k2h, kh, h, x0, step):  # pragma: no cover - compiled
+    """:func:`varying_simulate` from the step's parameters ``step`` = (k1, k2, k) in use
+    (the prior at the start); returns x (n, 2) and the step's parameters after the last
+    sample, so that a record simulated in chunks (each starting at the previous chunk's
+    last sample, state and step) gives the same numbers as one call."""
     n = u.shape[0]
     x = np.empty((n, 2))
     buf = np.empty(8)
-    c1 = prior[0]
-    c2 = prior[1]
-    ck = prior[2]
+    c1 = step[0]
+    c2 = step[1]
+    ck = step[2]
     foh_coefficients(c1, c2, ck, h, buf)
     a = x0[0]
     b = x0[1]
@@ -181,7 +190,11 @@ def varying_simulate(u, k1h, k2h, kh, h, x0, prior):  # pragma: no cover - compi
         a, b = foh_step(buf, a, b, u[i], u[i + 1] - u[i])
         x[i + 1, 0] = a
         x[i + 1, 1] = b
-    return x
+    out = np.empty(3)
+    out[0] = c1
+    out[1] = c2
+    out[2] = ck
+    return x, out
 
 
 @nb.njit(cache=True)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,66 +42,93 @@ def _blocks(n: int, start: int = 0):
     return ((i, min(i + BLOCK, n)) for i in range(start, n, BLOCK))
 
 
-def _last_outside(t: np.ndarray, outside: Callable[[int, int], np.ndarray]) -> float:
-    """The time after the last sample for which ``outside(i, j)`` (a mask of samples
-    ``i:j``) is True: ``t[0]`` when there is none, nan when it is the last sample."""
-    n = t.size
-    last = -1
-    for i, j in reversed(list(_blocks(n))):
-        hit = np.flatnonzero(outside(i, j))
-        if hit.size:
-            last = i + int(hit[-1])
-            break
+def _when(t: np.ndarray, last: int) -> float:
+    """The time after the last sample ``last`` outside a band: ``t[0]`` when there is none
+    (-1), nan when it is the record's last sample (never settled)."""
     if last < 0:
         return float(t[0])
-    return float(t[last + 1]) if last + 1 < n else math.nan
+    return float(t[last + 1]) if last + 1 < t.size else math.nan
 
 
-def _peak_abs(x: np.ndarray, start: int = 0) -> float:
-    """max |x[start:]| without an |x| copy (nan if any sample is nan)."""
-    peaks = [max(float(np.max(x[i:j])), -float(np.min(x[i:j])))
-             for i, j in _blocks(x.size, start)]
+def _peak(block: np.ndarray) -> float:
+    """max |block| without an |x| copy (nan if a sample is nan)."""
+    return max(float(np.max(block)), -float(np.min(block))) if block.size else 0.0
+
+
+def peak_abs(x: np.ndarray) -> float:
+    """max |x| by blocks (no |x| copy): nan if any sample is nan."""
+    x = np.asarray(x)
+    peaks = [_peak(x[i:i + BLOCK]) for i in range(0, x.size, BLOCK)]
     return float(np.max(peaks)) if peaks else math.nan
 
 
-def settle_time(t: np.ndarray, history: np.ndarray, band: float = SETTLE_BAND) -> float:
+def settle_time(t: np.ndarray, history: Any, band: float = SETTLE_BAND) -> float:
     """First time [s] after which ``history`` stays within ±band·|final| of its final value.
 
     ``nan`` if the final value is not finite or the history never settles.
     """
-    history = np.asarray(history)
-    final = history[-1]
-    if not np.isfinite(final) or final == 0:
-        return math.nan
-    tol = band * abs(final)
-    return _last_outside(t, lambda i, j: ~(np.abs(history[i:j] - final) <= tol))
+    return settle_times(t, {"h": history}, None, None, band=band)["h"]
 
 
-def roll_settle_time(t: np.ndarray, online: np.ndarray, final: np.ndarray,
+def roll_settle_time(t: np.ndarray, online: Any, final: Any,
                      error: float = SETTLE_ROLL_ERROR) -> float:
     """First time [s] after which the online roll angle stays within ``error`` · max|final|
     of the final model's roll angle ``final`` (``nan`` without a final roll angle)."""
-    online, final = np.asarray(online), np.asarray(final)
-    # an online roll angle not yet defined (nan before the first estimate) is not settled
-    peak = _peak_abs(final)       # nan when any final sample is not finite
-    if not peak > 0 or not math.isfinite(peak):
-        return math.nan
-    tol = error * peak
-    return _last_outside(t, lambda i, j: ~(np.abs(online[i:j] - final[i:j]) <= tol))
+    return settle_times(t, {}, online, final, error=error)["roll_angle"]
 
 
-def settle_times(t: np.ndarray, histories: dict[str, np.ndarray], online: np.ndarray,
-                 final: np.ndarray, *, band: float = SETTLE_BAND,
-                 error: float = SETTLE_ROLL_ERROR) -> dict[str, float]:
+def settle_times(t: np.ndarray, histories: dict[str, Any], online: Any, final: Any, *,
+                 band: float = SETTLE_BAND, error: float = SETTLE_ROLL_ERROR
+                 ) -> dict[str, float]:
     """The settle times of one method, the one definition every output uses.
 
     Per parameter (``k1``, ``k2``, ``k``): the time after which its online history stays
     within ±``band`` of its final value; ``roll_angle``: the time after which the online
-    roll angle stays within ``error`` of the peak of the final model's roll angle.  A
-    method has settled (``MethodResult.settle_time``) at the latest of these.
+    roll angle stays within ``error`` of the peak of the final model's roll angle (nan
+    when a final sample is not finite; an online roll angle not yet defined, nan before
+    the first estimate, is not settled).  A method has settled
+    (``MethodResult.settle_time``) at the latest of these.
+
+    The series may be arrays or :class:`Lazy` series: they are read by blocks (two
+    passes: the final values and the peak, then the bands), so that a 1 h record at
+    1 kHz needs no full-length copy, and a streamed series is never held whole.
     """
-    out = {name: settle_time(t, h, band) for name, h in histories.items()}
-    out["roll_angle"] = roll_settle_time(t, online, final, error)
+    t = np.asarray(t)
+    n = t.size
+    names = list(histories)
+    src = [h if isinstance(h, Lazy) else np.asarray(h) for h in histories.values()]
+    roll = final is not None and online is not None
+    if roll:
+        final = final if isinstance(final, Lazy) else np.asarray(final)
+        online = online if isinstance(online, Lazy) else np.asarray(online)
+    last = [math.nan] * len(src)
+    peaks = []
+    for _, b in series_blocks([*src, final if roll else None], n):
+        for j in range(len(src)):
+            if b[j].size:
+                last[j] = float(b[j][-1])
+        if roll:
+            peaks.append(_peak(b[-1]))
+    tols = [band * abs(f) if math.isfinite(f) and f != 0 else None for f in last]
+    peak = float(np.max(peaks)) if peaks else math.nan
+    rtol = error * peak if roll and peak > 0 and math.isfinite(peak) else None
+    hits = [-1] * (len(src) + 1)
+    if rtol is not None or any(x is not None for x in tols):
+        stream = [s if tol is not None else None for s, tol in zip(src, tols, strict=True)]
+        stream += [online, final] if rtol is not None else [None, None]
+        for i, b in series_blocks(stream, n):
+            for j, tol in enumerate(tols):
+                if tol is not None:
+                    k = np.flatnonzero(~(np.abs(b[j] - last[j]) <= tol))
+                    if k.size:
+                        hits[j] = i + int(k[-1])
+            if rtol is not None:
+                k = np.flatnonzero(~(np.abs(b[-2] - b[-1]) <= rtol))
+                if k.size:
+                    hits[-1] = i + int(k[-1])
+    out = {name: _when(t, hits[j]) if tols[j] is not None else math.nan
+           for j, name in enumerate(names)}
+    out["roll_angle"] = _when(t, hits[-1]) if rtol is not None else math.nan
     return out
 
 
@@ -162,12 +189,82 @@ class Lazy:
             return _row(*self.args)
         return self.get()
 
+    def held(self) -> np.ndarray | None:
+        """The value if someone holds it now (nothing is computed)."""
+        if self.index == -1:
+            whole = self.args[0].held()
+            return None if whole is None else whole[self.args[1]]
+        return self._ref() if self._ref is not None else None
+
+    def iter_blocks(self, chunk: int) -> Iterator[np.ndarray]:
+        """The value by consecutive blocks of ``chunk`` samples (the last one shorter;
+        2-D blocks of rows for a 2-D value), without computing the whole of it when
+        ``fn`` has a streaming twin (``fn.blocks``, registered by :func:`streams`):
+        the same numbers, each block computed from the state the previous one left."""
+        if self.index == -1:
+            parent, row = self.args
+            for b in parent.iter_blocks(chunk):
+                yield b[row]
+            return
+        whole = self.held()
+        twin = getattr(self.fn, "blocks", None)
+        if whole is None and twin is not None:
+            yield from twin(*self.args, chunk=chunk)
+            return
+        if whole is None:
+            whole = self.get()
+        for i in range(0, whole.shape[-1], chunk):
+            yield whole[..., i:i + chunk]
+
     def __getstate__(self) -> tuple[Any, ...]:
         return (self.fn, self.args, self.index)
 
     def __setstate__(self, state: tuple[Any, ...]) -> None:
         self.fn, self.args, self.index = state
         self._ref = None
+
+
+def streams(twin: Callable[..., Iterator[np.ndarray]]) -> Callable[[Callable], Callable]:
+    """Decorator: ``fn`` (a :class:`Lazy` function) has the streaming twin ``twin``, which
+    takes the same arguments (a :class:`Lazy` argument as it is, not computed) plus
+    ``chunk=`` and yields ``fn``'s value by blocks of ``chunk`` samples."""
+    def mark(fn: Callable) -> Callable:
+        fn.blocks = twin    # type: ignore[attr-defined]
+        return fn
+    return mark
+
+
+def series_blocks(series: Sequence[Any], n: int, chunk: int | None = None
+                  ) -> Iterator[tuple[int, tuple[np.ndarray, ...]]]:
+    """(start, blocks) of several series of ``n`` samples side by side, block by block:
+    arrays are sliced, a :class:`Lazy` is streamed (:meth:`Lazy.iter_blocks`; rows of one
+    computation are streamed once for all of them); ``None`` stays ``None``."""
+    chunk = BLOCK if chunk is None else chunk
+    gens: dict[int, Iterator[np.ndarray]] = {}
+    plan: list[tuple[str, Any, Any]] = []
+    for x in series:
+        if isinstance(x, Lazy):
+            if x.index == -1:
+                parent, row = x.args
+                if id(parent) not in gens:
+                    gens[id(parent)] = parent.iter_blocks(chunk)
+                plan.append(("row", id(parent), row))
+            else:
+                gens[id(x)] = x.iter_blocks(chunk)
+                plan.append(("all", id(x), None))
+        else:
+            plan.append(("array", x, None))
+    for i in range(0, n, chunk):
+        got = {k: next(g) for k, g in gens.items()}
+        out = []
+        for kind, key, row in plan:
+            if kind == "array":
+                out.append(None if key is None else key[i:i + chunk])
+            elif kind == "row":
+                out.append(got[key][row])
+            else:
+                out.append(got[key])
+        yield i, tuple(out)
 
 
 def _row(parent: Lazy, index: int) -> np.ndarray:
@@ -229,43 +326,75 @@ class ErrorFigures:
         }
 
 
+class ErrorSums:
+    """The sums behind :class:`ErrorFigures`, gathered block by block (so that the figures
+    of several series come from one pass over them: :func:`rollid.scores.method_scores`)."""
+
+    def __init__(self, t: np.ndarray, t_from: float) -> None:
+        self.t_from = t_from
+        # t increases: the window is a suffix of the record
+        self.i0 = int(np.searchsorted(t, t_from, side="left")) if t_from == t_from else t.size
+        self.n = 0
+        self.emax: list[float] = []
+        self.edmax: list[float] = []
+        self.ss = 0.0
+
+    def add(self, i: int, ref: np.ndarray, est: np.ndarray, dref: np.ndarray | None,
+            dest: np.ndarray | None) -> None:
+        """Samples ``i, i + 1, ...`` of the reference and estimate (roll angle, rate)."""
+        a = max(0, self.i0 - i)
+        if a >= ref.size:
+            return
+        e = ref[a:] - est[a:]
+        self.n += e.size
+        self.emax.append(float(np.max(np.abs(e))))
+        self.ss += float(np.dot(e, e))
+        if dref is not None and dest is not None:
+            self.edmax.append(float(np.max(np.abs(dref[a:] - dest[a:]))))
+
+    def figures(self, peak: float) -> ErrorFigures:
+        """The figures, ``peak`` = max |reference| over the whole record."""
+        if self.n == 0:
+            nan = math.nan
+            return ErrorFigures(self.t_from, nan, nan, nan, nan)
+        max_e = float(np.max(self.emax))
+        return ErrorFigures(
+            t_from=float(self.t_from),
+            max_phi_deg=math.degrees(max_e),
+            max_phi_pct=100.0 * max_e / peak if peak > 0 else math.nan,
+            rms_phi_deg=math.degrees(math.sqrt(self.ss / self.n)),
+            max_phidot_dps=math.degrees(float(np.max(self.edmax))) if self.edmax
+            else math.nan,
+        )
+
+
 def error_figures(
     t: np.ndarray,
     phi_ref: np.ndarray,
-    phi_est: np.ndarray,
+    phi_est: Any,
     phidot_ref: np.ndarray | None,
-    phidot_est: np.ndarray | None,
+    phidot_est: Any,
     t_from: float = 0.0,
 ) -> ErrorFigures:
     """Error figures of an estimate against a reference from ``t_from`` on.
 
-    The % figure is relative to max |φ| over the whole record, as in the paper.
+    The % figure is relative to max |φ| over the whole record, as in the paper.  The
+    estimates may be :class:`Lazy` series (streamed by blocks, never held whole).
     """
-    t, phi_ref, phi_est = np.asarray(t), np.asarray(phi_ref), np.asarray(phi_est)
-    if phidot_ref is not None and phidot_est is not None:
-        phidot_ref, phidot_est = np.asarray(phidot_ref), np.asarray(phidot_est)
-    # t increases: the window is a suffix of the record, taken by blocks (no copies)
-    i0 = int(np.searchsorted(t, t_from, side="left")) if t_from == t_from else t.size
-    if i0 >= t.size:
-        nan = math.nan
-        return ErrorFigures(t_from, nan, nan, nan, nan)
-    peak = _peak_abs(phi_ref)
-    emax, ss, edmax = [], 0.0, []
-    for i, j in _blocks(t.size, i0):
-        e = phi_ref[i:j] - phi_est[i:j]
-        emax.append(float(np.max(np.abs(e))))
-        ss += float(np.dot(e, e))
-        if phidot_ref is not None and phidot_est is not None:
-            edmax.append(float(np.max(np.abs(phidot_ref[i:j] - phidot_est[i:j]))))
-    max_e = float(np.max(emax))
-    max_ed = math.degrees(float(np.max(edmax))) if edmax else math.nan
-    return ErrorFigures(
-        t_from=float(t_from),
-        max_phi_deg=math.degrees(max_e),
-        max_phi_pct=100.0 * max_e / peak if peak > 0 else math.nan,
-        rms_phi_deg=math.degrees(math.sqrt(ss / (t.size - i0))),
-        max_phidot_dps=max_ed,
-    )
+    t = np.asarray(t)
+    phi_ref = np.asarray(phi_ref)
+    both = phidot_ref is not None and phidot_est is not None
+    acc = ErrorSums(t, t_from)
+    if acc.i0 < t.size:
+        for i, (ref, est, dref, dest) in series_blocks(
+                [phi_ref, _series(phi_est), phidot_ref if both else None,
+                 _series(phidot_est) if both else None], t.size):
+            acc.add(i, ref, est, dref, dest)
+    return acc.figures(peak_abs(phi_ref))
+
+
+def _series(x: Any) -> Any:
+    return x if isinstance(x, Lazy) or x is None else np.asarray(x)
 
 
 @dataclass(frozen=True, eq=False)
@@ -335,6 +464,11 @@ class MethodResult:
         kept = {f.name: self.__dict__[f.name] for f in dataclasses.fields(self)}
         return type(self)(**{**kept, **changes})
 
+    def source(self, name: str) -> Any:
+        """The series ``name`` as stored: an array, or the :class:`Lazy` that computes it
+        (for figures that stream it by blocks instead of computing it whole)."""
+        return self.__dict__[name]
+
     @property
     def gradient_deg_per_g(self) -> float:
         """Roll gradient of the model used [deg/g]."""
@@ -375,12 +509,12 @@ class MethodResult:
         """
         if t_from is None:
             t_from = self.error_start(final=final)
-        if fused and self.roll_angle_fused is not None:
+        if fused and self.source("roll_angle_fused") is not None:
             # the fusion gives no roll-rate estimate of its own: φ̂̇ is the measured one
-            return error_figures(self.t, roll_angle_ref, self.roll_angle_fused, None, None,
-                                 t_from)
-        phi = self.roll_angle_final if final else self.roll_angle
-        phid = self.roll_rate_final if final else self.roll_rate
+            return error_figures(self.t, roll_angle_ref, self.source("roll_angle_fused"),
+                                 None, None, t_from)
+        phi = self.source("roll_angle_final" if final else "roll_angle")
+        phid = self.source("roll_rate_final" if final else "roll_rate")
         return error_figures(self.t, roll_angle_ref, phi, roll_rate_ref, phid, t_from)
 
 

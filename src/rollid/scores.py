@@ -10,19 +10,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from .record import InputError
 from .result import (
-    BLOCK,
     SETTLE_BAND,
     SETTLE_MARGIN,
     SETTLE_ROLL_ERROR,
     ErrorFigures,
+    ErrorSums,
     Identification,
     MethodResult,
     error_figures,
+    peak_abs,
+    series_blocks,
 )
 
 __all__ = ["ERROR_WINDOW", "ROAD_ERROR_WINDOW", "SETTLED", "MethodScores", "method_scores",
@@ -70,7 +73,7 @@ def used_roll_angle(r: MethodResult) -> UsedRollAngle:
     if r.model_used == "dynamic" and r.valid:
         return UsedRollAngle("dynamic", "dynamic model (final k1, k2, k) driven by a_y",
                              "roll_angle_final")
-    if r.model_used == "gradient" and _any_finite(r.roll_angle_final):
+    if r.model_used == "gradient" and _flags(r.source("roll_angle_final"), r.t.size)[0]:
         return UsedRollAngle("gradient", f"roll gradient {r.gradient_deg_per_g:.3g} deg/g "
                              "fused with the roll rate", "roll_angle_final")
     return UsedRollAngle("none", "none: the record identifies nothing to compute it from",
@@ -102,34 +105,83 @@ class MethodScores:
     residual_from: float = math.nan
 
 
-def _finite(x: np.ndarray | None) -> bool:
-    return x is not None and all(bool(np.isfinite(x[i:i + BLOCK]).all())
-                                 for i in range(0, x.size, BLOCK))
+def _flags(x: Any, n: int) -> tuple[bool, bool]:
+    """(any sample finite, every sample finite) of a series (array or Lazy), by blocks."""
+    some, every = False, True
+    for _, (b,) in series_blocks([x], n):
+        fin = np.isfinite(b)
+        some = some or bool(fin.any())
+        every = every and bool(fin.all())
+    return some, every
 
 
-def _any_finite(x: np.ndarray) -> bool:
-    return any(bool(np.isfinite(x[i:i + BLOCK]).any()) for i in range(0, x.size, BLOCK))
+class _Residual:
+    """max |φ̇ − φ̂̇| over ``t >= t0``, ignoring nan (nan when no sample is finite)."""
+
+    def __init__(self, t: np.ndarray, t0: float) -> None:
+        self.i0 = int(np.searchsorted(t, t0, side="left")) if t0 == t0 else t.size
+        self.peak, self.finite = 0.0, False
+
+    def add(self, i: int, a: np.ndarray, b: np.ndarray) -> None:
+        k = max(0, self.i0 - i)
+        if k >= a.size:
+            return
+        e = np.abs(a[k:] - b[k:])
+        self.finite = self.finite or bool(np.isfinite(e).any())
+        self.peak = max(self.peak, float(np.max(e, where=~np.isnan(e), initial=0.0)))
+
+    def value(self) -> float:
+        return math.degrees(self.peak) if self.finite else math.nan
 
 
 def _max_abs_difference(a: np.ndarray, b: np.ndarray, t: np.ndarray, t0: float) -> float:
     """max |a − b| [deg/s from rad/s] over ``t >= t0``, ignoring nan (nan when no sample is
     finite); by blocks, without full-length temporaries."""
-    i0 = int(np.searchsorted(t, t0, side="left")) if t0 == t0 else t.size
-    peak, finite = 0.0, False
-    for i in range(i0, t.size, BLOCK):
-        e = np.abs(a[i:i + BLOCK] - b[i:i + BLOCK])
-        finite = finite or bool(np.isfinite(e).any())
-        peak = max(peak, float(np.max(e, where=~np.isnan(e), initial=0.0)))
-    return math.degrees(peak) if finite else math.nan
+    acc = _Residual(t, t0)
+    for i, (x, y) in series_blocks([a, b], t.size):
+        acc.add(i, x, y)
+    return acc.value()
 
 
 def method_scores(r: MethodResult, ident: Identification, t_from: float | None = None
                   ) -> MethodScores:
-    """Error figures of one method; ``t_from`` [s, record time] overrides every window."""
+    """Error figures of one method; ``t_from`` [s, record time] overrides every window.
+
+    One pass over the method's series by blocks (:func:`rollid.result.series_blocks`):
+    a series that is computed when read (``Lazy``) is streamed, never held whole."""
     rec = ident.record
     used = used_roll_angle(r)
     notes: list[str] = []
-    ran = _any_finite(r.k)
+    n = r.t.size
+    t0 = r.error_start(t_from)
+    ref, dref = rec.roll_angle, rec.roll_rate
+    has_ref = ref is not None
+    dynamic = used.model_used == "dynamic"
+    final_used = used.model_used != "none"
+    src = [r.source(k) for k in ("k", "roll_angle", "roll_rate")]
+    fused_src = r.source("roll_angle_fused") if has_ref and dynamic else None
+    final_src = [r.source("roll_angle_final"), r.source("roll_rate_final")] \
+        if has_ref and final_used else [None, None]
+    resid = _Residual(r.t, t0)
+    online = ErrorSums(r.t, t0)
+    fused = ErrorSums(r.t, t0)
+    final = ErrorSums(r.t, r.error_start(t_from, final=True))
+    ran = phi_any = False
+    fused_ok = final_ok = True
+    for i, (k, phi, phid, fu, phf, phdf, a, ad) in series_blocks(
+            [*src, fused_src, *final_src, ref if has_ref else None, dref], n):
+        ran = ran or bool(np.isfinite(k).any())
+        resid.add(i, ad, phid)
+        if not has_ref:
+            continue
+        phi_any = phi_any or bool(np.isfinite(phi).any())
+        online.add(i, a, phi, ad, phid)
+        if fu is not None:
+            fused_ok = fused_ok and bool(np.isfinite(fu).all())
+            fused.add(i, a, fu, None, None)
+        if phf is not None:
+            final_ok = final_ok and bool(np.isfinite(phf).all())
+            final.add(i, a, phf, ad, phdf)
     if not r.valid and ran:
         notes.append("online estimate: no valid dynamic model (reasons above), so it and "
                      "its figures are not results")
@@ -139,21 +191,14 @@ def method_scores(r: MethodResult, ident: Identification, t_from: float | None =
                      "that is)")
     elif r.diagnostics.get("k_source") == "rls-online" and ran:
         notes.append("observer's k taken from Method 1's estimate as it evolved (causal)")
-    t0 = r.error_start(t_from)
-    resid = _max_abs_difference(rec.roll_rate, r.roll_rate, r.t, t0)
-    extra = {"roll_rate_residual_dps": resid, "residual_from": t0}
-    if rec.roll_angle is None:
+    extra = {"roll_rate_residual_dps": resid.value(), "residual_from": t0}
+    if not has_ref:
         return MethodScores(used, online_valid=bool(r.valid), notes=tuple(notes), **extra)
-    online = (r.errors(rec.roll_angle, rec.roll_rate, r.error_start(t_from))
-              if _any_finite(r.roll_angle) else None)
-    fused = None
-    if used.model_used == "dynamic" and _finite(r.roll_angle_fused):
-        fused = r.errors(rec.roll_angle, rec.roll_rate, r.error_start(t_from), fused=True)
-    final = None
-    if used.model_used != "none" and _finite(r.roll_angle_final):
-        final = r.errors(rec.roll_angle, rec.roll_rate, r.error_start(t_from, final=True),
-                         final=True)
-    return MethodScores(used, online, bool(r.valid) and online is not None, fused, final,
+    peak = peak_abs(ref)
+    on = online.figures(peak) if phi_any else None
+    fu_fig = fused.figures(peak) if fused_src is not None and fused_ok else None
+    fi_fig = final.figures(peak) if final_used and final_ok else None
+    return MethodScores(used, on, bool(r.valid) and on is not None, fu_fig, fi_fig,
                         tuple(notes), **extra)
 
 
