@@ -70,8 +70,9 @@ def _make_files(hours: float, fs: float, extra: int, paths: list[Path]) -> None:
         write_table(path, table, units)
 
 
-def peak_rss_mb(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int, str]:
-    """Run ``cmd``; return (peak RSS [MB], wall time [s], exit status, last stderr line)."""
+def peak_rss_mb(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int, str, float]:
+    """Run ``cmd``; return (peak RSS [MB], wall time [s], exit status, last stderr line,
+    CPU time [s] = user + system)."""
     t0 = time.perf_counter()
     with tempfile.TemporaryFile() as err:
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env)
@@ -80,7 +81,8 @@ def peak_rss_mb(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int,
         err.seek(0)
         lines = err.read().decode(errors="replace").strip().splitlines()
     wall = time.perf_counter() - t0
-    return usage.ru_maxrss / 1024.0, wall, proc.returncode, (lines[-1] if lines else "")
+    return (usage.ru_maxrss / 1024.0, wall, proc.returncode, (lines[-1] if lines else ""),
+            usage.ru_utime + usage.ru_stime)
 
 
 def main() -> None:
@@ -100,6 +102,10 @@ def main() -> None:
                     choices=["parquet", "mf4", "csv"],
                     help="formats for records longer than --identify-max-hours (writing a "
                     "10 h CSV takes a long time)")
+    ap.add_argument("--baseline-s", type=float, default=60.0,
+                    help="length [s] of the short Parquet record whose `rollid identify` "
+                    "peak is reported as the fixed part (interpreter, libraries, compiled "
+                    "kernels; default: %(default)s)")
     ap.add_argument("--dir", type=Path, default=None,
                     help="folder for the generated files (default: a temporary one)")
     ap.add_argument("--make", nargs="+", help=argparse.SUPPRESS)
@@ -113,6 +119,15 @@ def main() -> None:
     env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
     rows = []
     with tempfile.TemporaryDirectory(dir=args.dir) as tmp:
+        base_path = Path(tmp) / "baseline.parquet"
+        subprocess.run([sys.executable, __file__, "--make", str(base_path), "--make-hours",
+                        str(args.baseline_s / 3600.0), "--fs", str(args.fs), "--extra",
+                        str(args.extra)], check=True, env=env)
+        base_mb, _, base_rc, base_err, _ = peak_rss_mb(
+            [sys.executable, "-m", "rollid", "identify", str(base_path)], env)
+        if base_rc:
+            raise SystemExit(f"baseline identify failed: {base_err}")
+        print(f"baseline ({args.baseline_s:g} s record): identify {base_mb:.0f} MB", flush=True)
         for hours in args.hours:
             n = int(round(hours * 3600 * args.fs)) + 1
             long_ = hours > args.identify_max_hours
@@ -128,17 +143,19 @@ def main() -> None:
                 read_cmd = [sys.executable, "-c",
                             "import sys; from rollid.io import read_records; "
                             "read_records(sys.argv[1])", str(path)]
-                r_mb, r_s, r_rc, r_err = peak_rss_mb(read_cmd, env)
+                r_mb, r_s, r_rc, r_err, r_cpu = peak_rss_mb(read_cmd, env)
                 if args.no_identify or long_:
-                    i_mb, i_s, i_rc, i_err = float("nan"), float("nan"), 0, ""
+                    i_mb, i_s, i_rc, i_err, i_cpu = float("nan"), float("nan"), 0, "", \
+                        float("nan")
                 else:
-                    i_mb, i_s, i_rc, i_err = peak_rss_mb(
+                    i_mb, i_s, i_rc, i_err, i_cpu = peak_rss_mb(
                         [sys.executable, "-m", "rollid", "identify", str(path)], env)
-                rows.append((hours, fmt, n, size, wrote, r_mb, r_s, r_rc, i_mb, i_s, i_rc,
-                             i_err if i_rc else ""))
+                rows.append((hours, fmt, n, size, wrote, r_mb, r_cpu, r_rc, i_mb, i_cpu,
+                             i_s, i_rc, i_err if i_rc else ""))
                 print(f"{hours:g} h {fmt:8s} {size:8.0f} MB file  read {r_mb:7.0f} MB "
-                      f"{r_s:6.1f} s (rc {r_rc})  identify {i_mb:7.0f} MB {i_s:6.1f} s "
-                      f"(rc {i_rc}) {i_err if i_rc else ''}", flush=True)
+                      f"{r_cpu:6.1f} s CPU (rc {r_rc})  identify {i_mb:7.0f} MB {i_cpu:6.1f} s "
+                      f"CPU {i_s:6.1f} s wall (rc {i_rc}) {i_err if i_rc else ''}",
+                      flush=True)
                 path.unlink()
 
     lines = [
@@ -151,13 +168,23 @@ def main() -> None:
         "written by another child: Linux carries a parent's RSS into a child's high-water "
         "mark). Each file holds the 5 channels rollid reads (t, ay, "
         f"roll_rate, roll_angle, speed) and {args.extra} float32 channels it does not, at "
-        f"{args.fs:g} Hz. Targets (issue 13): 1 h <= 600 MB, 10 h <= 2 GB.",
+        f"{args.fs:g} Hz. Targets (issue 13): 1 h <= 600 MB, 10 h <= 2 GB. Peak RSS is not "
+        "affected by the machine's load; the times are CPU (user + system) of the child, "
+        "and the wall times, shared with other work on the machine, are distorted by it.",
         "",
-        "| record | format | samples | file [MB] | read: peak RSS [MB] | read [s] "
-        "| identify: peak RSS [MB] | identify [s] | target [MB] | met |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"Fixed part: `rollid identify` on a {args.baseline_s:g} s record of the same kind "
+        f"peaks at **{base_mb:.0f} MB** (interpreter, numpy/scipy/pandas/pyarrow/numba, "
+        "compiled kernels; the data are negligible). \"record\" below is the five channels "
+        "read, as float64 (what `rollid identify` must hold while it works on the record "
+        "in memory).",
+        "",
+        "| record | format | samples | file [MB] | record [MB] | read: peak RSS [MB] "
+        "| read CPU [s] | identify: peak RSS [MB] | identify CPU [s] | identify wall [s] "
+        "| target [MB] | met |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for (hours, fmt, n, size, _w, r_mb, r_s, r_rc, i_mb, i_s, i_rc, i_err) in rows:
+    for (hours, fmt, n, size, _w, r_mb, r_cpu, r_rc, i_mb, i_cpu, i_s, i_rc,
+         i_err) in rows:
         target = TARGET_MB.get(hours)
         worst = i_mb if np.isfinite(i_mb) else r_mb
         met = "—" if target is None else ("yes" if worst <= target and not (r_rc or i_rc)
@@ -165,17 +192,19 @@ def main() -> None:
         status = "" if not (r_rc or i_rc) else f" (exit {r_rc or i_rc}: {i_err})"
         if not np.isfinite(i_mb):
             met = "reader only"
-        lines.append(f"| {hours:g} h | {fmt} | {n:,} | {size:.0f} | {r_mb:.0f} | {r_s:.1f} | "
-                     f"{i_mb:.0f} | {i_s:.1f}{status} | "
+        lines.append(f"| {hours:g} h | {fmt} | {n:,} | {size:.0f} | {5 * 8 * n / 2**20:.0f} "
+                     f"| {r_mb:.0f} | {r_cpu:.1f} | {i_mb:.0f} | {i_cpu:.1f} | "
+                     f"{i_s:.1f}{status} | "
                      f"{'—' if target is None else f'{target:.0f}'} | {met} |")
     lines += ["", "`rollid identify` is not run on records longer than "
-              f"{args.identify_max_hours:g} h (`--identify-max-hours`): it holds the whole "
-              "record in memory (there is no chunked, out-of-core path yet), and its peak "
-              "grows with the record (see the 1 h rows; the results no longer keep their "
-              "per-sample series, `rollid.result.Lazy`, so the peak is in the analysis "
-              "steps, not in the result).", "",
-              "The baseline is the Python interpreter with numpy, scipy, pandas, pyarrow, "
-              "numba and asammdf imported (about 250 MB of the figures above).", ""]
+              f"{args.identify_max_hours:g} h (`--identify-max-hours`): it reads the whole "
+              "record into memory (there is no chunked, out-of-core path), so a 10 h record "
+              "at 1 kHz holds 1.4 GB of channels before any work (see the record column) "
+              "and cannot meet 2 GB. At 1 h the record, the channels preprocessing changes "
+              "(offsets) and the fixed part add up to about 500 MB before the methods run; "
+              "the method series and figures are streamed by blocks (docs/architecture.md), "
+              "and what remains above that floor is each stage's full-length (or "
+              "analysis-view) temporaries.", ""]
     text = "\n".join(lines)
     print()
     print(text)
