@@ -585,9 +585,10 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     # series above (two rows instead of seven at full rate)
     flag_rows, _ = run_chunked(est, record.ay, record.roll_rate, ("updated", "forgetting"))
     flags = SimpleNamespace(updated=flag_rows["updated"] > 0.5,
-                            forgetting=flag_rows["forgetting"])
+                            forgetting=flag_rows["forgetting"].copy())
+    del flag_rows       # (the two rows are one array: keep a bool and one row of it)
     cov, cdiag = est.estimate_covariance(record.ay, record.roll_rate, flags, state)
-    del flags, flag_rows
+    del flags
     b = None
     if bias and np.all(np.isfinite(cov)):
         # (not when Method 1 only gives another method its k or start)

@@ -527,6 +527,8 @@ def _read_parquet(path: Path) -> RawData:
             table = pf.read_row_group(i, columns=[field_of[n] for n in todo], use_threads=False)
             k = table.num_rows
             for n, col in zip(todo, table.columns, strict=True):
+                if n not in time_fields and _fill_float64(col, out[n][at:at + k]):
+                    continue
                 out[n][at:at + k] = _arrow_column(col, n in time_fields)
             at += k
             del table
@@ -545,6 +547,35 @@ def _read_parquet(path: Path) -> RawData:
 
     return RawData(src, "parquet", names, units, load, fetch=fetch, notes=notes,
                    warnings=warnings_, close=close)
+
+
+def _fill_float64(col, out: np.ndarray) -> bool:
+    """Copy a numeric Arrow column into ``out`` (nulls as NaN) straight from its buffers;
+    False for a type this does not handle (then :func:`_arrow_column`).  Arrow's own
+    ``to_numpy`` imports pandas (40 MB resident) even for a plain float column."""
+    import pyarrow as pa
+
+    typ = col.type
+    if not (pa.types.is_integer(typ) or pa.types.is_floating(typ)):
+        return False
+    try:
+        if not pa.types.is_float64(typ):
+            col = col.cast(pa.float64(), safe=False)
+        at = 0
+        for chunk in col.chunks:
+            k = len(chunk)
+            bufs = chunk.buffers()
+            vals = np.frombuffer(bufs[1], dtype=np.float64, count=k, offset=8 * chunk.offset)
+            dst = out[at:at + k]
+            dst[:] = vals
+            if chunk.null_count:
+                bits = np.unpackbits(np.frombuffer(bufs[0], dtype=np.uint8),
+                                     bitorder="little")[chunk.offset:chunk.offset + k]
+                dst[bits == 0] = np.nan
+            at += k
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError, TypeError, ValueError):
+        return False
+    return at == out.size
 
 
 def _arrow_column(col, is_time: bool) -> np.ndarray:

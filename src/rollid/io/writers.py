@@ -15,12 +15,12 @@ import io
 import json
 import math
 import os
+import sys
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from ..model import RollModel
 from ..result import Identification
@@ -35,15 +35,25 @@ _TIME_COLUMNS = ("t", "time", "Time")
 #: into one frame (a 1 h series file at 1 kHz is 28 columns × 29 MB).
 BLOCK_ROWS = 1 << 16
 
-Table = pd.DataFrame | Mapping[str, np.ndarray]
+if TYPE_CHECKING:
+    import pandas as pd
+
+    Table = pd.DataFrame | Mapping[str, np.ndarray]
+
+
+def _is_frame(table: Any) -> bool:
+    # pandas is imported only where a frame is made (40 MB resident; `rollid identify`
+    # without --series never needs it): a table that is a DataFrame has imported it
+    pd_ = sys.modules.get("pandas")
+    return pd_ is not None and isinstance(table, pd_.DataFrame)
 
 
 def _columns(table: Table) -> list[str]:
-    return [str(c) for c in (table.columns if isinstance(table, pd.DataFrame) else table)]
+    return [str(c) for c in (table.columns if _is_frame(table) else table)]
 
 
 def _n_rows(table: Table) -> int:
-    if isinstance(table, pd.DataFrame):
+    if _is_frame(table):
         return len(table)
     sizes = {int(np.asarray(v).shape[0]) for v in table.values()}
     if len(sizes) > 1:
@@ -53,9 +63,11 @@ def _n_rows(table: Table) -> int:
 
 def _blocks(table: Table, rows: int = BLOCK_ROWS):
     """The table as frames of at most ``rows`` rows (views where it can)."""
+    import pandas as pd
+
     n = _n_rows(table)
     for i in range(0, max(n, 1), rows):
-        if isinstance(table, pd.DataFrame):
+        if _is_frame(table):
             yield table.iloc[i:i + rows]
         else:
             yield pd.DataFrame({c: np.asarray(v)[i:i + rows] for c, v in table.items()})
@@ -386,6 +398,8 @@ def results_document(results: list[dict[str, Any]]) -> dict[str, Any]:
 def series_table(identification: Identification) -> tuple[pd.DataFrame, dict[str, str]]:
     """Time series of an identification as a table with SI units (:func:`series_columns`
     as one DataFrame)."""
+    import pandas as pd
+
     cols, units = series_columns(identification)
     return pd.DataFrame(cols), units
 
