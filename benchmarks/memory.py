@@ -173,7 +173,8 @@ def main() -> None:
         "and the wall times, shared with other work on the machine, are distorted by it.",
         "",
         f"Fixed part: `rollid identify` on a {args.baseline_s:g} s record of the same kind "
-        f"peaks at **{base_mb:.0f} MB** (interpreter, numpy/scipy/pandas/pyarrow/numba, "
+        f"peaks at **{base_mb:.0f} MB** (interpreter, numpy/scipy/pyarrow/numba — pandas only "
+        "for CSV —, "
         "compiled kernels; the data are negligible). \"record\" below is the five channels "
         "read, as float64 (what `rollid identify` must hold while it works on the record "
         "in memory).",
