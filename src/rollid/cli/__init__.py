@@ -143,9 +143,6 @@ def _os_error_message(exc: OSError) -> str:
 
 def run(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); return the exit status."""
-    from ..heap import fix_malloc_thresholds
-
-    fix_malloc_thresholds()     # long records: freed temporaries go back to the system
     _register(argv)
     try:
         with _signals_raise():
@@ -239,13 +236,20 @@ def _print_error(text: str) -> None:
     Console(stderr=True, highlight=False, soft_wrap=True).print(Text(text, style="bold red"))
 
 
-#: glibc malloc settings of the ``rollid`` process (``mallopt``): freed blocks up to 32 MiB
-#: (a float64 channel of 4 M samples) stay in the heap and up to 256 MiB of free heap top
-#: is kept.  By default glibc serves such blocks by mmap and unmaps them when freed, so
-#: every temporary array of a long record is paged in afresh: on 1 h at 1 kHz that was
-#: ~0.9 M page faults and ~4 s of the run's CPU (sys time), for the same peak RSS
-#: (measured: 19.3-19.8 s -> 15.4-16.4 s CPU, max RSS 859 -> 862 MB).
-_MALLOC = ((-3, 32 << 20), (-1, 256 << 20))      # (M_MMAP_THRESHOLD, M_TRIM_THRESHOLD)
+#: glibc malloc settings of the ``rollid`` process (``mallopt``), fixed (which also stops
+#: glibc raising its mmap threshold by itself): blocks up to 1 MiB — the 0.5 MB chunk
+#: temporaries of the streamed stages (rollid.stream, result.series_blocks) — come from
+#: the heap and are reused, and up to 32 MiB of free heap top is kept; full-length arrays
+#: (29 MB per channel per hour at 1 kHz) are mapped and given back when freed.  By default
+#: glibc mmaps and unmaps every such temporary, so it is paged in afresh each time (on 1 h
+#: at 1 kHz ~0.9 M page faults, ~4 s of the run's CPU), and once it has raised its
+#: threshold the full-length ones land in a heap that fragments.  Measured, `rollid
+#: identify` 1 h at 1 kHz Parquet (max RSS, user + sys CPU): 128 KiB / 128 KiB 637 MiB,
+#: 20.8 s; 1 MiB / 32 MiB 643 MiB, 13.8 s; 4 MiB / 64 MiB 648 MiB, 12.0 s; 32 MiB /
+#: 256 MiB 699 MiB, 11.5 s (earlier, before the stages streamed: 32 MiB / 256 MiB took
+#: 19.3-19.8 s -> 15.4-16.4 s CPU for the same max RSS).  1 MiB / 32 MiB: nearly all of
+#: the CPU saved for 6 MiB.
+_MALLOC = ((-3, 1 << 20), (-1, 32 << 20))      # (M_MMAP_THRESHOLD, M_TRIM_THRESHOLD)
 
 
 def _tune_malloc() -> None:
