@@ -7,8 +7,7 @@ and what looks wrong.  Writers put tables (with units) and identification
 results into files.  See ``docs/io.md``.
 """
 
-import importlib
-from typing import Any
+from .._lazy import lazy_names
 
 #: Public name -> submodule. Imported on first use (PEP 562), so that ``rollid identify``
 #: and ``rollid.io.safe_write`` users do not pay for pandas or asammdf until a writer that
@@ -25,13 +24,4 @@ _LAZY = {
 __all__ = sorted(_LAZY)
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_names(__name__, _LAZY)
