@@ -240,15 +240,13 @@ def _print_error(text: str) -> None:
 #: glibc raising its mmap threshold by itself): blocks up to 1 MiB — the 0.5 MB chunk
 #: temporaries of the streamed stages (rollid.stream, result.series_blocks) — come from
 #: the heap and are reused, and up to 32 MiB of free heap top is kept; full-length arrays
-#: (29 MB per channel per hour at 1 kHz) are mapped and given back when freed.  By default
-#: glibc mmaps and unmaps every such temporary, so it is paged in afresh each time (on 1 h
-#: at 1 kHz ~0.9 M page faults, ~4 s of the run's CPU), and once it has raised its
-#: threshold the full-length ones land in a heap that fragments.  Measured, `rollid
-#: identify` 1 h at 1 kHz Parquet (max RSS, user + sys CPU): 128 KiB / 128 KiB 637 MiB,
-#: 20.8 s; 1 MiB / 32 MiB 643 MiB, 13.8 s; 4 MiB / 64 MiB 648 MiB, 12.0 s; 32 MiB /
-#: 256 MiB 699 MiB, 11.5 s (earlier, before the stages streamed: 32 MiB / 256 MiB took
-#: 19.3-19.8 s -> 15.4-16.4 s CPU for the same max RSS).  1 MiB / 32 MiB: nearly all of
-#: the CPU saved for 6 MiB.
+#: (29 MB per channel per hour at 1 kHz) are mapped and given back when freed, so that
+#: they do not stay resident in a fragmenting heap (a glibc that has raised its threshold
+#: keeps them).  Chosen for peak memory (issue 13 before speed).  Measured on the final
+#: code, quiet machine, `rollid identify` 1 h at 1 kHz Parquet (max RSS, user + sys CPU,
+#: one run each; the CPU varies by ±2 s from run to run): this setting 657-660 MiB,
+#: 17.9-20.9 s; glibc's default 668 MiB, 18.6 s; 4 MiB / 64 MiB 667-673 MiB, 16.9-18.3 s;
+#: 8 MiB / 128 MiB 682-683 MiB, 15.0-18.9 s; 32 MiB / 256 MiB 718 MiB, 17.5 s.
 _MALLOC = ((-3, 1 << 20), (-1, 32 << 20))      # (M_MMAP_THRESHOLD, M_TRIM_THRESHOLD)
 
 
