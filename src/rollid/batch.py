@@ -32,6 +32,8 @@ from typing import Any, NamedTuple
 import numpy as np
 import pandas as pd
 
+from .threads import SINGLE_THREADED
+
 __all__ = [
     "SCHEMA",
     "WORKER_ENVIRON",
@@ -457,9 +459,9 @@ def write_table_atomic(table: pd.DataFrame, path: str | Path) -> Path:
 # -- running on dask -----------------------------------------------------------------------
 
 #: The environment of every worker process of the local cluster: single-threaded BLAS,
-#: OpenMP and numba, one task at a time per process (``open_client``).
-WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                  "NUMBA_NUM_THREADS": "1"}
+#: OpenMP and numba (:data:`rollid.threads.SINGLE_THREADED`), one task at a time per
+#: process (``open_client``).
+WORKER_ENVIRON = dict(SINGLE_THREADED)
 
 @contextlib.contextmanager
 def open_client(workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:

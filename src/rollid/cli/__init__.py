@@ -26,6 +26,8 @@ from contextlib import contextmanager
 
 import typer
 
+from ..threads import single_threaded_defaults
+
 # No rich markup in help texts: units such as "[s]" and "[m/s^2]" must print as written.
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode=None,
@@ -269,4 +271,6 @@ def _tune_malloc() -> None:
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``rollid`` script."""
     _tune_malloc()
+    # before numpy is first imported (nothing above imports it): rollid.threads says why
+    single_threaded_defaults()
     sys.exit(run(argv))
