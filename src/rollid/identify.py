@@ -46,7 +46,7 @@ from .result import (
 )
 from .roll_angle import TAU_DYNAMIC, ModelChoice, RollAngleFusion, choose_model, fuse_reference
 from .signals import decimate, decimation_factor
-from .stream import CHUNK, run_chunked
+from .stream import CHUNK, iter_chunks, output, run_chunked
 
 __all__ = ["METHODS", "identify", "identify_record", "preprocess_record", "roll_angle_offline",
            "roll_angle_online"]
@@ -200,14 +200,8 @@ def _rls_blocks(est: RecursiveLeastSquares, record: Record, chunk: int = CHUNK
 
 def _estimator_blocks(est: Any, record: Record, keep: tuple[str, ...], chunk: int
                       ) -> Iterator[np.ndarray]:
-    st = est.initial_state()
-    for i in range(0, record.n, chunk):
-        out, st = est.process(record.ay[i:i + chunk], record.roll_rate[i:i + chunk], st)
-        yield np.vstack([_output(out, name) for name in keep])
-
-
-def _output(out: Any, name: str) -> np.ndarray:
-    return out[name] if isinstance(out, dict) else getattr(out, name)
+    for _, out, _ in iter_chunks(est, record.ay, record.roll_rate, chunk=chunk):
+        yield np.vstack([output(out, name) for name in keep])
 
 
 @streams(_rls_blocks)
@@ -254,19 +248,14 @@ def _offline_blocks(model: RollModel, record: Record, chunk: int = CHUNK
 
 @streams(_offline_blocks)
 def _offline_rows(model: RollModel, record: Record, chunk: int = CHUNK) -> np.ndarray:
-    """:func:`roll_angle_offline` as two rows, simulated in chunks straight into them
-    (the same recursion, each chunk started from the previous chunk's last state): no
-    (n, 2) state array and column copies beside the rows (116 MB per hour at 1 kHz)."""
-    u = record.ay
-    n = u.size
-    out = np.empty((2, n))
-    x0 = _offline_x0(model, record)
-    buf = lti.step_buffer(model.k1, model.k2, model.k, record.dt)
-    out[:, 0] = x0
-    for a in range(1, max(n, 2), chunk):
-        b = min(n, a + chunk)
-        x = lti.foh_simulate(buf, np.ascontiguousarray(u[a - 1:b]), out[:, a - 1].copy())
-        out[:, a:b] = x[1:].T
+    """:func:`roll_angle_offline` as two rows, filled block by block from
+    :func:`_offline_blocks`: no (n, 2) state array and column copies beside the rows
+    (116 MB per hour at 1 kHz)."""
+    out = np.empty((2, record.n))
+    i = 0
+    for block in _offline_blocks(model, record, chunk):
+        out[:, i:i + block.shape[1]] = block
+        i += block.shape[1]
     return out
 
 
@@ -307,9 +296,7 @@ def _online_rows(record: Record, k1: np.ndarray, k2: np.ndarray, k: np.ndarray
 
 
 def _fusion_blocks(fusion: Any, record: Record, chunk: int = CHUNK) -> Iterator[np.ndarray]:
-    st = fusion.initial_state()
-    for i in range(0, record.n, chunk):
-        out, st = fusion.process(record.ay[i:i + chunk], record.roll_rate[i:i + chunk], st)
+    for _, out, _ in iter_chunks(fusion, record.ay, record.roll_rate, chunk=chunk):
         yield out
 
 
