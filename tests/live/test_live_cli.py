@@ -187,9 +187,13 @@ def test_ctrl_c_ends_cleanly_with_summary(drive_dir, tmp_path, cli):
     thread once the first lines are out; the handler runs in the main thread.)"""
     out = tmp_path / "o.jsonl"
 
+    def written() -> int:
+        # the log is written into a temporary beside it until the session ends
+        return sum(p.stat().st_size for p in tmp_path.glob(".rollid-tmp-*"))
+
     def interrupt():
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 30 and (not out.exists() or out.stat().st_size < 3000):
+        while time.monotonic() - t0 < 30 and written() < 3000:
             time.sleep(0.02)
         os.kill(os.getpid(), signal.SIGINT)
 
@@ -206,6 +210,7 @@ def test_ctrl_c_ends_cleanly_with_summary(drive_dir, tmp_path, cli):
     lines = [json.loads(x) for x in text.splitlines()]
     assert lines[-1]["final"] and lines[-1]["t"] < 20.0
     assert (tmp_path / "st.npz").is_file()
+    assert not list(tmp_path.glob(".rollid-tmp-*"))
 
 
 def test_bank_online_on_a_banked_road(tmp_path, cli):
@@ -223,3 +228,29 @@ def test_bank_online_on_a_banked_road(tmp_path, cli):
     lines = _lines(out)
     bank = np.degrees([x["bank_rad"] for x in lines if x["t"] > 30.0])
     assert np.all(np.abs(bank - 3.0) < 0.5), bank
+
+
+def test_outputs_are_checked_and_written_atomically(drive_dir, cli, tmp_path):
+    """--jsonl and --checkpoint follow every command's output rules: a file rollid did
+    not write is refused (exit 2, unchanged) unless --force, rollid's own is replaced on a
+    rerun, and each output appears with its sidecar and no temporary beside it."""
+    args = ("live", "--replay", drive_dir / "drive.blf", "--dbc", drive_dir / "drive.dbc",
+            "--fast", "--method", "rls", "--output-rate", "1")
+    out, ckpt = tmp_path / "o.jsonl", tmp_path / "st.npz"
+    out.write_text("someone else's notes\n")
+    code, _, err = cli(*args, "--jsonl", out)
+    assert code == 2 and "o.jsonl" in err and "not written by rollid" in err
+    assert len(err.strip().splitlines()) == 1
+    assert out.read_text() == "someone else's notes\n"
+    code, _, err = cli(*args, "--jsonl", out, "--force", "--checkpoint", ckpt)
+    assert code == 0, err
+    first = _lines(out)
+    assert first and first[-1]["final"]
+    assert json.loads((tmp_path / "o.jsonl.meta.json").read_text())["lines"] == len(first)
+    assert json.loads((tmp_path / "st.npz.meta.json").read_text())["file"] == "st.npz"
+    code, _, err = cli(*args, "--jsonl", out, "--checkpoint", ckpt)   # rollid's own: replaced
+    assert code == 0, err
+    assert _lines(out) == first
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".rollid-tmp-")]
+    code, _, err = cli(*args, "--jsonl", drive_dir / "drive.dbc", "--force")
+    assert code == 2 and "replace" in err                 # never an input, not even forced

@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import enum
+import functools
 import json
+import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
+from .. import __version__
+from ..io.safe_write import AtomicWrite, check_outputs, sidecar, table_outputs
 from ..record import InputError
 from . import app
 from ._common import err, parse_units
@@ -104,21 +109,60 @@ def live_cmd(
     idle_exit: Annotated[float | None, typer.Option(
         "--idle-exit", help="On a bus: stop after this long without a frame [s].")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No live table.")] = False,
+    force: Annotated[bool, typer.Option(
+        "--force", help="Replace a --jsonl or --checkpoint file rollid did not write.")
+                     ] = False,
 ) -> None:
     """Identify the roll model online from CAN frames (a bus, or a replayed log)."""
-    from ..io.can import CAN_LOG_SUFFIXES, load_dbc
     from ..live.dbc import grid_rate, resolve_roles
     from ..live.engine import LiveSettings
-    from ..live.session import (
-        LiveSession,
-        Publisher,
-        StopFlag,
-        jsonl_writer,
-        read_checkpoint,
-        run_session,
-    )
+    from ..live.session import jsonl_writer, read_checkpoint
 
     # -- everything is checked before anything runs ------------------------------------
+    db, pub_msg = _check_sources(dbc, replay, interface, publish)
+    roles = resolve_roles(db, {"ay": ay, "roll_rate": roll_rate, "speed": speed,
+                               "yaw_rate": yaw_rate, "roll_angle": roll_angle},
+                          source=str(dbc), units=parse_units(unit),
+                          exclude={publish} if publish else None)
+    rate = grid_rate(roles, fs)
+    methods = ("rls", "smo") if method == Method.all else (method.value,)
+    settings = LiveSettings(fs=rate, methods=methods, observer_k=observer_k,
+                            timeout=timeout, max_gap=max_gap, verdict_window=verdict_window)
+    _check_live_outputs(dbc, replay, resume_state, jsonl, checkpoint, force)
+    state = read_checkpoint(resume_state) if resume_state else None
+    _say_picked(roles, rate, methods, observer_k)
+
+    run = functools.partial(
+        _run_live, db, roles, settings, state=state, resume_state=resume_state,
+        replay=replay, interface=interface, channel=channel, bitrate=bitrate,
+        pub_msg=pub_msg, publish_method=publish_method.value, output_rate=output_rate,
+        realtime=replay is not None and not fast, duration=duration, max_frames=max_frames,
+        idle_exit=idle_exit, checkpoint=checkpoint, checkpoint_every=checkpoint_every,
+        show=not quiet and sys.stdout.isatty() and jsonl != "-")
+    if jsonl == "-":
+        summary = run(jsonl_writer(sys.stdout))
+    elif jsonl:
+        # The log appears, complete and with its sidecar, when the session ends (also on
+        # Ctrl-C or SIGTERM, which end a session normally); an error or a kill leaves no
+        # half-written file.  To watch the lines as they come, use --jsonl - (stdout).
+        with AtomicWrite() as tx:
+            tmp = tx.file(jsonl)
+            with open(tmp, "w", encoding="utf-8") as fh:
+                summary = run(jsonl_writer(fh))
+            tx.file(sidecar(jsonl)).write_text(json.dumps({
+                "written_by": f"rollid {__version__}", "file": Path(jsonl).name,
+                "bytes": os.stat(tmp).st_size, "format": "jsonl",
+                "lines": summary["lines"]}, indent=2) + "\n", encoding="utf-8")
+    else:
+        summary = run(None)
+    _print_summary(summary)
+
+
+def _check_sources(dbc: Path, replay: Path | None, interface: str | None,
+                   publish: str | None) -> tuple[Any, Any]:
+    """The bus or log and the DBC (with the message --publish sends), checked first."""
+    from ..io.can import CAN_LOG_SUFFIXES, load_dbc
+
     if replay is None and interface is None:
         raise InputError("give --interface (a bus) or --replay FILE (a CAN log)")
     if replay is not None and interface is not None and not publish:
@@ -140,59 +184,69 @@ def live_cmd(
                              source=str(dbc)) from None
         if interface is None:
             raise InputError("--publish needs a bus to send on (--interface, --channel)")
-    roles = resolve_roles(db, {"ay": ay, "roll_rate": roll_rate, "speed": speed,
-                               "yaw_rate": yaw_rate, "roll_angle": roll_angle},
-                          source=str(dbc), units=parse_units(unit),
-                          exclude={publish} if publish else None)
-    rate = grid_rate(roles, fs)
-    methods = ("rls", "smo") if method == Method.all else (method.value,)
-    settings = LiveSettings(fs=rate, methods=methods, observer_k=observer_k,
-                            timeout=timeout, max_gap=max_gap, verdict_window=verdict_window)
-    inputs = [dbc] + ([replay] if replay else []) + ([resume_state] if resume_state else [])
-    outs = [Path(jsonl)] if jsonl and jsonl != "-" else []
-    outs += [checkpoint] if checkpoint else []
-    for o in outs:
-        for i in inputs:
-            if o is not None and i is not None and _same_file(o, i) and not (
-                    i == resume_state and o == checkpoint):
-                raise InputError(f"output {o} would replace the input {i}")
-    state = read_checkpoint(resume_state) if resume_state else None
+    return db, pub_msg
 
-    # -- the report of what was picked ---------------------------------------------------
+
+def _check_live_outputs(dbc: Path, replay: Path | None, resume_state: Path | None,
+                        jsonl: str | None, checkpoint: Path | None, force: bool) -> None:
+    """The same rules as every command's outputs (:func:`rollid.io.safe_write.check_outputs`):
+    never an input, never a file rollid did not write unless --force.  The one exception:
+    --checkpoint may be the --resume-state it continues."""
+    outs = table_outputs(jsonl) if jsonl and jsonl != "-" else []
+    outs += table_outputs(checkpoint) if checkpoint else []
+    continued = (resume_state is not None and checkpoint is not None
+                 and _same_file(resume_state, checkpoint))
+    inputs = [dbc] + ([replay] if replay else []) + (
+        [resume_state] if resume_state and not continued else [])
+    check_outputs(inputs, outs, force=force)
+
+
+def _say_picked(roles: dict[str, Any], rate: float, methods: tuple[str, ...],
+                observer_k: float | None) -> None:
     for r, rs in roles.items():
         cyc = f", {1 / rs.cycle_time:g} Hz" if rs.cycle_time else ""
         _say(f"{r:10s} {rs.name} [{rs.unit}]{cyc} ({rs.how})"
-                  + (f"; {rs.unit_note}" if rs.unit_note else ""))
+             + (f"; {rs.unit_note}" if rs.unit_note else ""))
     _say(f"estimators at {rate:g} Hz: " + ", ".join(methods)
-              + ("" if "smo" not in methods else
-                 (f" (Method 2's k = {observer_k:g} rad/m)" if observer_k else
-                  " (Method 2's k from Method 1)")))
+         + ("" if "smo" not in methods else
+            (f" (Method 2's k = {observer_k:g} rad/m)" if observer_k else
+             " (Method 2's k from Method 1)")))
 
-    fh: Any = None
-    emit = None
-    if jsonl == "-":
-        emit = jsonl_writer(sys.stdout)
-    elif jsonl:
-        try:
-            fh = open(jsonl, "w", encoding="utf-8")  # noqa: SIM115 - closed in finally
-        except OSError as exc:
-            raise InputError(f"cannot write ({exc.strerror})", source=jsonl) from None
-        emit = jsonl_writer(fh)
-    bus = None
+
+def _open_bus(interface: str, channel: str | None, bitrate: int | None) -> Any:
+    import can
+
+    kw: dict[str, Any] = {"bitrate": bitrate} if bitrate else {}
     try:
-        if interface is not None:
-            import can
+        return can.Bus(interface=interface, channel=channel, **kw)
+    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(f"cannot open the bus ({text})",
+                         source=f"{interface}:{channel}") from None
 
-            kw: dict[str, Any] = {}
-            if bitrate:
-                kw["bitrate"] = bitrate
-            try:
-                bus = can.Bus(interface=interface, channel=channel, **kw)
-            except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
-                text = " ".join(str(exc).split()) or type(exc).__name__
-                raise InputError(f"cannot open the bus ({text})",
-                                 source=f"{interface}:{channel}") from None
-        publisher = Publisher(pub_msg, publish_method.value) if pub_msg is not None else None
+
+def _open_replay(replay: Path) -> Any:
+    import can
+
+    try:
+        return can.LogReader(str(replay))
+    except Exception as exc:  # python-can raises format-specific errors
+        raise InputError(f"cannot read the CAN log ({exc})", source=str(replay)) from None
+
+
+def _run_live(db: Any, roles: dict[str, Any], settings: Any,
+              emit: Callable[[dict[str, Any]], None] | None, *, state: Any,
+              resume_state: Path | None, replay: Path | None, interface: str | None,
+              channel: str | None, bitrate: int | None, pub_msg: Any, publish_method: str,
+              output_rate: float, realtime: bool, duration: float | None,
+              max_frames: int | None, idle_exit: float | None, checkpoint: Path | None,
+              checkpoint_every: float | None, show: bool) -> dict[str, Any]:
+    """Open the bus and/or the log, run the session until it stops, close the bus."""
+    from ..live.session import LiveSession, Publisher, StopFlag, run_session
+
+    bus = _open_bus(interface, channel, bitrate) if interface is not None else None
+    try:
+        publisher = Publisher(pub_msg, publish_method) if pub_msg is not None else None
 
         def send(fid: int, data: bytes) -> None:
             import can
@@ -208,45 +262,27 @@ def live_cmd(
                 session.est.set_state(state)
             except (KeyError, ValueError) as exc:
                 raise InputError(f"cannot resume ({exc})", source=str(resume_state)) from None
-        frames = None
-        if replay is not None:
-            import can
-
-            try:
-                frames = can.LogReader(str(replay))
-            except Exception as exc:  # python-can raises format-specific errors
-                raise InputError(f"cannot read the CAN log ({exc})", source=str(replay)) \
-                    from None
-        show = not quiet and sys.stdout.isatty() and jsonl != "-"
+        frames = _open_replay(replay) if replay is not None else None
+        run = functools.partial(
+            run_session, session, frames, bus=bus if frames is None else None,
+            realtime=realtime, duration=duration, max_frames=max_frames,
+            idle_exit=idle_exit, checkpoint=checkpoint, checkpoint_every=checkpoint_every)
         flag = StopFlag()
         flag.install()
         try:
-            if show:
-                from ..live.display import LiveTable
+            if not show:
+                return run(flag=flag)
+            from ..live.display import LiveTable
 
-                with LiveTable() as table:
-                    summary = run_session(
-                        session, frames, bus=bus if frames is None else None,
-                        realtime=replay is not None and not fast, duration=duration,
-                        max_frames=max_frames,
-                        idle_exit=idle_exit, checkpoint=checkpoint,
-                        checkpoint_every=checkpoint_every, flag=flag,
-                        on_output=lambda: table.update(session))
-                    table.update(session, force=True)
-            else:
-                summary = run_session(session, frames, bus=bus if frames is None else None,
-                                      realtime=replay is not None and not fast, duration=duration,
-                                      max_frames=max_frames, idle_exit=idle_exit,
-                                      checkpoint=checkpoint, checkpoint_every=checkpoint_every,
-                                      flag=flag)
+            with LiveTable() as table:
+                summary = run(flag=flag, on_output=lambda: table.update(session))
+                table.update(session, force=True)
+            return summary
         finally:
             flag.restore()
     finally:
-        if fh is not None:
-            fh.close()
         if bus is not None:
             bus.shutdown()
-    _print_summary(summary)
 
 
 def _print_summary(s: dict[str, Any]) -> None:

@@ -13,7 +13,6 @@ import json
 import math
 import os
 import signal
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -302,19 +301,20 @@ class LiveSession:
 # -- checkpoints --------------------------------------------------------------------
 
 def write_checkpoint(path: str | Path, est: LiveEstimator) -> None:
-    """The estimator state as .npz, written to a temporary file and renamed (atomic)."""
+    """The estimator state as .npz with its sidecar (the mark that lets the next checkpoint
+    replace it), both written to temporaries and moved into place together (atomic)."""
+    from .. import __version__
+    from ..io.safe_write import AtomicWrite, sidecar
+
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
+    with AtomicWrite() as tx:
+        tmp = tx.file(p)
+        with open(tmp, "wb") as fh:
             np.savez(fh, **est.get_state())
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        tx.file(sidecar(p)).write_text(json.dumps({
+            "written_by": f"rollid {__version__}", "file": p.name,
+            "bytes": os.stat(tmp).st_size, "format": "rollid live checkpoint (npz)"},
+            indent=2) + "\n", encoding="utf-8")
 
 
 def read_checkpoint(path: str | Path) -> dict[str, np.ndarray]:
