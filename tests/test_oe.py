@@ -64,6 +64,63 @@ def test_jacobian_is_the_derivative_of_the_residuals(drive, skew):
     assert np.all(np.max(np.abs(jac - num), axis=0) <= 1e-5 * scale)
 
 
+@pytest.mark.parametrize("skew, initial_state", [(False, True), (True, True), (False, False)])
+def test_normal_equations_are_the_derivative_of_the_cost(drive, skew, initial_state):
+    # the compressed form the fit runs on: its gradient Jᵀr against finite differences of
+    # its own cost ½|r|², its JᵀJ and projected rows against the n-row Jacobian; two
+    # segments with their own weights (a mask, a scale) and nuisances
+    n = drive.ay.size
+    mask = np.ones(n, bool)
+    mask[n // 3: n // 2] = False
+    est = OutputError(skew=skew, initial_state=initial_state)
+    prob = est.problem([(drive.ay[:n // 2 + 50], drive.roll_rate[:n // 2 + 50] + 0.003, 0.01,
+                         mask[:n // 2 + 50]),
+                        (drive.ay[n // 2:], drive.roll_rate[n // 2:], 0.01, None)])
+    prob.scale = np.array([1.0, 2.5])
+    q = [0.001] + ([0.01, -0.02] if initial_state else []) + ([0.004] if skew else [])
+    p = np.array([math.log(100.0), math.log(6.0), 0.8] + q + [-0.002, *q[1:]])
+    gram, grad, rr, per = prob.normal_equations(p)
+    for i in range(p.size):
+        e = 1e-6 * max(1.0, abs(p[i]))
+        pp, pm = p.copy(), p.copy()
+        pp[i] += e
+        pm[i] -= e
+        num = (prob.normal_equations(pp)[2] - prob.normal_equations(pm)[2]) / (4 * e)
+        assert grad[i] == pytest.approx(num, rel=1e-5, abs=1e-9 * np.max(np.abs(grad)))
+    r, jac = prob.residuals(p), prob.jacobian(p)
+    np.testing.assert_allclose(gram, jac.T @ jac, rtol=1e-10, atol=1e-12 * np.max(gram))
+    assert rr == pytest.approx(float(r @ r), rel=1e-12)
+    proj = np.random.default_rng(0).standard_normal((p.size, 2))
+    rows = [prob.rows(p, s, proj) for s in range(2)]
+    np.testing.assert_allclose(np.concatenate([a for a, _ in rows]), r, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.vstack([b for _, b in rows]), jac @ proj, rtol=1e-9,
+                               atol=1e-12 * np.max(np.abs(jac @ proj)))
+    # the compressed (p + 1)-row problem: same cost, gradient and Gauss-Newton matrix
+    f, jc = prob.compressed(p)
+    assert float(f @ f) == pytest.approx(rr, rel=1e-10)
+    np.testing.assert_allclose(jc.T @ f, grad, rtol=1e-8, atol=1e-10 * np.max(np.abs(grad)))
+    np.testing.assert_allclose(jc.T @ jc, gram, rtol=1e-8, atol=1e-10 * np.max(gram))
+
+
+def test_start_profile_matches_the_linear_least_squares(drive):
+    # the start's variable projection (normal equations in one pass) against lstsq on the
+    # explicit regressors: forced response, bias, free responses
+    from rollid.estimators._kernels.oe import free_forced
+    from rollid.lti import foh_prefilter
+
+    prob = OutputError().problem([(drive.ay, drive.roll_rate + 0.002, 0.01, None)])
+    seg = prob.segments[0]
+    k1, k2 = 90.0, 9.0
+    cost, p = prob.profile(k1, k2)
+    c = np.empty(8)
+    foh_coefficients(k1, k2, 1.0, 0.01, c)
+    ff = free_forced(c, foh_prefilter(seg.u), np.zeros(2))
+    a = np.column_stack([ff[:, 0], np.ones(seg.u.size), ff[:, 1], ff[:, 2]]) * seg.w[:, None]
+    coef, res, *_ = np.linalg.lstsq(a, seg.y * seg.w, rcond=None)
+    np.testing.assert_allclose(p[2:], coef, rtol=1e-7)
+    assert cost == pytest.approx(0.5 * float(res[0]), rel=1e-6)
+
+
 def test_noise_free_fit_recovers_the_plant(drive):
     fit = OutputError().fit(drive.ay, drive.roll_rate, 0.01)
     assert fit.success

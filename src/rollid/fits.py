@@ -13,11 +13,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 import scipy.optimize
 
 from .estimators._kernels.oe import foh_derivatives as _foh_derivatives
 from .frames import gradient_road_to_body, model_road_to_body
+from .lti import compress_normal_equations as _compress
 from .lti import foh_moments as _foh_moments
 from .lti import foh_prefilter as _correct
 from .model import G, RollModel
@@ -327,44 +327,6 @@ class OutputErrorFit:
     static_gradient_in_frame: float
 
 
-def _compress(gram: np.ndarray, grad: np.ndarray, rr: float
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """(f, J) with p + 1 rows standing for n residual rows r and their Jacobian jac
-    (n × p), given by gram = jacᵀjac, grad = jacᵀr and rr = |r|²: J = [R; 0] with
-    RᵀR = gram, f = [z; ρ] with Rᵀz = grad and ρ² = |r|² − |z|².  Then |f|² = |r|²,
-    Jᵀf = jacᵀr and |f + J·s|² = |r + jac·s|² for every step s: a trust-region solver
-    takes the same steps on (f, J) as on (r, jac) (to rounding), but on a (p + 1) × p
-    problem.  R is the Cholesky factor of the column-normalised Gram matrix, scaled
-    back; where that matrix is singular or nearly so, its eigen-decomposition (the
-    least-norm z in its range)."""
-    p = gram.shape[0]
-    d = np.sqrt(np.maximum(np.diag(gram), 0.0))
-    d = np.where(d > 0, d, 1.0)
-    gs = gram / np.outer(d, d)
-    R = None
-    if np.all(np.isfinite(gs)):
-        ev, vec = np.linalg.eigh(gs)
-        if ev[0] > 1e-10 * ev[-1]:
-            try:
-                R = np.linalg.cholesky(gs).T * d
-                z = scipy.linalg.solve_triangular(R, grad, trans="T")
-            except np.linalg.LinAlgError:
-                R = None
-        if R is None:
-            keep = ev > 1e-14 * max(ev[-1], 0.0)
-            sq = np.sqrt(np.where(keep, ev, 0.0))
-            R = (sq[:, None] * vec.T) * d
-            z = np.where(keep, vec.T @ (grad / d) / np.where(keep, sq, 1.0), 0.0)
-    else:
-        R, z = np.full((p, p), np.nan), np.full(p, np.nan)
-    f = np.empty(p + 1)
-    f[:p] = z
-    f[p] = math.sqrt(max(rr - float(z @ z), 0.0)) if math.isfinite(rr) else math.nan
-    J = np.zeros((p + 1, p))
-    J[:p] = R
-    return f, J
-
-
 def _column_cond(jac: np.ndarray) -> float:
     """Condition number of the column-normalised Jacobian, from its p × p Gram matrix
     (the singular values are the square roots of its eigenvalues; no SVD of n rows)."""
@@ -526,9 +488,10 @@ def fit_output_error(
         return gram, tr.T @ h4[want], rr, ry
 
     def evaluate(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The fit's least-squares problem compressed to p + 1 rows (:func:`_compress`):
-        the solver sees the same cost, gradient and Gauss-Newton model as with the n
-        residual rows, and its steps cost nothing next to the simulation."""
+        """The fit's least-squares problem compressed to p + 1 rows
+        (:func:`rollid.lti.compress_normal_equations`): the solver sees the same cost,
+        gradient and Gauss-Newton model as with the n residual rows, and its steps cost
+        nothing next to the simulation."""
         key = np.asarray(p, float).tobytes()
         if key in cache:
             return cache[key]

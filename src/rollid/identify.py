@@ -422,14 +422,14 @@ class _Check:
         try:
             fit = est.fit_segments(data)
             prob = est.problem(data)
-            r = prob.residuals(fit.p)
-            j = prob.jacobian(fit.p)
-            hinv = np.linalg.inv(j.T @ j)
+            hinv = np.linalg.inv(prob.normal_equations(fit.p)[0])
+            i = fit.names.index("skew[0]")
+            # the residual and the skew's row of (JᵀJ)⁻¹·Jᵀ, without the n × p Jacobian
+            r, xs = prob.rows(fit.p, 0, hinv[:, [i]])
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             return math.nan, math.inf
-        i = fit.names.index("skew[0]")
         seg = prob.segments[0]
-        var = float(spectral_meat(j @ hinv[:, i], r, seg.dt, weights=seg.w,
+        var = float(spectral_meat(xs, r, seg.dt, weights=seg.w,
                                   smooth_hz=est.smooth_hz)[0, 0])
         sd = math.sqrt(var) if var >= 0 and math.isfinite(var) else math.inf
         return float(fit.segments[0].skew), sd

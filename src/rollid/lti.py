@@ -282,6 +282,46 @@ def foh_moments(c, dc, u, x0, s0, du, xs0, y, w, sens, skew):  # pragma: no cove
     return g, h, rr, ry
 
 
+def compress_normal_equations(gram: np.ndarray, grad: np.ndarray, rr: float
+                              ) -> tuple[np.ndarray, np.ndarray]:
+    """(f, J) with p + 1 rows standing for n residual rows r and their Jacobian jac
+    (n × p), given by gram = jacᵀjac, grad = jacᵀr and rr = |r|²: J = [R; 0] with
+    RᵀR = gram, f = [z; ρ] with Rᵀz = grad and ρ² = |r|² − |z|².  Then |f|² = |r|²,
+    Jᵀf = jacᵀr and |f + J·s|² = |r + jac·s|² for every step s: a trust-region solver
+    takes the same steps on (f, J) as on (r, jac) (to rounding), but on a (p + 1) × p
+    problem.  R is the Cholesky factor of the column-normalised Gram matrix, scaled
+    back; where that matrix is singular or nearly so, its eigen-decomposition (the
+    least-norm z in its range)."""
+    import scipy.linalg
+
+    p = gram.shape[0]
+    d = np.sqrt(np.maximum(np.diag(gram), 0.0))
+    d = np.where(d > 0, d, 1.0)
+    gs = gram / np.outer(d, d)
+    R = None
+    if np.all(np.isfinite(gs)):
+        ev, vec = np.linalg.eigh(gs)
+        if ev[0] > 1e-10 * ev[-1]:
+            try:
+                R = np.linalg.cholesky(gs).T * d
+                z = scipy.linalg.solve_triangular(R, grad, trans="T")
+            except np.linalg.LinAlgError:
+                R = None
+        if R is None:
+            keep = ev > 1e-14 * max(ev[-1], 0.0)
+            sq = np.sqrt(np.where(keep, ev, 0.0))
+            R = (sq[:, None] * vec.T) * d
+            z = np.where(keep, vec.T @ (grad / d) / np.where(keep, sq, 1.0), 0.0)
+    else:
+        R, z = np.full((p, p), np.nan), np.full(p, np.nan)
+    f = np.empty(p + 1)
+    f[:p] = z
+    f[p] = math.sqrt(max(rr - float(z @ z), 0.0)) if math.isfinite(rr) else math.nan
+    J = np.zeros((p + 1, p))
+    J[:p] = R
+    return f, J
+
+
 # -- numpy-facing wrappers ---------------------------------------------------------------
 
 def _check_dt(dt: float) -> float:

@@ -39,8 +39,19 @@ passed through one identical zero-phase FIR anti-alias filter and decimated to a
 ``fit_fs`` (200 Hz by default: the residual FOH error there is < 10⁻⁵ at 2 Hz).
 Identical LTI filters on input and output leave the input-output relation intact.
 
+Normal equations.  The fit never forms the n × p Jacobian: one compiled pass per
+segment (:func:`._kernels.oe.oe_moments`) runs the recursion with its sensitivities and
+sums JᵀJ, Jᵀr and |r|² (:meth:`OEProblem.normal_equations`), and the solver works on
+the equivalent (p + 1)-row problem (:meth:`OEProblem.compressed`,
+:func:`rollid.lti.compress_normal_equations`): the same cost, gradient and
+Gauss–Newton model, so the same steps to rounding, in memory of a few signal copies
+instead of the Jacobian and the solver's copies of it.  The covariance takes the
+projected rows J·(JᵀJ)⁻¹ from another such pass (:meth:`OEProblem.rows`).
+:meth:`OEProblem.residuals` and :meth:`OEProblem.jacobian` give the n-row form (checks).
+
 Start.  Given (k1, k2), the model is linear in k, b and x0 (variable projection): a
-grid over f_n and ζ with those solved by linear least squares picks the start, which
+grid over f_n and ζ with those solved by linear least squares (normal equations summed
+in one pass, :func:`._kernels.oe.ff_moments`) picks the start, which
 ``scipy.optimize.least_squares`` (Levenberg–Marquardt, ``jac=`` the sensitivities)
 refines; a start model (e.g. Method 1's) joins the grid.
 
@@ -73,13 +84,13 @@ import scipy.interpolate
 import scipy.optimize
 import scipy.signal
 
-from ..lti import foh_coefficients, foh_prefilter, foh_simulate
+from ..lti import compress_normal_equations, foh_coefficients, foh_prefilter, foh_simulate
 from ..model import RollModel
 from ..record import check_signal
 from ..signals import decimate
 from ..uncertainty import SMOOTH_HZ, spectral_meat
+from ._kernels.oe import ff_moments, free_forced, oe_moments, oe_simulate
 from ._kernels.oe import foh_derivatives as _foh_derivatives
-from ._kernels.oe import free_forced, oe_simulate
 
 __all__ = [
     "OEFit",
@@ -245,8 +256,9 @@ class OEProblem:
     """The output-error least-squares problem on one or several segments.
 
     Parameter vector p = [ln k1, ln k2, k] + per segment [b (, φ0, φ̇0) (, τ)].
-    :meth:`residuals` and :meth:`jacobian` are what ``least_squares`` calls; they
-    are public so that the fit can be checked or reused (e.g. by another optimiser).
+    :meth:`compressed` is what ``least_squares`` runs on (from :meth:`normal_equations`);
+    :meth:`residuals` and :meth:`jacobian` are the n-row form of the same problem, public
+    so that the fit can be checked or reused (e.g. by another optimiser).
     """
 
     def __init__(self, segments: Sequence[_Seg], *, rate_bias: bool = True,
@@ -258,6 +270,9 @@ class OEProblem:
         self.n_seg_params = int(rate_bias) + 2 * int(initial_state) + int(skew)
         self.n_params = 3 + self.n_seg_params * len(self.segments)
         self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        self._ne: tuple[bytes, tuple] | None = None
+        self._fj: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None
+        self._u_corr: dict[int, np.ndarray] = {}
         self.scale = np.ones(len(self.segments))    # 1/σ per segment (set by the fit)
 
     # -- parameter layout -------------------------------------------------------------
@@ -299,8 +314,12 @@ class OEProblem:
     def _input(self, seg: _Seg, tau: float) -> tuple[np.ndarray, np.ndarray | None]:
         """The input the model sees (advanced by τ) and, with the skew, its derivative."""
         if not self.skew or seg.spline is None:
-            u = seg.u
-            du = None
+            if self.input_correction:
+                key = id(seg)
+                if key not in self._u_corr:
+                    self._u_corr[key] = np.ascontiguousarray(_correct(seg.u))
+                return self._u_corr[key], None
+            return np.ascontiguousarray(seg.u), None
         else:
             n = seg.u.size
             tq = np.arange(n) + tau / seg.dt
@@ -367,6 +386,110 @@ class OEProblem:
         """∂residuals/∂p (exact sensitivities), n × n_params."""
         return self._evaluate(p)[1]
 
+    # -- the normal-equation form the fit runs on ------------------------------------------
+    def _pass(self, p: np.ndarray, s: int, coef: dict, proj: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray, np.ndarray]:
+        """One compiled pass over segment s (:func:`._kernels.oe.oe_moments`): its
+        normal equations in the columns v = (∂φ̇/∂k1, ∂φ̇/∂k2, ∂φ̇/∂k, 1, free responses,
+        skew response) — G (7, 7), h (7,), Σw²e² — the map M (7, n_params) from those
+        columns to ∂residual/∂p, and with ``proj`` (n_params, m) the unweighted residual
+        e (n,) and v·M·proj (n, m) of every sample."""
+        k1, k2 = _k12(p)
+        k = float(p[2])
+        seg = self.segments[s]
+        if seg.dt not in coef:
+            coef[seg.dt] = foh_derivatives(k1, k2, k, seg.dt)
+        c, dc = coef[seg.dt]
+        b, x0, tau = self.unpack(p, s)
+        u, du = self._input(seg, tau)
+        s0 = np.zeros((3, 2))
+        if x0 is None:
+            # steady state at the first sample: φ0 = (k/k1)·u0, a function of θ
+            x0 = np.array([k / k1 * u[0], 0.0])
+            s0[0, 0] = -k * u[0] / (k1 * k1)
+            s0[2, 0] = u[0] / k1
+        use_skew = self.skew and du is not None
+        act = np.array([True, True, True, self.rate_bias, self.initial_state,
+                        self.initial_state, use_skew])
+        m = np.zeros((7, self.n_params))
+        # beyond a clamp the model no longer moves with that parameter
+        m[0, 0] = k1 if LN_K1[0] < p[0] < LN_K1[1] else 0.0
+        m[1, 1] = k2 if LN_K2[0] < p[1] < LN_K2[1] else 0.0
+        m[2, 2] = 1.0
+        col = self.seg_slice(s).start
+        if self.rate_bias:
+            m[3, col] = 1.0
+            col += 1
+        if self.initial_state:
+            m[4, col] = m[5, col + 1] = 1.0
+            col += 2
+        if use_skew:
+            m[6, col] = 1.0
+        if proj is None:
+            pm, e, xs = np.zeros((7, 0)), np.empty(0), np.empty((0, 0))
+        else:
+            pm = np.ascontiguousarray(m @ proj)
+            e, xs = np.empty(u.size), np.empty((u.size, pm.shape[1]))
+        g, h, rr = oe_moments(c, dc, u, np.asarray(x0, float), s0,
+                              du if use_skew else u, seg.w, seg.y, b, act, pm, e, xs)
+        return g, h, rr, m, e, xs
+
+    def normal_equations(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float,
+                                                       np.ndarray]:
+        """(JᵀJ, Jᵀr, |r|², per-segment Σw²·e²) of :meth:`residuals` and :meth:`jacobian`
+        at p, summed in one compiled pass per segment: no n-row array is formed."""
+        key = np.asarray(p, float).tobytes()
+        if self._ne is not None and self._ne[0] == key:
+            return self._ne[1]
+        gram = np.zeros((self.n_params, self.n_params))
+        grad = np.zeros(self.n_params)
+        rr = 0.0
+        per = np.empty(len(self.segments))
+        coef: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        for s in range(len(self.segments)):
+            g, h, r2, m, _, _ = self._pass(p, s, coef)
+            sc2 = float(self.scale[s]) ** 2
+            gram += sc2 * (m.T @ g @ m)
+            grad += sc2 * (m.T @ h)
+            rr += sc2 * r2
+            per[s] = r2
+        out = (gram, grad, rr, per)
+        self._ne = (key, out)
+        return out
+
+    def compressed(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The least-squares problem at p compressed to n_params + 1 rows (f, J)
+        (:func:`rollid.lti.compress_normal_equations`): the same cost, gradient and
+        Gauss–Newton model as (:meth:`residuals`, :meth:`jacobian`), so a trust-region or
+        Levenberg–Marquardt solver takes the same steps on it, to rounding."""
+        key = np.asarray(p, float).tobytes()
+        if self._fj is None or self._fj[0] != key:
+            gram, grad, rr, _ = self.normal_equations(p)
+            self._fj = (key, compress_normal_equations(gram, grad, rr))
+        return self._fj[1]
+
+    def compressed_residuals(self, p: np.ndarray) -> np.ndarray:
+        """f of :meth:`compressed` (``least_squares``' ``fun``)."""
+        return self.compressed(p)[0]
+
+    def compressed_jacobian(self, p: np.ndarray) -> np.ndarray:
+        """J of :meth:`compressed` (``least_squares``' ``jac``)."""
+        return self.compressed(p)[1]
+
+    def rows(self, p: np.ndarray, s: int, proj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r, J·proj) of segment s at p, weighted as :meth:`residuals` and
+        :meth:`jacobian` (n,), (n, m): the residual and the Jacobian's projection on
+        ``proj`` (n_params, m) sample by sample, without the n × n_params Jacobian."""
+        _, _, _, _, e, xs = self._pass(p, s, {}, np.asarray(proj, float))
+        wr = self.segments[s].w * float(self.scale[s])
+        e *= wr
+        xs *= wr[:, None]
+        return e, xs
+
+    def reset(self) -> None:
+        """Forget the cached evaluations (after a change of :attr:`scale`)."""
+        self._cache = self._ne = self._fj = None
+
     def simulate(self, p: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
         """φ̂ and ŷ (= φ̂̇ + b) of segment s on its view."""
         k1, k2 = _k12(p)
@@ -385,28 +508,34 @@ class OEProblem:
     def profile(self, k1: float, k2: float) -> tuple[float, np.ndarray]:
         """(cost, p) with k, biases and initial states solved by linear least squares
         for fixed k1, k2 (skew 0): the model is linear in them (variable projection)."""
-        blocks = []
         n_lin = 1 + self.n_seg_params * len(self.segments)
+        # normal equations summed in one compiled pass per segment (no n-row matrix)
+        ata = np.zeros((n_lin, n_lin))
+        aty = np.zeros(n_lin)
+        yty = 0.0
         for s, seg in enumerate(self.segments):
             c = np.empty(8)
             foh_coefficients(k1, k2, 1.0, seg.dt, c)
-            u = _correct(seg.u) if self.input_correction else seg.u
+            if self.skew:
+                u = _correct(seg.u) if self.input_correction else np.ascontiguousarray(seg.u)
+            else:
+                u = self._input(seg, 0.0)[0]
             x0 = np.zeros(2) if self.initial_state else np.array([u[0] / k1, 0.0])
-            ff = free_forced(c, np.ascontiguousarray(u), x0)
-            a = np.zeros((u.size, n_lin))
-            a[:, 0] = ff[:, 0]
+            g4, h4, yy = ff_moments(c, np.ascontiguousarray(u), x0, seg.w, seg.y,
+                                    self.initial_state)
             col = 1 + s * self.n_seg_params
+            idx, which = [0], [0]
             if self.rate_bias:
-                a[:, col] = 1.0
+                idx.append(col)
+                which.append(1)
                 col += 1
             if self.initial_state:
-                a[:, col:col + 2] = ff[:, 1:]
-            wr = seg.w * self.scale[s]
-            blocks.append((a * wr[:, None], seg.y * wr))
-        # normal equations, column-scaled: a few columns, many rows
-        ata = sum(a.T @ a for a, _ in blocks)
-        aty = sum(a.T @ y for a, y in blocks)
-        yty = sum(_dot(y, y) for _, y in blocks)
+                idx += [col, col + 1]
+                which += [2, 3]
+            sc2 = float(self.scale[s]) ** 2
+            ata[np.ix_(idx, idx)] += sc2 * g4[np.ix_(which, which)]
+            aty[idx] += sc2 * h4[which]
+            yty += sc2 * yy
         d = np.sqrt(np.where(np.diag(ata) > 0, np.diag(ata), 1.0))
         try:
             coef = np.linalg.solve(ata / np.outer(d, d), aty / d) / d
@@ -632,7 +761,7 @@ class OutputError:
         if reweight and len(prob.segments) > 1:
             sig = self._sigmas(prob, res.x)
             prob.scale = 1.0 / np.where(sig > 0, sig, 1.0)
-            prob._cache = None
+            prob.reset()
             res = self._solve(prob, res.x)
         return self._finish(prob, res, start, covariance)
 
@@ -650,9 +779,12 @@ class OutputError:
         return prob.profile(*best)[1]
 
     def _solve(self, prob: OEProblem, p0: np.ndarray) -> scipy.optimize.OptimizeResult:
+        # on the (p + 1)-row compressed problem: MINPACK's Levenberg–Marquardt sees the
+        # same cost, gradient, Gauss–Newton model and column norms (x_scale="jac") as on
+        # the n rows, so it takes the same steps, without an n × p Jacobian or its copies
+        f, jac = prob.compressed_residuals, prob.compressed_jacobian
         res = scipy.optimize.least_squares(
-            prob.residuals, p0, jac=prob.jacobian, method="lm", x_scale="jac",
-            max_nfev=self.max_nfev * len(p0))
+            f, p0, jac=jac, method="lm", x_scale="jac", max_nfev=self.max_nfev * len(p0))
         if self.skew:
             # the skew stays within ±max_skew (a wild τ means the records are not aligned)
             sk = [prob.seg_slice(s).stop - 1 for s in range(len(prob.segments))]
@@ -662,21 +794,17 @@ class OutputError:
                 lo[sk], hi[sk] = -self.max_skew, self.max_skew
                 x0 = np.clip(p0, lo + 1e-9, hi - 1e-9)
                 res = scipy.optimize.least_squares(
-                    prob.residuals, x0, jac=prob.jacobian, method="trf", bounds=(lo, hi),
-                    x_scale="jac", max_nfev=self.max_nfev * len(p0))
+                    f, x0, jac=jac, method="trf", bounds=(lo, hi), x_scale="jac",
+                    max_nfev=self.max_nfev * len(p0))
         return res
 
     @staticmethod
     def _sigmas(prob: OEProblem, p: np.ndarray) -> np.ndarray:
-        r = prob.residuals(p)
+        per = prob.normal_equations(p)[3]
         out = []
-        i = 0
         for s, seg in enumerate(prob.segments):
-            n = seg.u.size
-            rs = r[i:i + n] / prob.scale[s]
-            i += n
-            m = seg.w > 0
-            out.append(math.sqrt(float(np.mean(rs[m] ** 2))) if m.any() else 0.0)
+            k = int(np.count_nonzero(seg.w > 0))
+            out.append(math.sqrt(float(per[s]) / k) if k else 0.0)
         return np.array(out)
 
     def _finish(self, prob: OEProblem, res: scipy.optimize.OptimizeResult,
@@ -688,10 +816,8 @@ class OutputError:
     def _finish_fit(self, prob: OEProblem, res: scipy.optimize.OptimizeResult,
                     start: RollModel | None, covariance: bool = True) -> OEFit:
         p = res.x
-        r = prob.residuals(p)
-        j = prob.jacobian(p)
+        h = prob.normal_equations(p)[0]
         n_p = p.size
-        h = j.T @ j
         try:
             hinv = np.linalg.inv(h)
         except np.linalg.LinAlgError:
@@ -699,15 +825,15 @@ class OutputError:
         # The covariance of the three shared parameters: sensitivities (JᵀJ)⁻¹-projected
         # (the nuisances are then accounted for, whatever their number), and per segment
         # (independent records) the residual's own smoothed spectrum as its covariance.
-        proj = hinv[:3, :].T
+        # The projected rows J·proj come from one pass per segment, not from J itself.
+        proj = hinv[:3, :].T if covariance else np.zeros((n_p, 0))
         meat = np.zeros((3, 3)) if covariance else np.full((3, 3), np.nan)
-        i = 0
-        for seg in prob.segments if covariance else ():
-            n = seg.u.size
-            xs = j[i:i + n] @ proj
-            meat += spectral_meat(xs, r[i:i + n], seg.dt, weights=seg.w,
-                                  smooth_hz=self.smooth_hz)
-            i += n
+        resid = []
+        for s, seg in enumerate(prob.segments):
+            r, xs = prob.rows(p, s, proj)
+            if covariance:
+                meat += spectral_meat(xs, r, seg.dt, weights=seg.w, smooth_hz=self.smooth_hz)
+            resid.append(r)
         n_fit = int(sum((seg.w > 0).sum() for seg in prob.segments))
         sigma2 = 2.0 * float(res.cost) / max(n_fit - n_p, 1)
         k1, k2 = _k12(p)
@@ -715,11 +841,8 @@ class OutputError:
         cov = d @ meat @ d
         cov_white = d @ (sigma2 * hinv[:3, :3]) @ d
         segs = []
-        i = 0
         for s, seg in enumerate(prob.segments):
-            n = seg.u.size
-            rs = r[i:i + n] / prob.scale[s]
-            i += n
+            rs = resid[s] / prob.scale[s]
             b, x0, tau = prob.unpack(p, s)
             m = seg.w > 0
             segs.append(SegmentFit(

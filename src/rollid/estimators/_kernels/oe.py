@@ -193,3 +193,166 @@ def free_forced(c, u, x0):  # pragma: no cover - compiled
         out[i + 1, 1] = f10
         out[i + 1, 2] = f11
     return out
+
+
+@nb.njit(cache=True)
+def oe_moments(c, dc, u, x0, s0, du, w, y, bias, act, proj, e_out, xs_out
+               ):  # pragma: no cover - compiled
+    """The output-error fit's normal equations in one pass, without any n × p array.
+
+    Runs the recursion of :func:`oe_simulate` (state, sensitivities to (k1, k2, k), free
+    responses) and the response to ``du`` from rest (the skew's sensitivity), and with
+    the residual e = φ̇ + bias − y and the columns
+    v = (∂φ̇/∂k1, ∂φ̇/∂k2, ∂φ̇/∂k, 1, free e_0, free e_1, response to du) sums, over the
+    samples with weight w_i ≠ 0::
+
+        G = Σ w_i²·v·vᵀ (7, 7),  h = Σ w_i²·v·e (7,),  Σ w_i²·e²
+
+    Columns with ``act[j]`` false stay zero (and cost nothing).  When ``e_out`` has n
+    entries, e (unweighted) is written to it and v·proj (n, m) to ``xs_out`` for every
+    sample (the projected sensitivities of the covariance); pass empty arrays otherwise.
+    """
+    n = u.shape[0]
+    m = proj.shape[1]
+    rows = e_out.shape[0] == n
+    sens = act[0] or act[1] or act[2]
+    free = act[4] or act[5]
+    skew = act[6]
+    g = np.zeros((7, 7))
+    h = np.zeros(7)
+    v = np.zeros(7)
+    rr = 0.0
+    a = x0[0]
+    b = x0[1]
+    p0, q0, p1, q1, p2, q2 = s0[0, 0], s0[0, 1], s0[1, 0], s0[1, 1], s0[2, 0], s0[2, 1]
+    c0, c1, c2, c3, c4, c5, c6, c7 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    d0, d1, d2 = dc[0], dc[1], dc[2]
+    f00 = 1.0
+    f10 = 0.0
+    f01 = 0.0
+    f11 = 1.0
+    za = 0.0
+    zb = 0.0
+    v[3] = 1.0
+    for i in range(n):
+        v[0] = q0
+        v[1] = q1
+        v[2] = q2
+        v[4] = f10
+        v[5] = f11
+        v[6] = zb
+        e = b + bias - y[i]
+        if rows:
+            e_out[i] = e
+            for k in range(m):
+                s = 0.0
+                for j in range(7):
+                    if act[j]:
+                        s += v[j] * proj[j, k]
+                xs_out[i, k] = s
+        wi = w[i]
+        if wi != 0.0:
+            w2 = wi * wi
+            rr += w2 * e * e
+            for j in range(7):
+                if act[j]:
+                    wv = w2 * v[j]
+                    h[j] += wv * e
+                    for k in range(j, 7):
+                        if act[k]:
+                            g[j, k] += wv * v[k]
+        if i == n - 1:
+            break
+        ui = u[i]
+        dui = u[i + 1] - ui
+        if sens:
+            np0 = c0 * p0 + c1 * q0 + d0[0] * a + d0[1] * b + d0[4] * ui + d0[6] * dui
+            q0 = c2 * p0 + c3 * q0 + d0[2] * a + d0[3] * b + d0[5] * ui + d0[7] * dui
+            p0 = np0
+            np1 = c0 * p1 + c1 * q1 + d1[0] * a + d1[1] * b + d1[4] * ui + d1[6] * dui
+            q1 = c2 * p1 + c3 * q1 + d1[2] * a + d1[3] * b + d1[5] * ui + d1[7] * dui
+            p1 = np1
+            np2 = c0 * p2 + c1 * q2 + d2[0] * a + d2[1] * b + d2[4] * ui + d2[6] * dui
+            q2 = c2 * p2 + c3 * q2 + d2[2] * a + d2[3] * b + d2[5] * ui + d2[7] * dui
+            p2 = np2
+        if free:
+            g00 = c0 * f00 + c1 * f10
+            g10 = c2 * f00 + c3 * f10
+            g01 = c0 * f01 + c1 * f11
+            g11 = c2 * f01 + c3 * f11
+            f00 = g00
+            f10 = g10
+            f01 = g01
+            f11 = g11
+            if abs(f00) + abs(f10) + abs(f01) + abs(f11) < TINY:
+                f00 = f10 = f01 = f11 = 0.0
+        if skew:
+            di = du[i]
+            ddi = du[i + 1] - di
+            nza = c0 * za + c1 * zb + c4 * di + c6 * ddi
+            zb = c2 * za + c3 * zb + c5 * di + c7 * ddi
+            za = nza
+        na = c0 * a + c1 * b + c4 * ui + c6 * dui
+        b = c2 * a + c3 * b + c5 * ui + c7 * dui
+        a = na
+    for j in range(7):
+        for k in range(j):
+            g[j, k] = g[k, j]
+    return g, h, rr
+
+
+@nb.njit(cache=True)
+def ff_moments(c, u, x0, w, y, free):  # pragma: no cover - compiled
+    """Normal equations of the linear sub-problem of :func:`free_forced`, in one pass:
+    with v = (forced φ̇ from x0, 1, free e_0, free e_1) (the free responses only when
+    ``free``), G = Σ w²·v·vᵀ (4, 4), h = Σ w²·v·y (4,) and Σ w²·y²."""
+    n = u.shape[0]
+    g = np.zeros((4, 4))
+    h = np.zeros(4)
+    v = np.zeros(4)
+    yy = 0.0
+    a = x0[0]
+    b = x0[1]
+    c0, c1, c2, c3, c4, c5, c6, c7 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    f00 = 1.0
+    f10 = 0.0
+    f01 = 0.0
+    f11 = 1.0
+    v[1] = 1.0
+    nv = 4 if free else 2
+    for i in range(n):
+        v[0] = b
+        v[2] = f10
+        v[3] = f11
+        wi = w[i]
+        if wi != 0.0:
+            w2 = wi * wi
+            yi = y[i]
+            yy += w2 * yi * yi
+            for j in range(nv):
+                wv = w2 * v[j]
+                h[j] += wv * yi
+                for k in range(j, nv):
+                    g[j, k] += wv * v[k]
+        if i == n - 1:
+            break
+        ui = u[i]
+        dui = u[i + 1] - ui
+        na = c0 * a + c1 * b + c4 * ui + c6 * dui
+        b = c2 * a + c3 * b + c5 * ui + c7 * dui
+        a = na
+        if free:
+            g00 = c0 * f00 + c1 * f10
+            g10 = c2 * f00 + c3 * f10
+            g01 = c0 * f01 + c1 * f11
+            g11 = c2 * f01 + c3 * f11
+            f00 = g00
+            f10 = g10
+            f01 = g01
+            f11 = g11
+            if abs(f00) + abs(f10) + abs(f01) + abs(f11) < TINY:
+                f00 = f10 = f01 = f11 = 0.0
+    for j in range(4):
+        for k in range(j):
+            g[j, k] = g[k, j]
+    return g, h, yy
