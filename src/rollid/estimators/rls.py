@@ -327,15 +327,16 @@ class RecursiveLeastSquares(FrozenSettings):
             st = np.concatenate([st[:K.N_STATE], np.asarray(dstate, float)])
         else:
             v = np.zeros(0)
-        out = np.empty((u.size, K.N_OUT))
+        # one array per output column (contiguous, handed out as they are)
+        out = tuple(np.empty(u.size) for _ in range(K.N_OUT))
         core = np.ascontiguousarray(st[:K.N_STATE])
         K.rls_identifier(u, y, v, self._cfg(), core, out)
         st[:K.N_STATE] = core
         res = RLSOutput(
-            k1=out[:, K.O_K1], k2=out[:, K.O_K2], k=out[:, K.O_K],
-            status=out[:, K.O_STATUS].astype(np.int8), updated=out[:, K.O_GATE] > 0.5,
-            roll_angle=out[:, K.O_PHI], roll_rate=out[:, K.O_PHID],
-            forgetting=out[:, K.O_LAMBDA],
+            k1=out[K.O_K1], k2=out[K.O_K2], k=out[K.O_K],
+            status=out[K.O_STATUS].astype(np.int8), updated=out[K.O_GATE] > 0.5,
+            roll_angle=out[K.O_PHI], roll_rate=out[K.O_PHID],
+            forgetting=out[K.O_LAMBDA],
         )
         return res, st
 

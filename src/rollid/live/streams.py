@@ -39,14 +39,15 @@ class RLSStream:
         self._u = np.zeros(1)
         self._y = np.zeros(1)
         self._v = np.zeros(0)
-        self.out = np.zeros((1, _kr.N_OUT))
+        self.out = np.zeros((_kr.N_OUT, 1))
+        self._cols = tuple(self.out)       # the kernel's one array per output column
 
     def step(self, ay: float, roll_rate: float) -> np.ndarray:
         """Feed one sample; returns the output row (index with ``_kernels.rls.O_*``)."""
         self._u[0] = ay
         self._y[0] = roll_rate
-        _kr.rls_identifier(self._u, self._y, self._v, self._cfg, self.state, self.out)
-        return self.out[0]
+        _kr.rls_identifier(self._u, self._y, self._v, self._cfg, self.state, self._cols)
+        return self.out[:, 0]
 
     def model(self) -> tuple[RollModel | None, str]:
         return self.est.model(self.state)

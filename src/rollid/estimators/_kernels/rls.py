@@ -204,6 +204,11 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
     with the chosen forgetting, convert to (k1, k2, k), and advance the online
     roll angle with the last valid model.
 
+    ``out`` is a tuple of ``N_OUT`` arrays of length n, one per output column ``O_*``
+    (separate arrays, not one (n, N_OUT) block: the caller hands them out without
+    copying strided columns, and a chunk's outputs are 8 small allocations that the
+    heap reuses instead of one 4 MB block mapped afresh for every chunk).
+
     The state is unpacked into locals for the loop and packed back at the end:
     held in an array that may alias the outputs, every value would be reloaded
     from memory at each step (several times slower).
@@ -333,14 +338,14 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
                 v3s = v2s
                 v2s = v1s
                 v1s = vext[i]
-        out[i, O_K1] = ok1
-        out[i, O_K2] = ok2
-        out[i, O_K] = okk
-        out[i, O_STATUS] = ostat
-        out[i, O_GATE] = gate_open
-        out[i, O_PHI] = phi
-        out[i, O_PHID] = phid
-        out[i, O_LAMBDA] = lam
+        out[O_K1][i] = ok1
+        out[O_K2][i] = ok2
+        out[O_K][i] = okk
+        out[O_STATUS][i] = ostat
+        out[O_GATE][i] = gate_open
+        out[O_PHI][i] = phi
+        out[O_PHID][i] = phid
+        out[O_LAMBDA][i] = lam
     # --- pack ---
     st[S_FU], st[S_FU + 1], st[S_FY], st[S_FY + 1] = fu0, fu1, fy0, fy1
     st[S_CNT], st[S_NREG] = cnt, nreg
