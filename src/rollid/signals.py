@@ -68,17 +68,26 @@ def antialias_taps(q: int) -> np.ndarray:
 
 
 @nb.njit(cache=True)
-def _fir_down(buf, h, q, m):  # pragma: no cover - compiled
-    """y[j] = Σ_k h[k]·buf[j·q + k] for j < m, the symmetric taps folded (h[k] = h[2L − k]):
-    only the kept outputs are computed, each summed in the same order whatever the
+def _fir_down(buf, left, h, q, m):  # pragma: no cover - compiled
+    """y[j] = Σ_k h[k]·b[j·q + k] for j < m, the symmetric taps folded (h[k] = h[2L − k]),
+    where b is ``buf`` after ``left`` copies of its first sample and followed by copies of
+    its last one (the held ends, read in place: no padded copy of the record is made).
+    Only the kept outputs are computed, each summed in the same order whatever the
     chunking (so chunked and whole-record outputs are bit-identical)."""
     half = h.size // 2
+    n = buf.size
     y = np.empty(m)
     for j in range(m):
-        o = j * q
-        acc = h[half] * buf[o + half]
-        for k in range(half):
-            acc += h[k] * (buf[o + k] + buf[o + 2 * half - k])
+        o = j * q - left
+        if o >= 0 and o + 2 * half < n:
+            acc = h[half] * buf[o + half]
+            for k in range(half):
+                acc += h[k] * (buf[o + k] + buf[o + 2 * half - k])
+        else:
+            acc = h[half] * buf[min(max(o + half, 0), n - 1)]
+            for k in range(half):
+                acc += h[k] * (buf[min(max(o + k, 0), n - 1)]
+                               + buf[min(max(o + 2 * half - k, 0), n - 1)])
         y[j] = acc
     return y
 
@@ -122,15 +131,24 @@ def decimate(x: np.ndarray | None, q: int, zi: np.ndarray | None = None, *,
         started, buf = bool(zi[2]), zi[_STATE_HEADER:]
     if q == 1:
         return x.copy(), np.array([1.0, 0.0, 1.0 if started or x.size else 0.0])
+    # the filter reads b = [L × first sample (record start)] + buf + x [+ L × last sample
+    # (record end)]; the held ends are not copied in (a 1 h record at 1 kHz is 29 MB)
+    left = 0
     if x.size:
-        parts = [buf, x] if started else [np.full(half, x[0]), x]
-        buf = np.concatenate(parts)
+        if started:
+            buf = np.concatenate([buf, x])
+        else:
+            buf, left = x, half
         started = True
-    if final and started:
-        buf = np.concatenate([buf, np.full(half, buf[-1])])
-    m = (buf.size - h.size) // q + 1 if buf.size >= h.size else 0
-    y = _fir_down(buf, h, q, m) if m else np.zeros(0)
-    rest = np.zeros(0) if final else buf[m * q:]
+    size = left + buf.size + (half if final and started else 0)
+    m = (size - h.size) // q + 1 if size >= h.size else 0
+    y = _fir_down(np.ascontiguousarray(buf), left, h, q, m) if m else np.zeros(0)
+    if final:
+        rest = np.zeros(0)
+    elif m * q >= left:
+        rest = buf[m * q - left:]
+    else:
+        rest = np.concatenate([np.full(left - m * q, buf[0]), buf])
     zf = np.concatenate([[float(q), float(half), 1.0 if started and not final else 0.0],
                          rest])
     return y, zf
