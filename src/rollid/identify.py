@@ -194,14 +194,17 @@ RLS_SERIES = ("k1", "k2", "k", "roll_angle", "roll_rate")
 
 
 def _rls_blocks(est: RecursiveLeastSquares, record: Record, chunk: int = CHUNK
-                ) -> Iterator[np.ndarray]:
+                ) -> Iterator[tuple[np.ndarray, ...]]:
     yield from _estimator_blocks(est, record, RLS_SERIES, chunk)
 
 
 def _estimator_blocks(est: Any, record: Record, keep: tuple[str, ...], chunk: int
-                      ) -> Iterator[np.ndarray]:
+                      ) -> Iterator[tuple[np.ndarray, ...]]:
+    # a block is the tuple of the estimator's own output arrays (rows of it are read by
+    # index, as of a 2-D block): no stacked copy, whose 1-2.6 MB per block would be mapped
+    # afresh each time under the CLI's 1 MiB mmap threshold
     for _, out, _ in iter_chunks(est, record.ay, record.roll_rate, chunk=chunk):
-        yield np.vstack([output(out, name) for name in keep])
+        yield tuple(output(out, name) for name in keep)
 
 
 @streams(_rls_blocks)
@@ -213,7 +216,8 @@ def _rls_rows(est: RecursiveLeastSquares, record: Record) -> np.ndarray:
 SMO_COVARIANCE = ("excited", "z1_reg", "z2_reg", "injection")
 
 
-def _smo_blocks(obs: Any, record: Record, chunk: int = CHUNK) -> Iterator[np.ndarray]:
+def _smo_blocks(obs: Any, record: Record, chunk: int = CHUNK
+                ) -> Iterator[tuple[np.ndarray, ...]]:
     yield from _estimator_blocks(obs, record, ("k1", "k2"), chunk)
 
 
