@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import mmap
 import weakref
 from dataclasses import dataclass, field
 from typing import Any
@@ -44,7 +45,9 @@ def _frozen(x: Any) -> bool:
         if x.flags.writeable:
             return False
         x = x.base
-    return x is None
+    # a read-only map of a file (the readers' out-of-core channels, rollid.io.ondisk)
+    return x is None or (isinstance(x, memoryview) and x.readonly
+                         and isinstance(x.obj, mmap.mmap) and memoryview(x.obj).readonly)
 
 
 def check_signal(

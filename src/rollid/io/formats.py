@@ -96,6 +96,9 @@ class RawData:
     fetch: Callable[[list[str]], None] | None = None
     masters: dict[str, str] = field(default_factory=dict)
     close: Callable[[], None] = lambda: None
+    #: bytes of float64 channels above which ``prefetch`` reads them out of core
+    #: (:mod:`.ondisk`); ``None``: always into memory
+    memory_budget: int | None = None
 
     def values(self, name: str) -> np.ndarray:
         with _as_input_error(self.source, self.format, name):
@@ -106,7 +109,7 @@ class RawData:
         wanted = list(dict.fromkeys(n for n in names if n in self._known))
         if self.fetch is not None and wanted:
             with _as_input_error(self.source, self.format, None):
-                self.fetch(wanted)
+                self.fetch(wanted, self.memory_budget)
 
     @property
     def _known(self) -> set[str]:
@@ -318,6 +321,8 @@ _COMMA_DECIMAL = re.compile(r"^\s*\"?[-+]?\d*,\d+([eE][-+]?\d+)?\"?\s*$")
 _POINT_DECIMAL = re.compile(r"^\s*\"?[-+]?\d*\.\d+([eE][-+]?\d+)?\"?\s*$")
 #: Data lines looked at to tell the decimal mark and a unit row.
 _SNIFF_LINES = 200
+#: Rows parsed at a time from a CSV file.
+CSV_CHUNK = 1 << 18
 
 
 @dataclass
@@ -396,10 +401,10 @@ def _read_csv(path: Path) -> RawData:
         column_of[name] = i
     cache: dict[str, np.ndarray] = {}
 
-    def fetch(wanted: list[str]) -> None:
+    def fetch(wanted: list[str], budget: int | None = None) -> None:
         todo = [n for n in wanted if n not in cache]
         if todo:
-            cache.update(_csv_columns(path, lay, {n: column_of[n] for n in todo}))
+            cache.update(_csv_columns(path, lay, {n: column_of[n] for n in todo}, budget))
 
     def load(name: str) -> np.ndarray:
         fetch([name])
@@ -412,11 +417,18 @@ def _read_csv(path: Path) -> RawData:
                    close=cache.clear)
 
 
-def _csv_columns(path: Path, lay: _CsvLayout, which: dict[str, int]) -> dict[str, np.ndarray]:
-    """Parse only the columns ``which`` (name -> position), streaming the file."""
+def _csv_columns(path: Path, lay: _CsvLayout, which: dict[str, int], budget: int | None = None,
+                 chunk: int = CSV_CHUNK) -> dict[str, np.ndarray]:
+    """Parse only the columns ``which`` (name -> position), streaming the file in chunks of
+    ``chunk`` rows; the columns go out of core (:mod:`.ondisk`) once they pass
+    ``budget`` bytes together."""
     import pandas as pd
 
+    from .ondisk import ColumnSink
+
     order = sorted(set(which.values()))
+    limit = None if budget is None else budget // max(len(which), 1)
+    sinks = {name: ColumnSink(False, spill=limit) for name in which}
     with contextlib.closing(_text(path, lay.encoding)) as fh:
         for _ in range(lay.skip):
             fh.readline()
@@ -427,19 +439,24 @@ def _csv_columns(path: Path, lay: _CsvLayout, which: dict[str, int]) -> dict[str
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")   # mixed-type chunks: text cells, said later
-                df = pd.read_csv(fh, sep=lay.sep, header=None,
-                                 names=list(range(len(lay.cols))), usecols=order,
-                                 decimal=lay.decimal, engine="c", comment="#",
-                                 skipinitialspace=True, skip_blank_lines=True, index_col=False,
-                                 on_bad_lines="error")
+                reader = pd.read_csv(fh, sep=lay.sep, header=None,
+                                     names=list(range(len(lay.cols))), usecols=order,
+                                     decimal=lay.decimal, engine="c", comment="#",
+                                     skipinitialspace=True, skip_blank_lines=True,
+                                     index_col=False, on_bad_lines="error", chunksize=chunk)
+                with reader:
+                    for df in reader:
+                        for name, i in which.items():
+                            sinks[name].append(_numeric(df[i]))
+                        del df
         except InputError:
             raise
         except pd.errors.EmptyDataError:
-            df = pd.DataFrame({i: pd.Series([], dtype=float) for i in order})
+            pass
         except (ValueError, pd.errors.ParserError) as exc:
             text = " ".join(str(exc).split())[:200]
             raise InputError(f"cannot be parsed as CSV ({text})", source=str(path)) from None
-    return {name: _numeric(df[i]) for name, i in which.items()}
+    return {name: sink.finish() for name, sink in sinks.items()}
 
 
 def _numeric(series) -> np.ndarray:
@@ -456,6 +473,9 @@ def _numeric(series) -> np.ndarray:
 
 
 # -- Parquet --------------------------------------------------------------------
+
+#: Rows read at a time from a Parquet file (within its row groups).
+PARQUET_BATCH = 1 << 18
 
 def _read_parquet(path: Path) -> RawData:
     import pyarrow.parquet as pq
@@ -512,29 +532,43 @@ def _read_parquet(path: Path) -> RawData:
     _duplicates([field_of[n] for n in names], src)
     cache: dict[str, np.ndarray] = {}
 
-    def fetch(wanted: list[str]) -> None:
+    def fetch(wanted: list[str], budget: int | None = None) -> None:
         todo = [n for n in wanted if n not in cache]
         if not todo:
             return
-        # Only the columns used are read, a row group at a time into one float64 array
-        # per channel: a wide or long file costs what its few channels cost, once.
+        # Only the columns used are read, a batch at a time (within the row groups) into
+        # one float64 array per channel: a wide or long file costs what its few channels
+        # cost, once; beyond ``budget`` bytes the arrays are mapped temporary files.
         import pyarrow as pa
 
+        from .ondisk import ColumnSink
+
         nrows = meta.num_rows
-        out = {n: np.empty(nrows, dtype=np.float64) for n in todo}
-        at = 0
-        for i in range(meta.num_row_groups):
-            table = pf.read_row_group(i, columns=[field_of[n] for n in todo], use_threads=False)
-            k = table.num_rows
-            for n, col in zip(todo, table.columns, strict=True):
-                if n not in time_fields and _fill_float64(col, out[n][at:at + k]):
-                    continue
-                out[n][at:at + k] = _arrow_column(col, n in time_fields)
-            at += k
-            del table
+        disk = budget is not None and 8 * nrows * len(todo) > budget
+        sinks = {n: ColumnSink(disk, size=nrows) for n in todo}
+        buf = np.empty(0)
+        columns = [field_of[n] for n in todo]
+        # By row groups; out of core by batches if a row group is large (a file may hold
+        # one huge one): batches cost more (their reads run ahead: +70 MB at 1 h).
+        big = max((meta.row_group(i).num_rows for i in range(meta.num_row_groups)), default=0)
+        parts = (pf.iter_batches(batch_size=PARQUET_BATCH, columns=columns, use_threads=False)
+                 if disk and big > PARQUET_BATCH else
+                 (pf.read_row_group(i, columns=columns, use_threads=False)
+                  for i in range(meta.num_row_groups)))
+        for part in parts:
+            k = part.num_rows
+            if buf.size < k:
+                buf = np.empty(k)
+            for n, arr in zip(todo, part.columns, strict=True):
+                col = pa.chunked_array([arr]) if isinstance(arr, pa.Array) else arr
+                if not (n not in time_fields and _fill_float64(col, buf[:k])):
+                    buf[:k] = _arrow_column(col, n in time_fields)
+                sinks[n].append(buf[:k])
+            del part
+        del buf, parts
         with contextlib.suppress(Exception):
             pa.default_memory_pool().release_unused()   # give the chunks back to the OS
-        cache.update({n: a if at == nrows else a[:at].copy() for n, a in out.items()})
+        cache.update({n: sink.finish() for n, sink in sinks.items()})
 
     def load(name: str) -> np.ndarray:
         fetch([name])
@@ -667,7 +701,11 @@ def _read_mdf(path: Path) -> RawData:
         failed = None
         with _QuietUnraisable():
             try:
-                mdf = MDF(str(path), temporary_folder=str(tmp), process_bus_logging=False)
+                stream = _mdf_stream(path)
+                if stream is not None:
+                    stack.callback(stream.close)
+                mdf = MDF(stream if stream is not None else str(path),
+                          temporary_folder=str(tmp), process_bus_logging=False)
             except Exception as exc:  # asammdf raises many kinds on a broken file
                 failed = f"{type(exc).__name__}: {' '.join(str(exc).split())[:300]}"
             # Leaving the except clause drops the traceback, and with it asammdf's half-made
@@ -675,6 +713,8 @@ def _read_mdf(path: Path) -> RawData:
         if failed is not None:
             raise InputError(f"cannot be read as MDF ({failed})", source=src)
         stack.callback(mdf.close)
+        with contextlib.suppress(Exception):   # fragments of a group's records: 16 MiB
+            mdf.configure(read_fragment_size=MDF_FRAGMENT)
         names: list[str] = []
         where: dict[str, tuple[int, int]] = {}
         masters: dict[str, str] = {}
@@ -705,12 +745,18 @@ def _read_mdf(path: Path) -> RawData:
         raise
     cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
-    def fetch(wanted: list[str]) -> None:
+    def fetch(wanted: list[str], budget: int | None = None) -> None:
         todo = [n for n in wanted if n not in cache]
         if not todo:
             return
         for n in todo:
             _check_conversion(mdf, *where[n], n, src)
+        records = {gi: int(mdf.groups[gi].channel_group.cycles_nr)
+                   for gi in {where[n][0] for n in todo}}
+        if budget is not None and \
+                8 * (sum(records[where[n][0]] for n in todo) + sum(records.values())) > budget:
+            _mdf_ranges(mdf, {n: where[n] for n in todo}, records, cache, src)
+            return
         try:
             sigs = mdf.select([(n, *where[n]) for n in todo])
         except Exception as exc:
@@ -756,6 +802,79 @@ def _read_mdf(path: Path) -> RawData:
     return RawData(src, "mdf", names, units, lambda n: signal(n)[1],
                    time_of=lambda n: signal(n)[0], fetch=fetch, masters=masters, notes=notes,
                    close=close)
+
+
+#: Bytes of a channel group's records asammdf reads at a time (its default: 256 MiB).
+MDF_FRAGMENT = 16 * 2**20
+
+
+def _mdf_stream(path: Path):
+    """A finalised MDF4 file as an open binary file, else ``None`` (asammdf opens the path).
+
+    Given a path, asammdf maps the whole file into memory and reads it through the map:
+    every page it has read stays resident while the file is open (a 10 h file at 1 kHz:
+    2.7 GB, and 1 h read peaked at 677 MB).  Given a file object it reads with ``read``
+    (through the page cache, not the process's memory).  An unfinalised file
+    (``UnFinMF`` or unfinalised flags in the identification block) is left to asammdf's
+    own path, which copies it into the private temporary folder to finalise it."""
+    with path.open("rb") as fh:
+        ident = fh.read(64)
+    if len(ident) < 64 or not ident.startswith(b"MDF     ") or ident[8:9] < b"4":
+        return None
+    if int.from_bytes(ident[60:62], "little") or int.from_bytes(ident[62:64], "little"):
+        return None
+    return path.open("rb")
+
+
+#: Records read at a time from an MDF channel group out of core.
+MDF_RECORDS = 1 << 20
+
+
+def _mdf_ranges(mdf, where: dict[str, tuple[int, int]], records: dict[int, int],
+                cache: dict[str, tuple[np.ndarray, np.ndarray]], src: str,
+                step: int = MDF_RECORDS) -> None:
+    """Read channels ``where`` (name -> (group, index)) by ranges of ``step`` records into
+    mapped temporary files (:mod:`.ondisk`): asammdf's ``select`` loads a group's records
+    whole (a 10 h group of 5 float64 and 5 float32 channels at 1 kHz: 2.4 GB).  A group's
+    master is kept once for its channels."""
+    from .ondisk import ColumnSink
+
+    for gi, count in records.items():
+        names = [n for n, (g, _) in where.items() if g == gi]
+        sinks = {n: ColumnSink(True) for n in names}
+        master = ColumnSink(True)
+        for at in range(0, max(count, 1), step):
+            for j, n in enumerate(names):
+                try:   # (samples_only with a record range fails in asammdf 8.8)
+                    got = mdf.get(group=gi, index=where[n][1], record_offset=at,
+                                  record_count=min(step, count - at))
+                except Exception as exc:
+                    text = " ".join(str(exc).split())[:300]
+                    raise InputError(f"cannot read MDF channel ({type(exc).__name__}: "
+                                     f"{text})", source=src, channel=n) from None
+                if j == 0:
+                    master.append(np.asarray(got.timestamps, dtype=np.float64))
+                sinks[n].append(_mdf_samples(got.samples, n, src))
+                del got
+        ts = master.finish()
+        for n in names:
+            x = sinks[n].finish()
+            if x.size == 0:
+                raise InputError("the MDF channel has no samples", source=src, channel=n)
+            if x.size != ts.size:
+                raise InputError(f"the MDF channel has {x.size} samples but its master "
+                                 f"{ts.size} time stamps", source=src, channel=n)
+            cache[n] = (ts, x)
+
+
+def _mdf_samples(samples, n: str, src: str) -> np.ndarray:
+    samples = np.asarray(samples)
+    if samples.dtype.kind not in "fiub" or samples.ndim > 2 or \
+            (samples.ndim == 2 and samples.shape[1] != 1):
+        raise InputError(f"the MDF channel is not a scalar number per sample "
+                         f"(samples of type {samples.dtype}, shape {samples.shape})",
+                         source=src, channel=n)
+    return samples.reshape(-1)
 
 
 def _owned(a: np.ndarray) -> np.ndarray:

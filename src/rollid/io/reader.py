@@ -37,6 +37,7 @@ from ..record import (
 )
 from .aliases import Alias, find_alias
 from .formats import RawData, open_raw
+from .ondisk import DEFAULT_BUDGET, ColumnSink, blocks, is_mapped, scratch
 from .units import Unit, split_name_unit, unit_for_role, unit_from_suffix
 
 __all__ = ["AY_MIN_STD", "DEFAULT_MAX_GAP", "check_excitation", "read_record", "read_records"]
@@ -112,6 +113,7 @@ def read_records(
     on_gap: str = "split",
     max_gap: float = DEFAULT_MAX_GAP,
     check: bool = True,
+    memory_budget: int | None = DEFAULT_BUDGET,
 ) -> list[Record]:
     """Read a measurement file as one :class:`Record` per contiguous segment.
 
@@ -130,6 +132,10 @@ def read_records(
     on_gap : gaps (and NaN runs) longer than ``max_gap`` [s]: "split" the record,
         "bridge" them by interpolation anyway, or "error".
     check : refuse segments with a constant a_y or roll rate or no lateral excitation.
+    memory_budget : bytes of float64 channels (those used, time included) above which the
+        record is read out of core: chunk by chunk into nameless temporary files that the
+        Record maps read-only (:mod:`rollid.io.ondisk`; the same numbers, the resident
+        memory of what is being worked on); ``None`` always reads into memory.
 
     Raises
     ------
@@ -147,6 +153,7 @@ def read_records(
     if ay_frame not in ("body", "road"):
         raise InputError(f"ay_frame must be 'body' or 'road', not {ay_frame!r}", source=src)
     with open_raw(path) as raw:
+        raw.memory_budget = memory_budget
         notes: list[str] = [f"read {Path(src).name} as {raw.format.upper()}", *raw.notes]
         warnings: list[str] = list(raw.warnings)
         user_units = _user_units(units, raw, src)
@@ -415,14 +422,94 @@ def _scaled(values: np.ndarray, factor: float, src: str, name: str, unit: str) -
     x = np.asarray(values, dtype=np.float64)
     if factor == 1.0:
         return x
+    if not is_mapped(x):
+        return _scale_block(x, factor, 0, src, name, unit)
+    sink = ColumnSink(True)   # out of core: converted block by block into another file
+    for a, b in blocks(x.size):
+        sink.append(_scale_block(x[a:b], factor, a, src, name, unit))
+    return sink.finish()
+
+
+def _scale_block(x: np.ndarray, factor: float, at: int, src: str, name: str,
+                 unit: str) -> np.ndarray:
     with np.errstate(over="ignore", invalid="ignore"):
         y = x * factor
     over = np.isfinite(x) & ~np.isfinite(y)
     if over.any():
         i = int(np.flatnonzero(over)[0])
-        raise InputError(f"value {x[i]:.6g} {unit} at sample {i} overflows when converted to "
-                         "SI: corrupt data", source=src, channel=name)
+        raise InputError(f"value {x[i]:.6g} {unit} at sample {at + i} overflows when "
+                         "converted to SI: corrupt data", source=src, channel=name)
     return y
+
+
+# -- full-length temporaries of long (mapped) channels ----------------------------------
+# The checks below need the steps, |x| or the finite samples of a whole channel.  For a
+# channel read out of core they are made block by block into mapped temporaries
+# (``ondisk.scratch``) and reduced there, with the same numbers as the one-array formulas.
+
+def _diff(x: np.ndarray) -> np.ndarray:
+    """``np.diff(x)``; a mapped temporary for a mapped ``x``."""
+    if not is_mapped(x) or x.size < 2:
+        return np.diff(x)
+    out = scratch(x.size - 1)
+    for a, b in blocks(x.size - 1):
+        np.subtract(x[a + 1:b + 1], x[a:b], out=out[a:b])
+    return out
+
+
+def _abs(x: np.ndarray) -> np.ndarray:
+    """``np.abs(x)``, a temporary the caller may reorder."""
+    if not is_mapped(x):
+        return np.abs(x)
+    out = scratch(x.size)
+    for a, b in blocks(x.size):
+        np.abs(x[a:b], out=out[a:b])
+    return out
+
+
+def _take(a: np.ndarray, keep: np.ndarray, *, temporary: bool) -> np.ndarray:
+    """``a[keep]``: for a mapped ``a``, a mapped temporary (``temporary``: writable, to be
+    reordered) or a read-only mapped channel."""
+    if not is_mapped(a):
+        return a[keep]
+    if temporary:
+        out = scratch(int(np.count_nonzero(keep)))
+        at = 0
+        for i, j in blocks(a.size):
+            part = a[i:j][keep[i:j]]
+            out[at:at + part.size] = part
+            at += part.size
+        return out
+    sink = ColumnSink(True)
+    for i, j in blocks(a.size):
+        sink.append(a[i:j][keep[i:j]])
+    return sink.finish()
+
+
+def _std(x: np.ndarray) -> float:
+    """``np.std(x)``; for a mapped ``x`` by blocks (two passes, sums of blocks: the same
+    value to rounding) instead of with its full-length deviations."""
+    if not is_mapped(x):
+        return float(np.std(x))
+    mean = sum(float(np.sum(x[a:b])) for a, b in blocks(x.size)) / x.size
+    ss = sum(float(np.sum(np.square(x[a:b] - mean))) for a, b in blocks(x.size))
+    return math.sqrt(ss / x.size)
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """``np.array_equal(a, b)`` without a full-length comparison for mapped arrays."""
+    if a is b:
+        return True
+    if a.shape != b.shape:
+        return False
+    if not (is_mapped(a) or is_mapped(b)):
+        return bool(np.array_equal(a, b))
+    return all(np.array_equal(a[i:j], b[i:j]) for i, j in blocks(a.size))
+
+
+def _median_step(t: np.ndarray) -> float:
+    """``np.median(np.diff(t))`` with one temporary (reordered in place)."""
+    return float(np.median(_diff(t), overwrite_input=True))
 
 
 #: Plausible sample intervals of a vehicle measurement [s]: 10 kHz to 1 Hz.
@@ -437,17 +524,22 @@ def _check_time_scale(t: np.ndarray, tname: str, text: str, origin: str, src: st
 
     A time in ms labelled s steps by 10 "s" at 100 Hz; epoch nanoseconds read as s step by
     1e7 "s".  Both would end deep in the filters with an error that names nothing."""
-    finite = t[np.isfinite(t)]
+    ok = np.isfinite(t)
+    finite = t if ok.all() else _take(t, ok, temporary=False)
+    del ok
     if finite.size < 3:
         return
-    step = np.diff(finite)
-    pos = step[step > 0]
+    step = _diff(finite)
+    up = step > 0
+    pos = step if up.all() else _take(step, up, temporary=True)
+    del up, step
     if pos.size == 0:
         return   # no increasing stamps: the per-channel checks say what is wrong
-    dt = float(np.median(pos))
+    dt = float(np.median(pos, overwrite_input=True))   # pos is a temporary: reordered
+    del pos
     lo, hi = TIME_STEP_RANGE
+    big = max(float(np.max(finite)), -float(np.min(finite)))   # max |t| without |t|
     if lo <= dt <= hi:
-        big = float(np.max(np.abs(finite)))
         if big > EPOCH_LIKE_S and np.spacing(big) > dt / 100:
             raise InputError(f"time stamps of {big:.4g} s (absolute, epoch-like) cannot "
                              f"resolve the {dt:.3g} s step in float64; store the time "
@@ -457,7 +549,7 @@ def _check_time_scale(t: np.ndarray, tname: str, text: str, origin: str, src: st
     for unit, factor in (("ms", 1e-3), ("us", 1e-6), ("ns", 1e-9), ("min", 60.0)):
         if lo <= dt * factor <= hi:
             fixes.append(f"--unit t={unit}")
-    epoch = float(np.max(np.abs(finite))) > EPOCH_LIKE_S
+    epoch = big > EPOCH_LIKE_S
     what = " (epoch-like stamps)" if epoch else ""
     fix = (f"if the time is not in {text}, pass {' or '.join(fixes[:2])}" if fixes else
            "check the time channel")
@@ -493,9 +585,9 @@ def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
         raise InputError("no finite samples (all empty or NaN)", source=src, channel=ch.name)
     if nok < ok.size:   # copies only where something is dropped (long records: memory)
         _say(grouped, ch, f"{ok.size - nok} NaN/empty sample(s) skipped (treated as gaps)")
-        t, x = t[ok], x[ok]
+        t, x = _take(t, ok, temporary=False), _take(x, ok, temporary=False)
     del ok
-    dt = np.diff(t)
+    dt = _diff(t)
     if np.any(dt < 0):
         back = dt[dt < 0]
         pos = dt[dt > 0]
@@ -562,9 +654,9 @@ def _clipping(x: np.ndarray) -> str | None:
     """
     if x.size < 10 or np.ptp(x) == 0:
         return None
-    steps = np.diff(x)
+    steps = _diff(x)
     np.abs(steps, out=steps)
-    nz = steps[steps > 0]
+    nz = _take(steps, steps > 0, temporary=True)
     quantum = float(nz.min()) if nz.size else 0.0
     # For float data the smallest step is ~1e-17: judge steepness by the usual step too.
     steep_step = max(3 * quantum, 0.25 * _median_inplace(nz)) if nz.size else 0.0
@@ -604,7 +696,7 @@ def _plausibility(chans: dict[str, _Channel], warnings: list[str]) -> None:
             continue
         limit, why, fix = _IMPLAUSIBLE[role]
         # the |x| temporary is reordered, not copied again
-        peak = float(np.percentile(np.abs(ch.x), 99.9, overwrite_input=True))
+        peak = float(np.percentile(_abs(ch.x), 99.9, overwrite_input=True))
         if peak > limit and ch.unit.name != fix:
             warnings.append(
                 f"{_ROLE_WORDS[role]} '{ch.spec}' reaches {peak:.3g} (SI, read as "
@@ -612,10 +704,13 @@ def _plausibility(chans: dict[str, _Channel], warnings: list[str]) -> None:
                 f"{fix} pass --unit {role}={fix}")
     rr, ra = chans.get("roll_rate"), chans.get("roll_angle")
     if rr is not None and ra is not None and ra.x.size > 10 and rr.x.size > 10:
-        d = np.diff(ra.x) / np.diff(ra.t)
-        s_rr = float(np.std(rr.x))
+        d = _diff(ra.x)
+        step = _diff(ra.t)
+        np.divide(d, step, out=d)
+        del step
+        s_rr = _std(rr.x)
         if s_rr > 0 and np.all(np.isfinite(d)):
-            ratio = float(np.std(d)) / s_rr
+            ratio = _std(d) / s_rr
             if ratio > 20 or ratio < 0.05:
                 warnings.append(
                     f"the roll angle '{ra.spec}' changes {ratio:.3g} times as fast as the roll "
@@ -666,21 +761,32 @@ def _nice_rate(f: float) -> float:
     return float(r) if r > 0 and abs(r - f) / f < 1e-3 else f
 
 
-def _uniform(t: np.ndarray) -> bool:
-    dt = np.diff(t)
-    ts = float(np.median(dt))
-    return ts > 0 and float(np.max(np.abs(dt - ts))) / ts <= UNIFORM_TOLERANCE
+def _uniform(t: np.ndarray, ts: float | None = None) -> bool:
+    """Steps within :data:`UNIFORM_TOLERANCE` of their median ``ts`` (given, or computed).
+    max |dt - ts| is max(max dt - ts, ts - min dt): rounding is monotonic, so the same
+    value without the |dt - ts| temporaries."""
+    if ts is None:
+        ts = _median_step(t)
+    if not ts > 0:
+        return False
+    hi = max(float(np.max(t[i + 1:j + 1] - t[i:j])) for i, j in blocks(t.size - 1))
+    lo = min(float(np.min(t[i + 1:j + 1] - t[i:j])) for i, j in blocks(t.size - 1))
+    return max(hi - ts, ts - lo) / ts <= UNIFORM_TOLERANCE
 
 
 def _segments(raw: RawData, chans: dict[str, _Channel], tinfo: _TimeInfo, fs: float | None,
               on_gap: str, max_gap: float, ay_frame: str, notes: list[str],
               warnings: list[str]) -> list[Record]:
     src = raw.source
-    rate = {r: 1.0 / float(np.median(np.diff(c.t))) for r, c in chans.items()}
+    steps: dict[int, float] = {}   # the median step of each distinct time base
+    for c in chans.values():
+        if id(c.t) not in steps:
+            steps[id(c.t)] = _median_step(c.t)
+    rate = {r: 1.0 / steps[id(c.t)] for r, c in chans.items()}
     # Pass-through: every channel on the same, already uniform time base at the wanted rate.
-    same = all(c.t.size == chans["ay"].t.size and np.array_equal(c.t, chans["ay"].t)
-               for c in chans.values())
-    if same and _uniform(chans["ay"].t) and (fs is None or abs(rate["ay"] - fs) / fs < 1e-6):
+    same = all(_same(c.t, chans["ay"].t) for c in chans.values())
+    if same and _uniform(chans["ay"].t, steps[id(chans["ay"].t)]) and \
+            (fs is None or abs(rate["ay"] - fs) / fs < 1e-6):
         t = chans["ay"].t
         notes.append(f"time base uniform at {rate['ay']:.6g} Hz: samples used as stored, "
                      "no resampling")
@@ -724,12 +830,30 @@ def _segments(raw: RawData, chans: dict[str, _Channel], tinfo: _TimeInfo, fs: fl
                          channel=chans["ay"].spec)
     if len(kept) > 1:
         notes.append(f"{len(kept)} segments")
+    out_of_core = any(is_mapped(c.x) for c in chans.values())
     for i, (lo, n) in enumerate(kept):
-        t = lo + np.arange(n) / grid_fs
-        vals = {r: np.interp(t, c.t, c.x) for r, c in chans.items()}
+        if out_of_core:
+            t, vals = _resampled_on_disk(chans, lo, n, grid_fs)
+        else:
+            t = lo + np.arange(n) / grid_fs
+            vals = {r: np.interp(t, c.t, c.x) for r, c in chans.items()}
         records.append(_record(raw, chans, tinfo, t, vals, ay_frame, notes, warnings, i,
                                len(kept)))
     return records
+
+
+def _resampled_on_disk(chans: dict[str, _Channel], lo: float, n: int, grid_fs: float
+                       ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The uniform grid and the channels on it, block by block into mapped files: the same
+    numbers as ``np.interp`` on the whole grid (each grid point is interpolated alone)."""
+    tsink = ColumnSink(True)
+    sinks = {r: ColumnSink(True) for r in chans}
+    for a, b in blocks(n):
+        tb = lo + np.arange(a, b) / grid_fs
+        tsink.append(tb)
+        for r, c in chans.items():
+            sinks[r].append(np.interp(tb, c.t, c.x))
+    return tsink.finish(), {r: s.finish() for r, s in sinks.items()}
 
 
 def _lowpass(x: np.ndarray, fs: float, fc: float) -> np.ndarray:
