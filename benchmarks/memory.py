@@ -5,7 +5,9 @@ the five channels rollid reads plus EXTRA channels it does not, and measures in 
 process each (peak RSS from ``os.wait4``'s ``ru_maxrss``):
 
 - ``read``: ``rollid.io.read_records(file)`` alone (what the readers cost);
-- ``identify``: ``rollid identify FILE`` (reader, identifiability check and both methods).
+- ``identify``: ``rollid identify FILE`` (reader, identifiability check and the three
+  methods), with its defaults: a record whose channels exceed
+  ``rollid.io.ondisk.DEFAULT_BUDGET`` is read out of core (``docs/architecture.md``).
 
 The signals are a linear roll plant driven by a band-limited random a_y (scipy.lfilter,
 cheap to make for hours of data), with sensor noise, so the identification does its full
@@ -95,10 +97,10 @@ def main() -> None:
     ap.add_argument("--extra", type=int, default=5, help="channels rollid does not read")
     ap.add_argument("--no-identify", action="store_true",
                     help="measure the reader only (not `rollid identify`)")
-    ap.add_argument("--identify-max-hours", type=float, default=1.0,
+    ap.add_argument("--identify-max-hours", type=float, default=10.0,
                     help="run `rollid identify` only on records up to this long [h]; longer "
                     "ones are measured for the reader alone (default: %(default)s)")
-    ap.add_argument("--long-formats", nargs="+", default=["parquet", "mf4"],
+    ap.add_argument("--long-formats", nargs="+", default=["parquet", "mf4", "csv"],
                     choices=["parquet", "mf4", "csv"],
                     help="formats for records longer than --identify-max-hours (writing a "
                     "10 h CSV takes a long time)")
@@ -197,15 +199,21 @@ def main() -> None:
                      f"| {r_mb:.0f} | {r_cpu:.1f} | {i_mb:.0f} | {i_cpu:.1f} | "
                      f"{i_s:.1f}{status} | "
                      f"{'—' if target is None else f'{target:.0f}'} | {met} |")
-    lines += ["", "`rollid identify` is not run on records longer than "
-              f"{args.identify_max_hours:g} h (`--identify-max-hours`): it reads the whole "
-              "record into memory (there is no chunked, out-of-core path), so a 10 h record "
-              "at 1 kHz holds 1.4 GB of channels before any work (see the record column) "
-              "and cannot meet 2 GB. At 1 h the record, the channels preprocessing changes "
-              "(offsets) and the fixed part add up to about 500 MB before the methods run; "
-              "the method series and figures are streamed by blocks (docs/architecture.md), "
-              "and what remains above that floor is each stage's full-length (or "
-              "analysis-view) temporaries.", ""]
+    from rollid.io.ondisk import DEFAULT_BUDGET
+
+    skipped = [h for h in args.hours if h > args.identify_max_hours]
+    lines += ["", f"Records whose channels exceed {DEFAULT_BUDGET / 2**20:.0f} MiB "
+              "(`rollid.io.ondisk.DEFAULT_BUDGET`) are read out of core: chunk by chunk into "
+              "nameless temporary files that the Record maps read-only, their resident "
+              "pages given back as the work moves on (docs/architecture.md, \"Records too "
+              "big for memory\"); the record column is what they would hold in memory. The "
+              "bytes then sit in the kernel's page cache (reclaimable, not the process's "
+              "RSS). What remains above the fixed part is each stage's full-length and "
+              "analysis-view temporaries (the preprocessed channels, the 100 Hz view, the "
+              "fits and covariances on it)."
+              + (f" `rollid identify` was not run on the {', '.join(f'{h:g} h' for h in skipped)}"
+                 f" record(s) (`--identify-max-hours {args.identify_max_hours:g}`)."
+                 if skipped else ""), ""]
     text = "\n".join(lines)
     print()
     print(text)

@@ -250,3 +250,20 @@ def test_online_roll_angle_in_chunks_equals_one_simulation(drive, chunk):
     got = np.concatenate(list(_online_blocks(rec, kept["k1"], kept["k2"], kh, chunk=chunk)),
                          axis=1)
     np.testing.assert_array_equal(got, whole)
+
+
+@pytest.mark.parametrize("chunk", [7, 1000, 10**9])
+def test_analysis_view_in_chunks_is_the_whole_view(chunk, monkeypatch):
+    """The analysis view decimated chunk by chunk (a long, mapped record) is bit-identical
+    to one call per channel: no sample dropped or repeated at a chunk boundary."""
+    from rollid import identify
+    from rollid.record import Record
+
+    d = linear_drive(RollModel(150.0, 10.0, 1.2), fs=1000.0, duration=3.0, oversample=2)
+    rec = Record(t=d.t, ay=d.ay, roll_rate=d.roll_rate, roll_angle=d.roll_angle)
+    whole = identify.analysis_view(rec)
+    monkeypatch.setattr(identify, "VIEW_CHUNK", chunk)
+    view = identify.analysis_view(rec)
+    for role in ("t", "ay", "roll_rate", "roll_angle"):
+        np.testing.assert_array_equal(getattr(view, role), getattr(whole, role))
+    assert view.n == -(-rec.n // 10)

@@ -349,11 +349,29 @@ def analysis_view(record: Record, policy: Policy = DEFAULT_POLICY, *,
         elif like is not None and getattr(like[0], r) is x and getattr(like[1], r) is not None:
             dec[r] = getattr(like[1], r)
         else:
-            dec[r] = decimate(x, q)[0]
+            dec[r] = _decimated(x, q)
     t = record.t[0] + np.arange(dec["ay"].size) * (record.dt * q)
     return Record(t=t, **dec, ay_frame=record.ay_frame, source=record.source,
                   channels=record.channels, units=record.units,
                   meta={"decimation": q, "fs_record": record.fs})
+
+
+#: Samples decimated per call by :func:`analysis_view`.
+VIEW_CHUNK = 1 << 20
+
+
+def _decimated(x: np.ndarray, q: int, chunk: int | None = None) -> np.ndarray:
+    """``decimate(x, q)[0]`` fed in chunks (bit-identical: the filter streams): one call on
+    a whole channel makes two full-length copies of it (the padded input), a long record's
+    channel may be a mapped file (rollid.io.ondisk) that should not become resident."""
+    chunk = chunk or VIEW_CHUNK
+    if x.size <= chunk:
+        return decimate(x, q)[0]
+    parts, zi = [], None
+    for i in range(0, x.size, chunk):
+        y, zi = decimate(x[i:i + chunk], q, zi, final=i + chunk >= x.size)
+        parts.append(y)
+    return np.concatenate(parts)
 
 
 class _Check:

@@ -28,10 +28,10 @@ def drive():
 @pytest.fixture
 def tiny(monkeypatch):
     """Blocks and chunks of a few samples, so that every boundary is crossed often."""
-    monkeypatch.setattr(ondisk, "BLOCK", 7)
-    monkeypatch.setattr(formats, "PARQUET_BATCH", 5)
-    monkeypatch.setattr(formats, "CSV_CHUNK", 11)
-    monkeypatch.setattr(formats, "MDF_RECORDS", 97)
+    monkeypatch.setattr(ondisk, "BLOCK", 97)
+    monkeypatch.setattr(formats, "PARQUET_BATCH", 53)
+    monkeypatch.setattr(formats, "CSV_CHUNK", 101)
+    monkeypatch.setattr(formats, "MDF_RECORDS", 997)
 
 
 def _columns(drive, rng=None):
@@ -160,10 +160,10 @@ def _flat(d, prefix=""):
 
 
 def test_column_sink_spills_and_maps(tiny):
-    parts = [np.arange(k, dtype=float) + 100 * k for k in (3, 0, 9, 1, 20)]
+    parts = [np.arange(k, dtype=float) + 1000 * k for k in (30, 0, 90, 1, 200)]
     whole = np.concatenate(parts)
     for kw in ({"disk": False}, {"disk": False, "size": whole.size}, {"disk": True},
-               {"disk": False, "spill": 40}):
+               {"disk": False, "spill": 800}):
         sink = ondisk.ColumnSink(**kw)
         for p in parts:
             sink.append(p)
@@ -178,9 +178,9 @@ def test_column_sink_spills_and_maps(tiny):
 
 
 def test_scratch_is_writable_and_mapped_when_long(tiny):
-    s = ondisk.scratch(50)
+    s = ondisk.scratch(500)
     assert ondisk.is_mapped(s) and s.flags.writeable
-    s[:] = np.arange(50)
+    s[:] = np.arange(500)
     ondisk.release()
-    assert float(np.median(s, overwrite_input=True)) == 24.5
+    assert float(np.median(s, overwrite_input=True)) == 249.5
     assert not ondisk.is_mapped(ondisk.scratch(5))

@@ -418,7 +418,7 @@ def _read_csv(path: Path) -> RawData:
 
 
 def _csv_columns(path: Path, lay: _CsvLayout, which: dict[str, int], budget: int | None = None,
-                 chunk: int = CSV_CHUNK) -> dict[str, np.ndarray]:
+                 chunk: int | None = None) -> dict[str, np.ndarray]:
     """Parse only the columns ``which`` (name -> position), streaming the file in chunks of
     ``chunk`` rows; the columns go out of core (:mod:`.ondisk`) once they pass
     ``budget`` bytes together."""
@@ -427,6 +427,7 @@ def _csv_columns(path: Path, lay: _CsvLayout, which: dict[str, int], budget: int
     from .ondisk import ColumnSink
 
     order = sorted(set(which.values()))
+    chunk = chunk or CSV_CHUNK
     limit = None if budget is None else budget // max(len(which), 1)
     sinks = {name: ColumnSink(False, spill=limit) for name in which}
     with contextlib.closing(_text(path, lay.encoding)) as fh:
@@ -536,9 +537,9 @@ def _read_parquet(path: Path) -> RawData:
         todo = [n for n in wanted if n not in cache]
         if not todo:
             return
-        # Only the columns used are read, a batch at a time (within the row groups) into
-        # one float64 array per channel: a wide or long file costs what its few channels
-        # cost, once; beyond ``budget`` bytes the arrays are mapped temporary files.
+        # Only the columns used are read, a row group (or batch) at a time, into one
+        # float64 array per channel: a wide or long file costs what its few channels cost,
+        # once; beyond ``budget`` bytes the arrays are mapped temporary files (.ondisk).
         import pyarrow as pa
 
         from .ondisk import ColumnSink
@@ -832,13 +833,14 @@ MDF_RECORDS = 1 << 20
 
 def _mdf_ranges(mdf, where: dict[str, tuple[int, int]], records: dict[int, int],
                 cache: dict[str, tuple[np.ndarray, np.ndarray]], src: str,
-                step: int = MDF_RECORDS) -> None:
+                step: int | None = None) -> None:
     """Read channels ``where`` (name -> (group, index)) by ranges of ``step`` records into
     mapped temporary files (:mod:`.ondisk`): asammdf's ``select`` loads a group's records
     whole (a 10 h group of 5 float64 and 5 float32 channels at 1 kHz: 2.4 GB).  A group's
     master is kept once for its channels."""
     from .ondisk import ColumnSink
 
+    step = step or MDF_RECORDS
     for gi, count in records.items():
         names = [n for n, (g, _) in where.items() if g == gi]
         sinks = {n: ColumnSink(True) for n in names}

@@ -31,9 +31,11 @@ import numpy as np
 
 __all__ = ["DEFAULT_BUDGET", "ColumnSink", "is_mapped", "release", "scratch", "watch"]
 
-#: Bytes of float64 channels above which a record is read out of core (512 MiB: 3.7 h of
-#: five channels at 1 kHz).  Below it the record is held in memory as before.
-DEFAULT_BUDGET = 512 * 2**20
+#: Bytes of float64 channels above which a record is read out of core (64 MiB: 28 min of
+#: five channels at 1 kHz).  Below it the record is held in memory.  Measured at 1 h,
+#: 1 kHz Parquet (``rollid identify``, in-process): in memory 639 MB peak RSS, 13.2 s CPU;
+#: out of core 501 MB, 15.5 s CPU, the same results.
+DEFAULT_BUDGET = 64 * 2**20
 #: Seconds between two releases of the mapped pages.
 RELEASE_S = 0.1
 #: Samples per block where the readers work through a mapped channel.
