@@ -361,9 +361,9 @@ VIEW_CHUNK = 1 << 20
 
 
 def _decimated(x: np.ndarray, q: int, chunk: int | None = None) -> np.ndarray:
-    """``decimate(x, q)[0]`` fed in chunks (bit-identical: the filter streams): one call on
-    a whole channel makes two full-length copies of it (the padded input), a long record's
-    channel may be a mapped file (rollid.io.ondisk) that should not become resident."""
+    """``decimate(x, q)[0]`` fed in chunks (bit-identical: the filter streams): a long
+    record's channel may be a mapped file (rollid.io.ondisk), whose pages are given back
+    between chunks but not during one compiled call over the whole channel."""
     chunk = chunk or VIEW_CHUNK
     if x.size <= chunk:
         return decimate(x, q)[0]
