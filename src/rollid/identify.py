@@ -1464,12 +1464,8 @@ def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollMod
             var = (noise_floor(record.ay, record.dt) / q,
                    noise_floor(record.roll_rate, record.dt) / q)
     # the refits keep the fit's own low-pass (an "auto" cut-off found anew on synthetic
-    # data would change the criterion, not show its bias)
-    from .estimators.oe import OutputError, decimated_view, lowpass_cutoff
-
-    est = OutputError(**options)
-    u, _, h, _ = decimated_view(src.ay, src.roll_rate, src.dt, est.fit_fs)
-    fixed = {**options, "lowpass_hz": lowpass_cutoff(u, h, est.lowpass_hz)}
+    # data would change the criterion, not show its bias); the fit ran on src's view
+    fixed = {**options, "lowpass_hz": res.fit.lowpass_hz}
     bias = _bootstrap_bias(src, model, lambda a, r: _oe_refit(fixed, a, r, src.dt, edge,
                                                               model), var)
     if bias is None:

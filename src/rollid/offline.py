@@ -78,7 +78,9 @@ def fit_record(
     used, needs neither).
     """
     est = OutputError(**(options or {}))
-    fit = est.fit(ay, roll_rate, dt, start=start, edge=edge)
+    # one view (decimation, low-pass) for the fit, its residual test and its fold refits
+    prob = est.problem([(ay, roll_rate, dt, None, edge)])
+    fit = est.fit_problem(prob.with_masks([None]), start=start)
     reasons: list[str] = []
     if not fit.success:
         reasons.append(f"output-error fit did not converge: {fit.message}")
@@ -101,7 +103,7 @@ def fit_record(
         # residual analysis: a residual correlated with a_y is response the linear model
         # misses (a nonlinear car at this level, a_y noise at a low one); the intervals,
         # which see it as noise, then cover the best linear fit of this record only
-        view = est.problem([(ay, roll_rate, dt, None, edge)]).segments[0]
+        view = prob.segments[0]
         xc = input_correlation(view.u, seg.residual, view.dt, weights=view.w)
         diag["input_correlation"] = xc
         if xc["p"] < MODEL_ERROR_P:
@@ -116,8 +118,8 @@ def fit_record(
         models = []
         for f in (0, 1):
             try:
-                ff = est.fit_segments([(ay, roll_rate, dt, fold == f, edge)],
-                                     start=fit.model, search=False, covariance=False)
+                ff = est.fit_problem(prob.with_masks([fold == f]), start=fit.model,
+                                     search=False, covariance=False)
                 ok = ff.success and ff.model.is_stable
             except (ValueError, np.linalg.LinAlgError):
                 ok = False

@@ -74,6 +74,7 @@ own bias, initial state (and skew), and is weighted by its own residual level.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -250,6 +251,8 @@ class _Seg:
     w: np.ndarray       # residual weights (0 outside the mask)
     dt: float
     spline: object | None = None   # for the skew
+    lowpass_hz: float | None = None     # the low-pass applied to both signals (None: none)
+    q: int = 1                          # the view's decimation of the record given
 
 
 class OEProblem:
@@ -490,6 +493,18 @@ class OEProblem:
         """Forget the cached evaluations (after a change of :attr:`scale`)."""
         self._cache = self._ne = self._fj = None
 
+    def with_masks(self, masks: Sequence[np.ndarray | None]) -> OEProblem:
+        """The same problem (the same views: no filtering or decimation again) with only
+        the samples of each segment's mask in the cost (a mask of the record as given to
+        :meth:`OutputError.problem`, as its own ``mask`` would be; None: unchanged)."""
+        segs = [seg if mk is None else dataclasses.replace(
+                    seg, w=seg.w * np.asarray(mk, bool)[::seg.q][:seg.w.size])
+                for seg, mk in zip(self.segments, masks, strict=True)]
+        out = OEProblem(segs, rate_bias=self.rate_bias, initial_state=self.initial_state,
+                        skew=self.skew, input_correction=self.input_correction)
+        out.scale = self.scale.copy()
+        return out
+
     def simulate(self, p: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
         """φ̂ and ŷ (= φ̂̇ + b) of segment s on its view."""
         k1, k2 = _k12(p)
@@ -634,6 +649,8 @@ class OEFit:
     segments : per-record nuisance values.  smooth_hz : half-width of the window that
         smoothed the residual periodogram [Hz].
     fs_view : the rate the fit ran at [Hz].  cost : ½·Σ(weighted residual²).
+    lowpass_hz : the zero-phase low-pass applied to both signals of the first record
+        [Hz] (None: none), e.g. to refit synthetic data under the same criterion.
     success / message / nfev / njev : from ``least_squares``.
     """
 
@@ -652,6 +669,7 @@ class OEFit:
     njev: int
     start: RollModel | None = None
     at_bound: tuple[str, ...] = ()
+    lowpass_hz: float | None = None
 
     @property
     def sd(self) -> dict[str, float]:
@@ -734,7 +752,8 @@ class OutputError:
                 w[u.size - ne:] = 0.0
             spline = (scipy.interpolate.CubicSpline(np.arange(u.size), u, bc_type="natural")
                       if self.skew else None)
-            segs.append(_Seg(u=u, y=y, w=w, dt=h, spline=spline))
+            segs.append(_Seg(u=u, y=y, w=w, dt=h, spline=spline,
+                             lowpass_hz=fc if fc is not None and fc < 0.4 / h else None, q=q))
         return OEProblem(segs, rate_bias=self.rate_bias, initial_state=self.initial_state,
                          skew=self.skew, input_correction=self.input_correction)
 
@@ -755,7 +774,15 @@ class OutputError:
         ``search=False`` starts from ``start`` alone (no grid), e.g. for refits;
         ``covariance=False`` leaves ``cov`` nan (a refit whose estimate alone is used).
         """
-        prob = self.problem(data)
+        return self.fit_problem(self.problem(data), start=start, reweight=reweight,
+                                search=search, covariance=covariance)
+
+    def fit_problem(
+        self, prob: OEProblem, *, start: RollModel | None = None, reweight: bool = True,
+        search: bool = True, covariance: bool = True,
+    ) -> OEFit:
+        """:meth:`fit_segments` on a problem made by :meth:`problem` (e.g. one whose views
+        are reused with other weights, :meth:`OEProblem.with_masks`)."""
         p0 = self._start(prob, start, search)
         res = self._solve(prob, p0)
         if reweight and len(prob.segments) > 1:
@@ -857,4 +884,5 @@ class OutputError:
                      nfev=int(res.nfev), njev=int(res.njev or 0), start=start,
                      at_bound=tuple(nm for nm, v, (lo, hi) in
                                     (("k1", p[0], LN_K1), ("k2", p[1], LN_K2))
-                                    if not lo < v < hi))
+                                    if not lo < v < hi),
+                     lowpass_hz=prob.segments[0].lowpass_hz)

@@ -208,20 +208,27 @@ def oe_moments(c, dc, u, x0, s0, du, w, y, bias, act, proj, e_out, xs_out
 
         G = Σ w_i²·v·vᵀ (7, 7),  h = Σ w_i²·v·e (7,),  Σ w_i²·e²
 
-    Columns with ``act[j]`` false stay zero (and cost nothing).  When ``e_out`` has n
-    entries, e (unweighted) is written to it and v·proj (n, m) to ``xs_out`` for every
-    sample (the projected sensitivities of the covariance); pass empty arrays otherwise.
+    Columns 3-6 with ``act[j]`` false stay zero (their recursions are skipped).  When
+    ``e_out`` has n entries, e (unweighted) is written to it and v·proj (n, m) to
+    ``xs_out`` for every sample (the projected sensitivities of the covariance); pass
+    empty arrays otherwise.  The sums are scalars (registers), not a small array
+    indexed in the loop: about twice as fast.
     """
     n = u.shape[0]
     m = proj.shape[1]
     rows = e_out.shape[0] == n
-    sens = act[0] or act[1] or act[2]
+    a3 = 1.0 if act[3] else 0.0
     free = act[4] or act[5]
     skew = act[6]
-    g = np.zeros((7, 7))
-    h = np.zeros(7)
-    v = np.zeros(7)
     rr = 0.0
+    h0 = h1 = h2 = h3 = h4 = h5 = h6 = 0.0
+    g00 = g01 = g02 = g03 = g04 = g05 = g06 = 0.0
+    g11 = g12 = g13 = g14 = g15 = g16 = 0.0
+    g22 = g23 = g24 = g25 = g26 = 0.0
+    g33 = g34 = g35 = g36 = 0.0
+    g44 = g45 = g46 = 0.0
+    g55 = g56 = 0.0
+    g66 = 0.0
     a = x0[0]
     b = x0[1]
     p0, q0, p1, q1, p2, q2 = s0[0, 0], s0[0, 1], s0[1, 0], s0[1, 1], s0[2, 0], s0[2, 1]
@@ -230,62 +237,96 @@ def oe_moments(c, dc, u, x0, s0, du, w, y, bias, act, proj, e_out, xs_out
     f00 = 1.0
     f10 = 0.0
     f01 = 0.0
-    f11 = 1.0
+    f11 = 1.0 if free else 0.0
+    # the free responses, until they have decayed to exact zeros (then they stay zero)
+    live = free
     za = 0.0
     zb = 0.0
-    v[3] = 1.0
     for i in range(n):
-        v[0] = q0
-        v[1] = q1
-        v[2] = q2
-        v[4] = f10
-        v[5] = f11
-        v[6] = zb
         e = b + bias - y[i]
         if rows:
+            v = (q0, q1, q2, a3, f10, f11, zb)
             e_out[i] = e
             for k in range(m):
-                s = 0.0
+                t = 0.0
                 for j in range(7):
-                    if act[j]:
-                        s += v[j] * proj[j, k]
-                xs_out[i, k] = s
+                    t += v[j] * proj[j, k]
+                xs_out[i, k] = t
         wi = w[i]
         if wi != 0.0:
             w2 = wi * wi
-            rr += w2 * e * e
-            for j in range(7):
-                if act[j]:
-                    wv = w2 * v[j]
-                    h[j] += wv * e
-                    for k in range(j, 7):
-                        if act[k]:
-                            g[j, k] += wv * v[k]
+            we = w2 * e
+            rr += we * e
+            h0 += we * q0
+            h1 += we * q1
+            h2 += we * q2
+            w0 = w2 * q0
+            w1 = w2 * q1
+            w2_ = w2 * q2
+            g00 += w0 * q0
+            g01 += w0 * q1
+            g02 += w0 * q2
+            g11 += w1 * q1
+            g12 += w1 * q2
+            g22 += w2_ * q2
+            if a3 != 0.0:
+                h3 += we
+                g03 += w0
+                g13 += w1
+                g23 += w2_
+                g33 += w2
+            if live:
+                w4 = w2 * f10
+                w5 = w2 * f11
+                h4 += we * f10
+                h5 += we * f11
+                g04 += w0 * f10
+                g05 += w0 * f11
+                g14 += w1 * f10
+                g15 += w1 * f11
+                g24 += w2_ * f10
+                g25 += w2_ * f11
+                g34 += a3 * w4
+                g35 += a3 * w5
+                g44 += w4 * f10
+                g45 += w4 * f11
+                g55 += w5 * f11
+            if skew:
+                w6 = w2 * zb
+                h6 += we * zb
+                g06 += w0 * zb
+                g16 += w1 * zb
+                g26 += w2_ * zb
+                g36 += a3 * w6
+                g46 += w6 * f10
+                g56 += w6 * f11
+                g66 += w6 * zb
         if i == n - 1:
             break
         ui = u[i]
         dui = u[i + 1] - ui
-        if sens:
-            np0 = c0 * p0 + c1 * q0 + d0[0] * a + d0[1] * b + d0[4] * ui + d0[6] * dui
-            q0 = c2 * p0 + c3 * q0 + d0[2] * a + d0[3] * b + d0[5] * ui + d0[7] * dui
-            p0 = np0
-            np1 = c0 * p1 + c1 * q1 + d1[0] * a + d1[1] * b + d1[4] * ui + d1[6] * dui
-            q1 = c2 * p1 + c3 * q1 + d1[2] * a + d1[3] * b + d1[5] * ui + d1[7] * dui
-            p1 = np1
-            np2 = c0 * p2 + c1 * q2 + d2[0] * a + d2[1] * b + d2[4] * ui + d2[6] * dui
-            q2 = c2 * p2 + c3 * q2 + d2[2] * a + d2[3] * b + d2[5] * ui + d2[7] * dui
-            p2 = np2
-        if free:
-            g00 = c0 * f00 + c1 * f10
-            g10 = c2 * f00 + c3 * f10
-            g01 = c0 * f01 + c1 * f11
-            g11 = c2 * f01 + c3 * f11
-            f00 = g00
-            f10 = g10
-            f01 = g01
-            f11 = g11
+        np0 = c0 * p0 + c1 * q0 + d0[0] * a + d0[1] * b + d0[4] * ui + d0[6] * dui
+        q0 = c2 * p0 + c3 * q0 + d0[2] * a + d0[3] * b + d0[5] * ui + d0[7] * dui
+        p0 = np0
+        np1 = c0 * p1 + c1 * q1 + d1[0] * a + d1[1] * b + d1[4] * ui + d1[6] * dui
+        q1 = c2 * p1 + c3 * q1 + d1[2] * a + d1[3] * b + d1[5] * ui + d1[7] * dui
+        p1 = np1
+        np2 = c0 * p2 + c1 * q2 + d2[0] * a + d2[1] * b + d2[4] * ui + d2[6] * dui
+        q2 = c2 * p2 + c3 * q2 + d2[2] * a + d2[3] * b + d2[5] * ui + d2[7] * dui
+        p2 = np2
+        if live:
+            n00 = c0 * f00 + c1 * f10
+            n10 = c2 * f00 + c3 * f10
+            n01 = c0 * f01 + c1 * f11
+            n11 = c2 * f01 + c3 * f11
+            f00 = n00
+            f10 = n10
+            f01 = n01
+            f11 = n11
             if abs(f00) + abs(f10) + abs(f01) + abs(f11) < TINY:
+                # a decayed free response: exact zeros, not denormals (as oe_simulate)
                 f00 = f10 = f01 = f11 = 0.0
+                live = False
         if skew:
             di = du[i]
             ddi = du[i + 1] - di
@@ -295,9 +336,20 @@ def oe_moments(c, dc, u, x0, s0, du, w, y, bias, act, proj, e_out, xs_out
         na = c0 * a + c1 * b + c4 * ui + c6 * dui
         b = c2 * a + c3 * b + c5 * ui + c7 * dui
         a = na
+    g = np.empty((7, 7))
+    g[0, 0], g[0, 1], g[0, 2], g[0, 3], g[0, 4], g[0, 5], g[0, 6] = \
+        g00, g01, g02, g03, g04, g05, g06
+    g[1, 1], g[1, 2], g[1, 3], g[1, 4], g[1, 5], g[1, 6] = g11, g12, g13, g14, g15, g16
+    g[2, 2], g[2, 3], g[2, 4], g[2, 5], g[2, 6] = g22, g23, g24, g25, g26
+    g[3, 3], g[3, 4], g[3, 5], g[3, 6] = g33, g34, g35, g36
+    g[4, 4], g[4, 5], g[4, 6] = g44, g45, g46
+    g[5, 5], g[5, 6] = g55, g56
+    g[6, 6] = g66
     for j in range(7):
         for k in range(j):
             g[j, k] = g[k, j]
+    h = np.empty(7)
+    h[0], h[1], h[2], h[3], h[4], h[5], h[6] = h0, h1, h2, h3, h4, h5, h6
     return g, h, rr
 
 
@@ -305,35 +357,41 @@ def oe_moments(c, dc, u, x0, s0, du, w, y, bias, act, proj, e_out, xs_out
 def ff_moments(c, u, x0, w, y, free):  # pragma: no cover - compiled
     """Normal equations of the linear sub-problem of :func:`free_forced`, in one pass:
     with v = (forced φ̇ from x0, 1, free e_0, free e_1) (the free responses only when
-    ``free``), G = Σ w²·v·vᵀ (4, 4), h = Σ w²·v·y (4,) and Σ w²·y²."""
+    ``free``), G = Σ w²·v·vᵀ (4, 4), h = Σ w²·v·y (4,) and Σ w²·y² (scalar sums)."""
     n = u.shape[0]
-    g = np.zeros((4, 4))
-    h = np.zeros(4)
-    v = np.zeros(4)
     yy = 0.0
+    h0 = h1 = h2 = h3 = 0.0
+    g00 = g01 = g02 = g03 = g11 = g12 = g13 = g22 = g23 = g33 = 0.0
     a = x0[0]
     b = x0[1]
     c0, c1, c2, c3, c4, c5, c6, c7 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
     f00 = 1.0
     f10 = 0.0
     f01 = 0.0
-    f11 = 1.0
-    v[1] = 1.0
-    nv = 4 if free else 2
+    f11 = 1.0 if free else 0.0
+    live = free
     for i in range(n):
-        v[0] = b
-        v[2] = f10
-        v[3] = f11
         wi = w[i]
         if wi != 0.0:
             w2 = wi * wi
-            yi = y[i]
-            yy += w2 * yi * yi
-            for j in range(nv):
-                wv = w2 * v[j]
-                h[j] += wv * yi
-                for k in range(j, nv):
-                    g[j, k] += wv * v[k]
+            wy = w2 * y[i]
+            wb = w2 * b
+            yy += wy * y[i]
+            h0 += wy * b
+            h1 += wy
+            g00 += wb * b
+            g01 += wb
+            g11 += w2
+            if live:
+                h2 += wy * f10
+                h3 += wy * f11
+                g02 += wb * f10
+                g03 += wb * f11
+                g12 += w2 * f10
+                g13 += w2 * f11
+                g22 += w2 * f10 * f10
+                g23 += w2 * f10 * f11
+                g33 += w2 * f11 * f11
         if i == n - 1:
             break
         ui = u[i]
@@ -341,18 +399,26 @@ def ff_moments(c, u, x0, w, y, free):  # pragma: no cover - compiled
         na = c0 * a + c1 * b + c4 * ui + c6 * dui
         b = c2 * a + c3 * b + c5 * ui + c7 * dui
         a = na
-        if free:
-            g00 = c0 * f00 + c1 * f10
-            g10 = c2 * f00 + c3 * f10
-            g01 = c0 * f01 + c1 * f11
-            g11 = c2 * f01 + c3 * f11
-            f00 = g00
-            f10 = g10
-            f01 = g01
-            f11 = g11
+        if live:
+            n00 = c0 * f00 + c1 * f10
+            n10 = c2 * f00 + c3 * f10
+            n01 = c0 * f01 + c1 * f11
+            n11 = c2 * f01 + c3 * f11
+            f00 = n00
+            f10 = n10
+            f01 = n01
+            f11 = n11
             if abs(f00) + abs(f10) + abs(f01) + abs(f11) < TINY:
                 f00 = f10 = f01 = f11 = 0.0
+                live = False
+    g = np.empty((4, 4))
+    g[0, 0], g[0, 1], g[0, 2], g[0, 3] = g00, g01, g02, g03
+    g[1, 1], g[1, 2], g[1, 3] = g11, g12, g13
+    g[2, 2], g[2, 3] = g22, g23
+    g[3, 3] = g33
     for j in range(4):
         for k in range(j):
             g[j, k] = g[k, j]
+    h = np.empty(4)
+    h[0], h[1], h[2], h[3] = h0, h1, h2, h3
     return g, h, yy
