@@ -422,8 +422,9 @@ class _Check:
 
         v = self.view
         try:
+            # its model alone is used: no covariance, no residual test
             res = fit_record(v.ay, v.roll_rate, v.dt, ay_frame=v.ay_frame, edge=self._edge,
-                             folds=False)
+                             folds=False, residual_test=False, covariance=False)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             return None
         return None if res.reasons else res.model_in_frame
@@ -1411,7 +1412,7 @@ def _oe_model(record: Record, config: str, options: dict[str, Any],
         res = fit_record(record.ay, record.roll_rate, record.dt, ay_frame=record.ay_frame,
                          start=start, options=options,
                          edge=10 if view_q > 1 and "fit_fs" not in options else None,
-                         folds=False, residual_test=False)
+                         folds=False, residual_test=False, covariance=False)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError):
         return None
     m = res.model_in_frame
