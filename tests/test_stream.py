@@ -114,6 +114,93 @@ def test_lazy_parts_share_one_computation():
     assert len(calls) == 2
 
 
+def _counted_lazy(n, calls):
+    """A 2-row Lazy with a streaming twin that counts its runs."""
+    from rollid.result import streams
+
+    def twin(n, chunk):
+        calls.append(n)
+        x = np.arange(float(n))
+        for i in range(0, n, chunk):
+            yield (x[i:i + chunk], -x[i:i + chunk])
+
+    @streams(twin)
+    def rows(n):
+        x = np.arange(float(n))
+        return np.stack([x, -x])
+
+    return Lazy(rows, n)
+
+
+def _doubled_blocks(src, n, chunk):
+    from rollid.result import series_blocks
+
+    for _, (b,) in series_blocks([src], n, chunk):
+        yield 2.0 * b
+
+
+def test_readers_in_lock_step_share_one_stream():
+    """A series streamed beside another series computed from it (as the online roll
+    angle from the observer's k1) runs the estimator once, with the same numbers."""
+    from rollid.result import series_blocks, streams
+
+    calls = []
+    g = _counted_lazy(1000, calls)
+
+    @streams(_doubled_blocks)
+    def doubled(src, n):
+        return 2.0 * np.asarray(src())
+
+    d = Lazy(doubled, g.part(0), 1000)
+    got = [np.concatenate(x) for x in zip(*(b for _, b in series_blocks(
+        [g.part(0), d, g.part(1)], 1000, 64)), strict=True)]
+    assert len(calls) == 1
+    x = np.arange(1000.0)
+    for a, b in zip(got, (x, 2.0 * x, -x), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not g._shared                      # the stream is gone when its readers are
+    list(g.iter_blocks(64))
+    assert len(calls) == 2                    # a later pass runs it again (nothing held)
+
+
+def test_a_lagging_or_abandoned_reader_gets_the_same_numbers():
+    from rollid.result import SHARED_MAX
+
+    calls = []
+    g = _counted_lazy(1000, calls)
+    whole = np.arange(1000.0)
+    lag = g.part(0).iter_blocks(10)
+    first = next(lag)
+    ahead = np.concatenate(list(g.part(0).iter_blocks(10)))   # runs far ahead
+    rest = np.concatenate([first, *lag])
+    np.testing.assert_array_equal(ahead, whole)
+    np.testing.assert_array_equal(rest, whole)
+    assert len(calls) == 2 and len(g._shared) == 0
+    # at most SHARED_MAX blocks were buffered for the lagging reader
+    gone = g.part(1).iter_blocks(10)
+    next(gone)
+    del gone                                  # abandoned: unregistered
+    assert not g._shared
+    np.testing.assert_array_equal(np.concatenate(list(g.part(1).iter_blocks(10))), -whole)
+    assert SHARED_MAX >= 2
+
+
+def test_settle_times_with_known_last_values_equal_those_found(ident):
+    from rollid.result import settle_times
+
+    for r in ident.methods.values():
+        hist = {k: np.array(getattr(r, k)) for k in ("k1", "k2", "k")}
+        last = {k: float(v[-1]) for k, v in hist.items()}
+        a = settle_times(r.t, hist, r.roll_angle, r.roll_angle_final)
+        b = settle_times(r.t, hist, r.roll_angle, r.roll_angle_final, last=last)
+        c = settle_times(r.t, hist, None, None, last=last)
+        assert list(a) == list(b) == list(c)
+        for k in a:
+            assert (np.isnan(a[k]) and np.isnan(b[k])) or a[k] == b[k]
+            if k != "roll_angle":
+                assert (np.isnan(a[k]) and np.isnan(c[k])) or a[k] == c[k]
+
+
 # -- whole-record figures by blocks: the same numbers as the one-array formulas -----------
 
 def _ref_last_outside(t, outside):

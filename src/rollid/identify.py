@@ -110,11 +110,13 @@ def _finish(
     k1: np.ndarray, k2: np.ndarray, k: np.ndarray, phi: np.ndarray, phid: np.ndarray,
     diagnostics: dict[str, Any], check: _Check | None = None,
     held_out: dict[str, Any] | None = None, policy: Policy = DEFAULT_POLICY,
+    last: dict[str, float] | None = None,
 ) -> MethodResult:
     """Validity, the honest model choice, and the final roll angle of one method.
 
     ``model`` is the candidate in the record's a_y frame; it is reported in the body
-    frame (k1 = k1' + g·k for road-frame a_y).
+    frame (k1 = k1' + g·k for road-frame a_y).  ``last``: the last samples of k1, k2, k
+    when the caller has them (:func:`rollid.result.settle_times`).
     """
     road = record.ay_frame == "road"
     if model is not None:
@@ -174,7 +176,8 @@ def _finish(
         fused = nan
     # streamed by blocks where the series are (rollid.result.Lazy.iter_blocks)
     settle = settle_times(record.t, {"k1": k1, "k2": k2, "k": k}, phi, phi_f,
-                          band=policy.settle_band, error=policy.settle_roll_error)
+                          band=policy.settle_band, error=policy.settle_roll_error,
+                          last=last)
     return MethodResult(
         method=method, config=config, model=body if valid else None, valid=valid,
         reasons=tuple(reasons) if reasons else ("ok",), t=record.t, k1=k1, k2=k2, k=k,
@@ -575,7 +578,9 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     est = _rls_estimator(record, config, options)
     # the final state only: the result's series are streamed when a figure needs them
     # (settle times, error figures) and computed whole only for an output that reads them
-    _, state = run_chunked(est, record.ay, record.roll_rate)
+    # (the final k1, k2, k are the histories' last samples: settle_times needs no pass
+    # over the histories to find them)
+    last, state = run_chunked(est, record.ay, record.roll_rate, ("k1", "k2", "k"), last=True)
     series = Lazy(_rls_rows, est, record)
     model, why = est.model(state)
     reasons = [] if model is not None else [why]
@@ -588,7 +593,7 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
                                                              check.rls_folds), policy)
     res = _finish("rls", config, record, model, reasons,
                   *(series.part(i) for i in range(len(RLS_SERIES))), diag, check, held,
-                  policy)
+                  policy, last)
     if model is None:
         return res
     # the covariance's flags from a second run (the same numbers): not held beside the
@@ -786,7 +791,8 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
                                                              dict(rls_options or {}),
                                                              check.rls_folds), policy)
     res = _finish("smo", config, record, model, reasons, series.part(0), series.part(1),
-                  kh, phi, phid, diag, check, held, policy)
+                  kh, phi, phid, diag, check, held, policy,
+                  {"k1": k1f, "k2": k2f, "k": float(k)})
     if not res.valid:
         return res
     # what the covariance needs, from a second run (the same numbers): not held during

@@ -78,8 +78,8 @@ def roll_settle_time(t: np.ndarray, online: Any, final: Any,
 
 
 def settle_times(t: np.ndarray, histories: dict[str, Any], online: Any, final: Any, *,
-                 band: float = SETTLE_BAND, error: float = SETTLE_ROLL_ERROR
-                 ) -> dict[str, float]:
+                 band: float = SETTLE_BAND, error: float = SETTLE_ROLL_ERROR,
+                 last: dict[str, float] | None = None) -> dict[str, float]:
     """The settle times of one method, the one definition every output uses.
 
     Per parameter (``k1``, ``k2``, ``k``): the time after which its online history stays
@@ -92,6 +92,8 @@ def settle_times(t: np.ndarray, histories: dict[str, Any], online: Any, final: A
     The series may be arrays or :class:`Lazy` series: they are read by blocks (two
     passes: the final values and the peak, then the bands), so that a 1 h record at
     1 kHz needs no full-length copy, and a streamed series is never held whole.
+    ``last``: the histories' last samples when the caller has them (the final values of
+    the run that streams them): the first pass then reads only ``final``.
     """
     t = np.asarray(t)
     n = t.size
@@ -101,15 +103,19 @@ def settle_times(t: np.ndarray, histories: dict[str, Any], online: Any, final: A
     if roll:
         final = final if isinstance(final, Lazy) else np.asarray(final)
         online = online if isinstance(online, Lazy) else np.asarray(online)
-    last = [math.nan] * len(src)
+    known = last is not None and all(name in last for name in names)
+    ends = [float(last[name]) for name in names] if known and last is not None \
+        else [math.nan] * len(src)
     peaks = []
-    for _, b in series_blocks([*src, final if roll else None], n):
-        for j in range(len(src)):
-            if b[j].size:
-                last[j] = float(b[j][-1])
-        if roll:
-            peaks.append(_peak(b[-1]))
-    tols = [band * abs(f) if math.isfinite(f) and f != 0 else None for f in last]
+    if roll or not known:
+        first = [None] * len(src) if known else src
+        for _, b in series_blocks([*first, final if roll else None], n):
+            for j in range(len(src)):
+                if not known and b[j].size:
+                    ends[j] = float(b[j][-1])
+            if roll:
+                peaks.append(_peak(b[-1]))
+    tols = [band * abs(f) if math.isfinite(f) and f != 0 else None for f in ends]
     peak = float(np.max(peaks)) if peaks else math.nan
     rtol = error * peak if roll and peak > 0 and math.isfinite(peak) else None
     hits = [-1] * (len(src) + 1)
@@ -119,7 +125,7 @@ def settle_times(t: np.ndarray, histories: dict[str, Any], online: Any, final: A
         for i, b in series_blocks(stream, n):
             for j, tol in enumerate(tols):
                 if tol is not None:
-                    k = np.flatnonzero(~(np.abs(b[j] - last[j]) <= tol))
+                    k = np.flatnonzero(~(np.abs(b[j] - ends[j]) <= tol))
                     if k.size:
                         hits[j] = i + int(k[-1])
             if rtol is not None:
@@ -157,11 +163,12 @@ class Lazy:
     :class:`Lazy` is computed first.
     """
 
-    __slots__ = ("args", "fn", "index", "_ref")
+    __slots__ = ("_ref", "_shared", "args", "fn", "index")
 
     def __init__(self, fn: Callable[..., Any], *args: Any, index: int | None = None) -> None:
         self.fn, self.args, self.index = fn, args, index
         self._ref: weakref.ref | None = None
+        self._shared: dict[int, _Shared] = {}
 
     def part(self, index: int) -> Lazy:
         """Row ``index`` of the 2-D array ``fn`` returns."""
@@ -209,12 +216,61 @@ class Lazy:
         whole = self.held()
         twin = getattr(self.fn, "blocks", None)
         if whole is None and twin is not None:
-            yield from twin(*self.args, chunk=chunk)
+            yield from self._shared_blocks(twin, chunk)
             return
         if whole is None:
             whole = self.get()
         for i in range(0, whole.shape[-1], chunk):
             yield whole[..., i:i + chunk]
+
+    def _shared_blocks(self, twin: Callable[..., Iterator[Any]], chunk: int
+                       ) -> Iterator[Any]:
+        """The twin's blocks, one running stream shared by every reader that starts
+        while its first block is still buffered: a series read beside another series
+        computed from it (an observer's k1 and the online roll angle simulated from that
+        k1) is computed once, not once per reader.  A reader that falls more than
+        :data:`SHARED_MAX` blocks behind the others continues on a stream of its own
+        (the same numbers, computed again), so the buffer stays small."""
+        sh = self._shared.get(chunk)
+        if sh is None or sh.first > 0:
+            sh = _Shared(twin(*self.args, chunk=chunk))
+            self._shared[chunk] = sh
+        me = object()
+        sh.readers[me] = 0
+        try:
+            while True:
+                i = sh.readers[me]
+                j = i - sh.first
+                if j >= len(sh.blocks):
+                    if sh.done:
+                        return
+                    if len(sh.blocks) >= SHARED_MAX:
+                        break                   # the others lag: go on alone
+                    try:
+                        b = next(sh.gen)
+                    except StopIteration:
+                        sh.done = True
+                        return
+                    _freeze(b)
+                    sh.blocks.append(b)
+                else:
+                    b = sh.blocks[j]
+                sh.readers[me] = i + 1
+                # blocks every reader has passed go, but the newest stays (a reader that
+                # starts now, reading beside this one, still finds the first block)
+                low = min(sh.readers.values())
+                while sh.first < low and len(sh.blocks) > 1:
+                    sh.blocks.pop(0)
+                    sh.first += 1
+                yield b
+        finally:
+            del sh.readers[me]
+            if not sh.readers and self._shared.get(chunk) is sh:
+                del self._shared[chunk]
+        own = twin(*self.args, chunk=chunk)
+        for _ in range(i):
+            next(own)
+        yield from own
 
     def __getstate__(self) -> tuple[Any, ...]:
         return (self.fn, self.args, self.index)
@@ -222,6 +278,31 @@ class Lazy:
     def __setstate__(self, state: tuple[Any, ...]) -> None:
         self.fn, self.args, self.index = state
         self._ref = None
+        self._shared = {}
+
+
+#: Blocks a shared stream (:meth:`Lazy._shared_blocks`) buffers for a lagging reader.
+SHARED_MAX = 4
+
+
+class _Shared:
+    """One running stream of a streaming twin and the blocks not yet read by all."""
+
+    __slots__ = ("blocks", "done", "first", "gen", "readers")
+
+    def __init__(self, gen: Iterator[Any]) -> None:
+        self.gen = gen
+        self.blocks: list[Any] = []     # blocks first, first + 1, ...
+        self.first = 0
+        self.readers: dict[object, int] = {}   # reader -> index of its next block
+        self.done = False
+
+
+def _freeze(block: Any) -> None:
+    """Blocks given to several readers are read-only."""
+    for b in block if isinstance(block, tuple) else (block,):
+        if isinstance(b, np.ndarray):
+            b.flags.writeable = False
 
 
 def streams(twin: Callable[..., Iterator[np.ndarray]]) -> Callable[[Callable], Callable]:
