@@ -97,3 +97,25 @@ def test_state_of_another_factor_is_refused():
 def test_a_short_record_gives_its_held_value():
     y, _ = decimate(np.array([3.0, 3.0]), 10)
     np.testing.assert_allclose(y, [3.0])
+
+
+def test_butter_designs_are_scipy_s_and_fresh_copies():
+    import scipy.signal
+
+    from rollid.signals import butter
+
+    for order, wn, btype, fs in [(2, 3.0, "lowpass", 100.0), (4, (0.2, 5.0), "bandpass", 1e3),
+                                 (2, 0.1, "highpass", 200.0)]:
+        want = scipy.signal.butter(order, list(wn) if isinstance(wn, tuple) else wn, btype,
+                                   fs=fs, output="sos")
+        a, b = butter(order, wn, btype, fs=fs), butter(order, wn, btype, fs=fs)
+        np.testing.assert_array_equal(a, want)
+        a[0, 0] = 123.0                        # a caller's copy: the next one is intact
+        np.testing.assert_array_equal(butter(order, wn, btype, fs=fs), want)
+        assert b is not a
+    bb, aa = butter(2, 5.0, fs=100.0, output="ba")
+    wb, wa = scipy.signal.butter(2, 5.0, fs=100.0)
+    np.testing.assert_array_equal(bb, wb)
+    np.testing.assert_array_equal(aa, wa)
+    with pytest.raises(ValueError):
+        butter(2, 5.0, fs=100.0, output="zpk")

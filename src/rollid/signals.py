@@ -7,6 +7,7 @@ above (fits, preprocess, identifiability, roll_angle, identify) takes them from 
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -18,7 +19,7 @@ import scipy.signal
 from .record import check_signal
 
 __all__ = ["ANTIALIAS_PASS", "ANTIALIAS_STOP_DB", "Spectra", "antialias_taps",
-           "apparent_delay", "bandpass", "blocked_folds", "coherent_shares", "decimate",
+           "apparent_delay", "bandpass", "butter", "blocked_folds", "coherent_shares", "decimate",
            "decimation_factor", "dominant_tone", "integrate", "interleaved_folds",
            "mean_frequency", "sample_rate", "shift", "welch_nperseg", "welch_spectra"]
 
@@ -159,6 +160,28 @@ def sample_rate(t: np.ndarray) -> float:
     return 1.0 / float((t[-1] - t[0]) / (t.size - 1))
 
 
+@functools.lru_cache(maxsize=256)
+def _butter(order: int, wn: float | tuple[float, float], btype: str, fs: float, output: str
+            ) -> tuple[np.ndarray, ...]:
+    got = scipy.signal.butter(order, list(wn) if isinstance(wn, tuple) else wn, btype, fs=fs,
+                              output=output)
+    return tuple(got) if output == "ba" else (got,)
+
+
+def butter(order: int, wn: float | tuple[float, float], btype: str = "lowpass", *,
+           fs: float, output: str = "sos") -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """``scipy.signal.butter(order, wn, btype, fs=fs, output=output)`` (``output`` "sos"
+    or "ba"), each design made once per process: a design costs ~1.5 ms CPU and an
+    identify asks for the same few dozens of times (estimators built per fold and per
+    bootstrap refit, band-passes of the checks).  The same arrays as scipy's, as fresh
+    copies (callers may keep or change them)."""
+    if output not in ("sos", "ba"):
+        raise ValueError(f"butter: output must be 'sos' or 'ba', got {output!r}")
+    key = (float(wn[0]), float(wn[1])) if isinstance(wn, tuple | list) else float(wn)
+    got = [a.copy() for a in _butter(int(order), key, btype, float(fs), output)]
+    return got[0] if output == "sos" else (got[0], got[1])
+
+
 def bandpass(x: np.ndarray, fs: float, lo: float | None, hi: float | None,
              order: int = 2) -> np.ndarray:
     """Zero-phase Butterworth band-pass (``lo`` or ``hi`` may be ``None``).
@@ -174,11 +197,11 @@ def bandpass(x: np.ndarray, fs: float, lo: float | None, hi: float | None,
     if hi is not None and hi >= 0.9 * nyq:
         hi = 0.9 * nyq
     if lo and hi:
-        sos = scipy.signal.butter(order, [lo, hi], "bandpass", fs=fs, output="sos")
+        sos = butter(order, (lo, hi), "bandpass", fs=fs)
     elif lo:
-        sos = scipy.signal.butter(order, lo, "highpass", fs=fs, output="sos")
+        sos = butter(order, lo, "highpass", fs=fs)
     elif hi:
-        sos = scipy.signal.butter(order, hi, "lowpass", fs=fs, output="sos")
+        sos = butter(order, hi, "lowpass", fs=fs)
     else:
         return x.copy()
     padlen = min(x.size - 1, 3 * (2 * sos.shape[0] + 1) * 10)

@@ -86,9 +86,9 @@ import math
 from typing import Any
 
 import numpy as np
-import scipy.signal
 
 from ..record import InputError, check_signal
+from ..signals import butter
 from ..uncertainty import SMOOTH_HZ, spectral_meat_blocks
 from ._kernels import observer as _k
 from ._settings import FrozenSettings, checked_state
@@ -269,8 +269,7 @@ class SlidingModeObserver(FrozenSettings):
         self.kappa2 = 1.1 * self.psi
         self._omega = math.sqrt(self.k1_nominal)
         self._delay = max(1, int(round(self.T_u / self.dt)))
-        sos = scipy.signal.butter(self.lowpass_order, self.lowpass_hz, fs=1.0 / self.dt,
-                                  output="sos")
+        sos = butter(self.lowpass_order, self.lowpass_hz, fs=1.0 / self.dt)
         # DF-II-T in the kernel assumes a0 = 1 per section, which butter guarantees.
         self._sos = np.ascontiguousarray(sos, dtype=np.float64)
         self._par = self._pack()

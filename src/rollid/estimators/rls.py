@@ -50,6 +50,7 @@ import scipy.signal
 from ..lti import zoh_transfer
 from ..model import G, RollModel
 from ..record import InputError, check_signal
+from ..signals import butter
 from ..uncertainty import SMOOTH_HZ, spectral_meat
 from ._kernels import rls as K
 from ._settings import FrozenSettings, checked_state
@@ -268,7 +269,7 @@ class RecursiveLeastSquares(FrozenSettings):
         if self.prefilter_hz is None:
             cfg[[K.C_FB0, K.C_FB1, K.C_FB2, K.C_FA1, K.C_FA2]] = [1.0, 0.0, 0.0, 0.0, 0.0]
         else:
-            b, a = scipy.signal.butter(2, self.prefilter_hz, fs=1.0 / self.dt)
+            b, a = butter(2, self.prefilter_hz, fs=1.0 / self.dt, output="ba")
             cfg[[K.C_FB0, K.C_FB1, K.C_FB2]] = b
             cfg[[K.C_FA1, K.C_FA2]] = a[1:]
         cfg[K.C_DECIM] = self.decimation
