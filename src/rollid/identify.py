@@ -215,10 +215,6 @@ def _rls_rows(est: RecursiveLeastSquares, record: Record) -> np.ndarray:
     return run_chunked(est, record.ay, record.roll_rate, RLS_SERIES)[0]["k1"].base
 
 
-#: The observer's outputs its covariance (``estimate_covariance``) reads besides k1, k2.
-SMO_COVARIANCE = ("excited", "z1_reg", "z2_reg", "injection")
-
-
 def _smo_blocks(obs: Any, record: Record, chunk: int = CHUNK
                 ) -> Iterator[tuple[np.ndarray, ...]]:
     yield from _estimator_blocks(obs, record, ("k1", "k2"), chunk)
@@ -596,14 +592,8 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
                   policy, last)
     if model is None:
         return res
-    # the covariance's flags from a second run (the same numbers): not held beside the
-    # series above (two rows instead of seven at full rate)
-    flag_rows, _ = run_chunked(est, record.ay, record.roll_rate, ("updated", "forgetting"))
-    flags = SimpleNamespace(updated=flag_rows["updated"] > 0.5,
-                            forgetting=flag_rows["forgetting"].copy())
-    del flag_rows       # (the two rows are one array: keep a bool and one row of it)
-    cov, cdiag = est.estimate_covariance(record.ay, record.roll_rate, flags, state)
-    del flags
+    cov, cdiag = est.estimate_covariance(record.ay, record.roll_rate, _rls_flags(est, record),
+                                         state)
     b = None
     if bias and np.all(np.isfinite(cov)):
         # (not when Method 1 only gives another method its k or start)
@@ -613,6 +603,24 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     res = res.replace(diagnostics={**res.diagnostics, "covariance": cdiag,
                                    "k_covariance": float(cov[2, 2])})
     return _with_uncertainty(res, record, cov, RLS_BASIS, b)
+
+
+def _rls_flags(est: RecursiveLeastSquares, record: Record) -> SimpleNamespace:
+    """What the RLS covariance reads of a run, from a second run in chunks (the same
+    numbers): ``updated`` and ``forgetting`` at the regression samples only (every
+    ``decimation``-th input sample), not held beside the series (at 100 Hz of a 1 kHz
+    record: 3 MB instead of 33)."""
+    q = est.decimation
+    m = -(-record.n // q)
+    updated = np.empty(m, bool)
+    forgetting = np.empty(m)
+    for i, out, _ in iter_chunks(est, record.ay, record.roll_rate):
+        j0 = -(-i // q)                 # the first regression sample in this chunk
+        sel = slice(j0 * q - i, None, q)
+        vals = out.updated[sel]
+        updated[j0:j0 + vals.size] = vals > 0.5
+        forgetting[j0:j0 + vals.size] = out.forgetting[sel]
+    return SimpleNamespace(updated=updated, forgetting=forgetting)
 
 
 #: How the online methods' intervals are formed (``uncertainty["basis"]``).
@@ -795,12 +803,11 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
                   {"k1": k1f, "k2": k2f, "k": float(k)})
     if not res.valid:
         return res
-    # what the covariance needs, from a second run (the same numbers): not held during
-    # the held-out runs and _finish; of k1, k2 it reads the final values only
-    out, _ = run_chunked(obs, record.ay, record.roll_rate, SMO_COVARIANCE)
-    out.update(k1=np.array([k1f]), k2=np.array([k2f]))
-    cov, cdiag = obs.estimate_covariance(record.ay, record.roll_rate, out, k_var=k_var)
-    del out
+    # of k1, k2 the covariance reads the final values only; its regression outputs it
+    # re-runs the observer for, in chunks (none of them held whole)
+    cov, cdiag = obs.estimate_covariance(record.ay, record.roll_rate,
+                                         {"k1": np.array([k1f]), "k2": np.array([k2f])},
+                                         k_var=k_var)
     res = res.replace(diagnostics={**res.diagnostics, "covariance": cdiag})
     basis = SMO_BASIS + (" (k given: taken as exact)" if k_source == "user" else
                          " (k and its variance from Method 1)")

@@ -220,16 +220,53 @@ def spectral_meat_blocks(block: Block, n: int, p: int, dt: float, *, n_eff: int 
     meat = np.zeros((p, p))
     for a, b, win in _segments(n, nseg):
         x = np.asarray(block(a, b)[0], float).reshape(b - a, p)
+        if p > WIDE_COLUMNS:
+            meat += _meat_wide(x, win, w, nf)
+            continue
         xf = scipy.fft.rfft(x if win is None else x * win[:, None], nf, axis=0)
         # Re(X̂ᴴ·diag(w)·X̂); for a few columns by einsum, not a BLAS product: a tall,
         # thin product wakes every BLAS thread for microseconds of work (measured: 10×
         # this function's own CPU time on a loaded machine)
         xw = xf * w[:, None]
-        if p <= 8:
-            meat += (np.einsum("fi,fj->ij", xw.real, xf.real)
-                     + np.einsum("fi,fj->ij", xw.imag, xf.imag))
-        else:
-            meat += xw.real.T @ xf.real + xw.imag.T @ xf.imag
+        meat += (np.einsum("fi,fj->ij", xw.real, xf.real)
+                 + np.einsum("fi,fj->ij", xw.imag, xf.imag))
+    return meat
+
+
+#: Above this many columns (the lagged inputs of :func:`input_correlation`: 40 at the
+#: defaults) a segment's meat is formed by :func:`_meat_wide`.
+WIDE_COLUMNS = 8
+#: Frequency rows per product in :func:`_meat_wide` (4096 × 40 columns: 1.3 MB).
+_WIDE_ROWS = 1 << 12
+
+
+def _meat_wide(x: np.ndarray, win: np.ndarray | None, w: np.ndarray, nf: int) -> np.ndarray:
+    """Re(X̂ᴴ·diag(w)·X̂) of one segment's many columns ``x`` (m, p) without its
+    whole-segment temporaries (memory, issue 13): the windowed, zero-padded transform
+    of ``WIDE_COLUMNS`` columns at a time into one real and one imaginary array (the
+    transform of a column does not depend on its neighbours), then the products over
+    ``_WIDE_ROWS`` frequencies at a time.  One call on all columns held the windowed
+    copy, its padded copy, the complex transform and its weighted copy at once (about
+    eight times the segment: 150 MB on a 1 h record at 100 Hz); this holds the real
+    and imaginary parts (two times) and a column group's temporaries.  The same sum,
+    in another order (rounding only)."""
+    import scipy.fft
+
+    m, p = x.shape
+    nfreq = nf // 2 + 1
+    re = np.empty((nfreq, p))
+    im = np.empty((nfreq, p))
+    for j in range(0, p, WIDE_COLUMNS):
+        xs = x[:, j:j + WIDE_COLUMNS]
+        xf = scipy.fft.rfft(xs if win is None else xs * win[:, None], nf, axis=0)
+        re[:, j:j + WIDE_COLUMNS] = xf.real
+        im[:, j:j + WIDE_COLUMNS] = xf.imag
+        del xf
+    meat = np.zeros((p, p))
+    for f0 in range(0, nfreq, _WIDE_ROWS):
+        ww = w[f0:f0 + _WIDE_ROWS, None]
+        r, i = re[f0:f0 + _WIDE_ROWS], im[f0:f0 + _WIDE_ROWS]
+        meat += (r * ww).T @ r + (i * ww).T @ i
     return meat
 
 

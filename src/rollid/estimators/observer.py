@@ -108,6 +108,48 @@ DEFAULT_DAMPING_RATIO = 0.3
 _OUT_NAMES = ("k1", "k2", "z1_hat", "z2_hat", "e1", "injection_raw", "injection",
               "z1_reg", "z2_reg", "excited", "sliding")
 
+#: The outputs :meth:`SlidingModeObserver.estimate_covariance` forms the injection
+#: regression from.
+REGRESSION_OUTPUTS = ("excited", "z1_reg", "z2_reg", "injection")
+
+
+class _Replay:
+    """Outputs ``names`` of ``obs`` over samples [a, b) of a record, by re-running it in
+    chunks from a fresh state: only the chunks from the earliest sample still asked for
+    are kept, so ranges asked in increasing order (the overlapping segments of
+    :func:`rollid.uncertainty.spectral_meat_blocks`) cost one run and a few chunks of
+    memory; a range that starts before the kept part starts the run over (``runs``
+    counts them).  The observer streams: the outputs equal one whole-record run's."""
+
+    def __init__(self, obs: SlidingModeObserver, ay: Any, roll_rate: Any,
+                 names: tuple[str, ...], chunk: int = 1 << 16) -> None:
+        self.obs, self.names, self.chunk = obs, names, int(chunk)
+        self.ay = np.asarray(ay, float)
+        self.rr = np.asarray(roll_rate, float)
+        self.runs = 0
+        self._restart()
+
+    def _restart(self) -> None:
+        self._state = self.obs.initial_state()
+        self._parts: list[tuple[int, tuple[np.ndarray, ...]]] = []
+        self._end = 0
+        self.runs += 1
+
+    def __call__(self, a: int, b: int) -> tuple[np.ndarray, ...]:
+        if a < (self._parts[0][0] if self._parts else self._end):
+            self._restart()
+        while self._end < b:
+            e = min(self._end + self.chunk, self.ay.size)
+            out, self._state = self.obs.process(self.ay[self._end:e], self.rr[self._end:e],
+                                                self._state)
+            self._parts.append((self._end, tuple(out[name] for name in self.names)))
+            self._end = e
+        while self._parts and self._parts[0][0] + self._parts[0][1][0].size <= a:
+            self._parts.pop(0)
+        pieces = [(s, v) for s, v in self._parts if s < b]
+        return tuple(np.concatenate([v[j][max(a - s, 0):b - s] for s, v in pieces])
+                     for j in range(len(self.names)))
+
 
 def auto_psi(k1_nominal: float, k2_nominal: float, *, roll_rate_bound: float = 0.5,
              roll_accel_bound: float | None = None, uncertainty: float = 0.5,
@@ -386,12 +428,18 @@ class SlidingModeObserver(FrozenSettings):
         out, _ = self.process(ay, roll_rate, self.initial_state(), dudt=dudt)
         return out
 
-    def estimate_covariance(self, ay: Any, roll_rate: Any, out: dict[str, np.ndarray], *,
+    def estimate_covariance(self, ay: Any, roll_rate: Any, out: dict[str, Any], *,
                             k_var: float = 0.0, smooth_hz: float = SMOOTH_HZ
                             ) -> tuple[np.ndarray, dict[str, Any]]:
         """Covariance of the final (k1, k2, k) of a whole-record :meth:`run` (``out``),
         and diagnostics.  Only for ``solver="rls"`` (the delayed 2×2 solve is no least
         squares); otherwise nan.
+
+        ``out`` needs ``k1`` and ``k2`` (their last values are the estimate).  The
+        regression's outputs (:data:`REGRESSION_OUTPUTS`) are read from ``out`` when it
+        holds them over the whole record, else the observer is re-run over ``ay``,
+        ``roll_rate`` in chunks for each pass over them (three passes; the same numbers,
+        and none of the four held whole: 116 MB per hour at 1 kHz).
 
         Two parts.  (1) The injection regression: the final Δ = (Δ1, Δ2·ω̄) is the
         weighted least-squares solution of b_i + Δ1·z1f_i + Δ2·z2f_i = residual over the
@@ -411,40 +459,59 @@ class SlidingModeObserver(FrozenSettings):
         if self.solver != "rls" or not (math.isfinite(k1f) and math.isfinite(k2f)):
             return nan3, diag
         om = self._omega
-        z1 = np.asarray(out["z1_reg"], float)
-        z2 = np.asarray(out["z2_reg"], float)
-        inj = np.asarray(out["injection"], float)
-        ok = ((np.asarray(out["excited"], float) > 0.5) & np.isfinite(z1) & np.isfinite(z2)
-              & np.isfinite(inj))
-        n = ok.size
+        n = int(np.asarray(ay).size)
+        if all(name in out for name in REGRESSION_OUTPUTS):
+            held = [np.asarray(out[name], float) for name in REGRESSION_OUTPUTS]
+
+            def source(a: int, b: int) -> tuple[np.ndarray, ...]:
+                return tuple(x[a:b] for x in held)
+        else:
+            source = _Replay(self, ay, roll_rate, REGRESSION_OUTPUTS)
         th = np.array([k1f - self.k1_nominal, (k2f - self.k2_nominal) * om])
         # weights: forgetting applies once per update, to every earlier update; the
         # regression is formed piece by piece (a whole-record Φ, its weighted copy and
-        # the residual are ~150 MB per hour at 1 kHz), only the update count is kept whole
-        n_ok = int(ok.sum())
-        before = np.cumsum(ok, dtype=np.int32)
+        # the residual are ~150 MB per hour at 1 kHz), only which samples entered it is
+        # kept whole (a bool per sample)
+        step = 1 << 16
+        ok = np.empty(n, bool)
 
-        def block(a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
-            k = ok[a:b]
+        def rows(a: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+            ex, z1, z2, inj = source(a, b)
+            k = (np.asarray(ex, float) > 0.5) & np.isfinite(z1) & np.isfinite(z2) \
+                & np.isfinite(inj)
             ph = np.empty((b - a, 2))
-            ph[:, 0] = np.where(k, z1[a:b], 0.0)
-            ph[:, 1] = np.where(k, z2[a:b] / om, 0.0)
-            e = np.where(k, -inj[a:b] - ph @ th, 0.0)
-            if self.forgetting != 1.0:
-                ph *= np.where(k, self.forgetting ** (n_ok - before[a:b]), 0.0)[:, None]
-            return ph, e
-
-        def raw(a: int, b: int) -> np.ndarray:
-            k = ok[a:b]
-            return np.column_stack([np.where(k, z1[a:b], 0.0), np.where(k, z2[a:b] / om, 0.0)])
+            ph[:, 0] = np.where(k, z1, 0.0)
+            ph[:, 1] = np.where(k, z2 / om, 0.0)
+            e = np.where(k, -inj - ph @ th, 0.0)
+            return k, ph, e, np.column_stack([np.where(k, z1, 0.0), np.where(k, z2 / om, 0.0)])
 
         h = np.zeros((2, 2))
         ss = 0.0
-        for a in range(0, n, 1 << 16):
-            b = min(a + (1 << 16), n)
-            xw, e = block(a, b)
-            h += xw.T @ raw(a, b)
+        for a in range(0, n, step):      # pass 1: the samples in it, its residual
+            b = min(a + step, n)
+            k, ph, e, raw = rows(a, b)
+            ok[a:b] = k
             ss += float(e @ e)
+            if self.forgetting == 1.0:
+                h += ph.T @ raw
+        n_ok = int(ok.sum())
+
+        def weighted(a: int, b: int, ph: np.ndarray) -> np.ndarray:
+            if self.forgetting != 1.0:
+                before = np.count_nonzero(ok[:a]) + np.cumsum(ok[a:b], dtype=np.int32)
+                ph *= np.where(ok[a:b], self.forgetting ** (n_ok - before), 0.0)[:, None]
+            return ph
+
+        if self.forgetting != 1.0:
+            for a in range(0, n, step):
+                b = min(a + step, n)
+                _, ph, _, raw = rows(a, b)
+                h += weighted(a, b, ph).T @ raw
+
+        def block(a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+            _, ph, e, _ = rows(a, b)
+            return weighted(a, b, ph), e
+
         diag["n_updates"] = n_ok
         diag["residual_rms"] = math.sqrt(ss / n_ok) if n_ok else math.nan
         if n_ok < 4:

@@ -418,7 +418,9 @@ class RecursiveLeastSquares(FrozenSettings):
                             state: np.ndarray, *, smooth_hz: float = SMOOTH_HZ,
                             dudt: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
         """Covariance of the final (k1, k2, k) of a whole-record run (``out, state`` from
-        :meth:`run` on these signals), and diagnostics.
+        :meth:`run` on these signals), and diagnostics.  Of ``out`` it reads ``updated``
+        and ``forgetting``, per input sample or only at the regression samples (every
+        ``decimation``-th from the first: what a chunked run needs to keep).
 
         The final θ is the weighted least-squares estimate with weights
         w_k = Π_{j>k} λ_j over the updated samples (P_N⁻¹ = Σ w_k·ψ_k·ψ_kᵀ, up to the
@@ -433,8 +435,15 @@ class RecursiveLeastSquares(FrozenSettings):
         """
         idx, psi, yk = self.regression(ay, roll_rate, dudt)
         npar = self.n_parameters
-        upd = np.asarray(out.updated, bool)[idx] & np.all(np.isfinite(psi), axis=1)
-        lam = np.where(upd, np.asarray(out.forgetting, float)[idx], 1.0)
+        n = int(np.asarray(ay).size)
+
+        def at_regression(x: Any, dtype: type) -> np.ndarray:
+            # per input sample, or (bounded memory) only at the regression samples
+            x = np.asarray(x, dtype)
+            return x if x.size == idx.size and x.size != n else x[idx]
+
+        upd = at_regression(out.updated, bool) & np.all(np.isfinite(psi), axis=1)
+        lam = np.where(upd, at_regression(out.forgetting, float), 1.0)
         # w_k = product of the forgetting factors of the updates after k
         logl = np.log(np.clip(lam, 1e-300, 1.0))
         after = np.concatenate([np.cumsum(logl[::-1])[::-1][1:], [0.0]])

@@ -1,0 +1,121 @@
+"""Bounded memory of the covariances (issue 13): the pieces that are no longer held whole
+give the numbers the whole-record forms give."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rollid.estimators.observer import REGRESSION_OUTPUTS, SlidingModeObserver, _Replay
+from rollid.estimators.rls import RecursiveLeastSquares
+from rollid.identify import _rls_flags
+from rollid.model import RollModel
+from rollid.record import Record
+from rollid.testing import linear_drive
+from rollid.uncertainty import WIDE_COLUMNS, input_correlation, spectral_meat
+
+TRUE = RollModel(k1=120.0, k2=7.5, k=0.95)
+
+
+def _noisy(d, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return (d.ay + 0.02 * rng.standard_normal(d.t.size),
+            d.roll_rate + math.radians(0.1) * rng.standard_normal(d.t.size))
+
+
+@pytest.fixture(scope="module")
+def drive_1k():
+    # 1 kHz, longer than one chunk (65 536) and not a multiple of the RLS decimation
+    # (10) per chunk: the regression samples fall at shifting offsets in the chunks
+    return linear_drive(TRUE, fs=1000.0, duration=140.0)
+
+
+def test_wide_meat_equals_the_narrow_form_column_pair_by_pair():
+    # the many-column path (transforms by column group, products by frequency rows) on
+    # a record of several windowed segments, with left-out samples, against the
+    # few-column path (one transform of all columns) on every pair of columns
+    rng = np.random.default_rng(7)
+    n, p, dt = 9000, 2 * WIDE_COLUMNS + 3, 0.01
+    x = np.cumsum(rng.standard_normal((n, p)), axis=0) * 0.01 + rng.standard_normal((n, p))
+    r = np.convolve(rng.standard_normal(n), np.ones(9) / 9, "same")
+    w = (rng.random(n) > 0.1).astype(float)
+    wide = spectral_meat(x, r, dt, weights=w, segment_s=20.0)
+    assert wide.shape == (p, p)
+    for i in range(p):
+        for j in range(i + 1, p):
+            pair = spectral_meat(x[:, [i, j]], r, dt, weights=w, segment_s=20.0)
+            np.testing.assert_allclose(wide[np.ix_([i, j], [i, j])], pair, rtol=1e-12,
+                                       atol=1e-12 * abs(pair).max())
+
+
+def test_input_correlation_matches_its_direct_covariance():
+    # the lagged-input covariance through the wide path against the lag matrix built
+    # whole and handed to the narrow form lag pair by lag pair (a short record: one
+    # segment); chi2 from both must agree
+    rng = np.random.default_rng(3)
+    n, dt = 3000, 0.01
+    u = np.convolve(rng.standard_normal(n), np.ones(15) / 15, "same")
+    r = 0.1 * rng.standard_normal(n) + 0.05 * np.roll(u, 20)
+    res = input_correlation(u, r, dt, lag_s=0.5, step_s=0.05)
+    uc = u - u.mean()
+    lags = np.arange(0, 50, 5)
+    x = np.zeros((n, lags.size))
+    for j, lg in enumerate(lags):
+        x[lg:, j] = uc[:n - lg]
+    cov = np.empty((lags.size, lags.size))
+    for i in range(lags.size):
+        for j in range(lags.size):
+            cov[i, j] = spectral_meat(x[:, [i, j]], r, dt)[0, 1]
+    c = x.T @ r
+    ev, vec = np.linalg.eigh(cov)
+    ok = ev > ev.max() * 1e-10
+    chi2 = float(((vec.T @ c)[ok] ** 2 / ev[ok]).sum())
+    assert res["df"] == int(ok.sum())
+    assert res["chi2"] == pytest.approx(chi2, rel=1e-9)
+    assert res["p"] < 1e-6          # the residual holds u lagged by 0.2 s: found
+
+
+def test_observer_replay_gives_the_whole_runs_outputs(drive_1k):
+    ay, rr = _noisy(drive_1k, 1)
+    obs = SlidingModeObserver(1e-3, TRUE.k)
+    whole = obs.run(ay, rr)
+    rep = _Replay(obs, ay, rr, REGRESSION_OUTPUTS, chunk=5000)
+    # increasing, overlapping, a range across chunk ends, the record's end, then back
+    for a, b in [(0, 10), (5, 12000), (9000, 9001), (9000, 31234), (100000, ay.size),
+                 (0, 7), (64000, 70000)]:
+        got = rep(a, b)
+        for name, v in zip(REGRESSION_OUTPUTS, got, strict=True):
+            np.testing.assert_array_equal(v, whole[name][a:b])
+    assert rep.runs == 2            # once through, and once more for the range at 0
+
+
+@pytest.mark.parametrize("forgetting", [1.0, 0.9999])
+def test_observer_covariance_replayed_equals_the_held_outputs(drive_1k, forgetting):
+    ay, rr = _noisy(drive_1k, 2)
+    obs = SlidingModeObserver(1e-3, TRUE.k, forgetting=forgetting)
+    out = obs.run(ay, rr)
+    held, dh = obs.estimate_covariance(ay, rr, out, k_var=1e-6)
+    final = {"k1": out["k1"][-1:], "k2": out["k2"][-1:]}
+    replayed, dr = obs.estimate_covariance(ay, rr, final, k_var=1e-6)
+    assert np.all(np.isfinite(held))
+    np.testing.assert_array_equal(replayed, held)
+    assert dr == dh
+
+
+def test_rls_flags_at_the_regression_samples(drive_1k):
+    ay, rr = _noisy(drive_1k, 3)
+    rec = Record(drive_1k.t, ay, rr)
+    est = RecursiveLeastSquares(rec.dt)
+    assert est.decimation == 10 and (1 << 16) % est.decimation
+    out, state = est.run(ay, rr)
+    flags = _rls_flags(est, rec)
+    idx = np.arange(0, rec.n, est.decimation)
+    np.testing.assert_array_equal(flags.updated, out.updated[idx] > 0.5)
+    np.testing.assert_array_equal(flags.forgetting, out.forgetting[idx])
+    whole, dw = est.estimate_covariance(ay, rr, out, state)
+    thin, dt_ = est.estimate_covariance(ay, rr, flags, state)
+    assert np.all(np.isfinite(whole))
+    np.testing.assert_array_equal(thin, whole)
+    assert dt_ == dw
