@@ -14,7 +14,13 @@ from rollid.identify import _rls_flags
 from rollid.model import RollModel
 from rollid.record import Record
 from rollid.testing import linear_drive
-from rollid.uncertainty import WIDE_COLUMNS, input_correlation, spectral_meat
+from rollid.uncertainty import (
+    WIDE_COLUMNS,
+    Columns,
+    input_correlation,
+    spectral_meat,
+    spectral_meat_blocks,
+)
 
 TRUE = RollModel(k1=120.0, k2=7.5, k=0.95)
 
@@ -119,3 +125,28 @@ def test_rls_flags_at_the_regression_samples(drive_1k):
     assert np.all(np.isfinite(whole))
     np.testing.assert_array_equal(thin, whole)
     assert dt_ == dw
+
+
+@pytest.mark.parametrize("p", [3, 2 * WIDE_COLUMNS + 1])
+def test_meat_of_columns_formed_by_groups_equals_the_array(p):
+    # a block's x handed over as Columns (formed a group at a time) gives the meat of
+    # the same x handed over whole, on both paths (few and many columns)
+    rng = np.random.default_rng(11)
+    n, dt = 7000, 0.01
+    x = rng.standard_normal((n, p))
+    r = np.convolve(rng.standard_normal(n), np.ones(5) / 5, "same")
+    asked = []
+
+    def as_array(a, b):
+        return x[a:b], r[a:b]
+
+    def as_columns(a, b):
+        def cols(j0, j1):
+            asked.append((j0, j1))
+            return x[a:b, j0:j1].copy()
+        return Columns((b - a, p), cols), r[a:b]
+
+    whole = spectral_meat_blocks(as_array, n, p, dt, segment_s=15.0)
+    grouped = spectral_meat_blocks(as_columns, n, p, dt, segment_s=15.0)
+    np.testing.assert_array_equal(grouped, whole)
+    assert max(j1 - j0 for j0, j1 in asked) <= (p if p <= WIDE_COLUMNS else WIDE_COLUMNS)

@@ -35,8 +35,9 @@ import numpy as np
 
 from .model import G, RollModel
 
-__all__ = ["CI_KEYS", "SMOOTH_HZ", "Z95", "figure_values", "intervals", "road_to_body_covariance",
-           "input_correlation", "noise_floor", "sandwich", "spectral_meat", "spectral_meat_blocks"]
+__all__ = ["CI_KEYS", "SMOOTH_HZ", "Z95", "Columns", "figure_values", "intervals",
+           "road_to_body_covariance", "input_correlation", "noise_floor", "sandwich",
+           "spectral_meat", "spectral_meat_blocks"]
 
 #: Two-sided 95 % quantile of the standard normal distribution.
 Z95 = 1.959963984540054
@@ -148,7 +149,8 @@ def intervals(model: RollModel, cov: np.ndarray, *, basis: str = "",
 #: a record no longer than this is one segment, exactly the record-length form.
 SEGMENT_S = 64.0
 
-Block = Callable[[int, int], tuple[np.ndarray, np.ndarray]]
+#: ``block(a, b) -> (x, r)``: x an (m, p) array or a :class:`Columns`
+Block = Callable[[int, int], tuple[Any, np.ndarray]]
 
 
 def _segments(n: int, nseg: int):
@@ -209,7 +211,9 @@ def spectral_meat_blocks(block: Block, n: int, p: int, dt: float, *, n_eff: int 
     """:func:`spectral_meat` of a record handed over in pieces: ``block(a, b)`` returns
     (x[a:b] (m, p), r[a:b] (m,)) with the samples left out of the fit already zero.  No
     more than a segment (``segment_s``) of transforms exists at a time, so the caller
-    can form its regressors piece by piece too (bounded memory on long records)."""
+    can form its regressors piece by piece too (bounded memory on long records).  The
+    x of a block may also be a :class:`Columns` (its columns formed a group at a time,
+    and not at all where only the residual is read)."""
     import scipy.fft
 
     n_eff = n if n_eff is None else int(n_eff)
@@ -219,10 +223,12 @@ def spectral_meat_blocks(block: Block, n: int, p: int, dt: float, *, n_eff: int 
     w = _spectrum_weights(block, n, n_eff, dt, smooth_hz, nseg, nf)
     meat = np.zeros((p, p))
     for a, b, win in _segments(n, nseg):
-        x = np.asarray(block(a, b)[0], float).reshape(b - a, p)
+        x = block(a, b)[0]
         if p > WIDE_COLUMNS:
-            meat += _meat_wide(x, win, w, nf)
+            meat += _meat_wide(x if isinstance(x, Columns) else Columns.of(
+                np.asarray(x, float).reshape(b - a, p)), win, w, nf)
             continue
+        x = x(0, p) if isinstance(x, Columns) else np.asarray(x, float).reshape(b - a, p)
         xf = scipy.fft.rfft(x if win is None else x * win[:, None], nf, axis=0)
         # Re(X̂ᴴ·diag(w)·X̂); for a few columns by einsum, not a BLAS product: a tall,
         # thin product wakes every BLAS thread for microseconds of work (measured: 10×
@@ -236,31 +242,54 @@ def spectral_meat_blocks(block: Block, n: int, p: int, dt: float, *, n_eff: int 
 #: Above this many columns (the lagged inputs of :func:`input_correlation`: 40 at the
 #: defaults) a segment's meat is formed by :func:`_meat_wide`.
 WIDE_COLUMNS = 8
+#: Columns transformed at a time in :func:`_meat_wide` (a 9-min segment at 100 Hz:
+#: ~15 MB of temporaries per group of 4).
+_WIDE_GROUP = 4
 #: Frequency rows per product in :func:`_meat_wide` (4096 × 40 columns: 1.3 MB).
 _WIDE_ROWS = 1 << 12
 
 
-def _meat_wide(x: np.ndarray, win: np.ndarray | None, w: np.ndarray, nf: int) -> np.ndarray:
+class Columns:
+    """A block's regressors (m, p) formed a group of columns at a time: ``x(j0, j1)`` is
+    columns j0..j1−1 as an (m, j1 − j0) array (for :func:`spectral_meat_blocks`: a
+    block's many columns never exist at once, and none where only its residual is
+    read)."""
+
+    def __init__(self, shape: tuple[int, int],
+                 columns: Callable[[int, int], np.ndarray]) -> None:
+        self.shape = (int(shape[0]), int(shape[1]))
+        self._columns = columns
+
+    @classmethod
+    def of(cls, x: np.ndarray) -> Columns:
+        """The columns of an array already formed."""
+        return cls(x.shape, lambda j0, j1: x[:, j0:j1])
+
+    def __call__(self, j0: int, j1: int) -> np.ndarray:
+        return np.asarray(self._columns(j0, j1), float)
+
+
+def _meat_wide(x: Columns, win: np.ndarray | None, w: np.ndarray, nf: int) -> np.ndarray:
     """Re(X̂ᴴ·diag(w)·X̂) of one segment's many columns ``x`` (m, p) without its
     whole-segment temporaries (memory, issue 13): the windowed, zero-padded transform
-    of ``WIDE_COLUMNS`` columns at a time into one real and one imaginary array (the
+    of ``_WIDE_GROUP`` columns at a time into one real and one imaginary array (the
     transform of a column does not depend on its neighbours), then the products over
-    ``_WIDE_ROWS`` frequencies at a time.  One call on all columns held the windowed
-    copy, its padded copy, the complex transform and its weighted copy at once (about
-    eight times the segment: 150 MB on a 1 h record at 100 Hz); this holds the real
-    and imaginary parts (two times) and a column group's temporaries.  The same sum,
-    in another order (rounding only)."""
+    ``_WIDE_ROWS`` frequencies at a time.  One call on all columns held the columns,
+    their windowed copy, its padded copy, the complex transform and its weighted copy
+    at once (about nine times the segment: 150 MB on a 1 h record at 100 Hz); this
+    holds the real and imaginary parts (two times) and a column group's temporaries.
+    The same sum, in another order (rounding only)."""
     import scipy.fft
 
     m, p = x.shape
     nfreq = nf // 2 + 1
     re = np.empty((nfreq, p))
     im = np.empty((nfreq, p))
-    for j in range(0, p, WIDE_COLUMNS):
-        xs = x[:, j:j + WIDE_COLUMNS]
+    for j in range(0, p, _WIDE_GROUP):
+        xs = x(j, min(j + _WIDE_GROUP, p))
         xf = scipy.fft.rfft(xs if win is None else xs * win[:, None], nf, axis=0)
-        re[:, j:j + WIDE_COLUMNS] = xf.real
-        im[:, j:j + WIDE_COLUMNS] = xf.imag
+        re[:, j:j + _WIDE_GROUP] = xf.real
+        im[:, j:j + _WIDE_GROUP] = xf.imag
         del xf
     meat = np.zeros((p, p))
     for f0 in range(0, nfreq, _WIDE_ROWS):
@@ -381,14 +410,17 @@ def input_correlation(u: np.ndarray, r: np.ndarray, dt: float, *,
     lags = lags[lags < n]
     c = np.array([float(rr[lg:] @ uc[:n - lg]) for lg in lags])
 
-    def block(a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
-        # x[i, j] = u_{i − lag_j} on the kept rows i of [a, b)
-        x = np.zeros((b - a, lags.size))
-        for j, lg in enumerate(lags):
-            lo = max(a - lg, 0)
-            x[lo + lg - a:, j] = uc[lo:b - lg]
-        x[~keep[a:b]] = 0.0
-        return x, rr[a:b]
+    def block(a: int, b: int) -> tuple[Columns, np.ndarray]:
+        def columns(j0: int, j1: int) -> np.ndarray:
+            # x[i, j] = u_{i − lag_j} on the kept rows i of [a, b)
+            x = np.zeros((b - a, j1 - j0))
+            for j, lg in enumerate(lags[j0:j1]):
+                lo = max(a - lg, 0)
+                x[lo + lg - a:, j] = uc[lo:b - lg]
+            x[~keep[a:b]] = 0.0
+            return x
+
+        return Columns((b - a, lags.size), columns), rr[a:b]
 
     # one segment while its lag columns are ≤ 16 MB (≤ 8.7 min at 100 Hz): segments cost
     # more transforms, and below that size memory is no concern

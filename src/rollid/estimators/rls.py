@@ -446,13 +446,20 @@ class RecursiveLeastSquares(FrozenSettings):
         lam = np.where(upd, at_regression(out.forgetting, float), 1.0)
         # w_k = product of the forgetting factors of the updates after k
         logl = np.log(np.clip(lam, 1e-300, 1.0))
+        del lam
         after = np.concatenate([np.cumsum(logl[::-1])[::-1][1:], [0.0]])
+        del logl
         w = np.where(upd, np.exp(after), 0.0)
+        del after
         th = np.array(state[K.S_TH:K.S_TH + npar], float)
-        ps = np.where(upd[:, None], psi, 0.0)
+        # the rows left out zeroed in place (Ψ is this call's own): no second Ψ
+        ps = psi
+        ps[~upd] = 0.0
         e = np.where(upd, yk - ps @ th, 0.0)
+        del yk
         xw = ps * w[:, None]
         h = xw.T @ ps
+        del ps, psi
         nan3 = np.full((3, 3), np.nan)
         diag: dict[str, Any] = {"n_updates": int(upd.sum()),
                                 "effective_samples": float(w.sum() ** 2 / max((w * w).sum(),
