@@ -43,7 +43,7 @@ After the table: in how many runs oe warned that its residual is correlated with
 (`diagnostics.input_correlation`, p < 10⁻³: the linear model misses part of the
 response, and the intervals do not cover that).
 
-Run:  python benchmarks/interval_coverage.py [--runs 60] [--first-seed 0] [--write]
+Run:  python benchmarks/interval_coverage.py [--runs 200] [--first-seed 0] [--write]
 """
 
 from __future__ import annotations
@@ -162,7 +162,8 @@ def run_case(make, runs: int, first_seed: int = 0, methods=METHODS
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=60, help="noise seeds per case (default 60)")
+    # 200: with 60 runs a calibrated 95 % interval reads 90–100 % by sampling alone
+    ap.add_argument("--runs", type=int, default=200, help="noise seeds per case (default 200)")
     ap.add_argument("--first-seed", type=int, default=0,
                     help="first noise seed (default 0, the reported set; the settings were "
                          "chosen on 1000 and up)")

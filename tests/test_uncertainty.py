@@ -19,7 +19,12 @@ from rollid.identify import identify_record
 from rollid.model import RollModel
 from rollid.record import Record
 from rollid.testing import linear_drive
-from rollid.uncertainty import intervals, spectral_meat
+from rollid.uncertainty import (
+    intervals,
+    spectral_meat,
+    spectral_meat_blocks,
+    spectral_meat_cross_blocks,
+)
 
 TRUE = RollModel(k1=120.0, k2=7.5, k=0.95)
 
@@ -53,6 +58,37 @@ def test_spectral_meat_is_the_toeplitz_covariance_on_average():
     ar = np.mean([spectral_meat(x, scipy.signal.lfilter(
         [1.0], [1.0, -a], rng.standard_normal(n + 200))[200:], dt) for _ in range(300)], axis=0)
     np.testing.assert_allclose(np.diag(ar), np.diag(x.T @ sig @ x), rtol=0.08)
+
+
+def test_spectral_cross_meat_is_the_cross_covariance_on_average():
+    rng = np.random.default_rng(12)
+    n, dt, q, a = 1500, 0.01, 5, 0.9
+    t = np.arange(n) * dt
+    x = np.column_stack([np.sin(2 * np.pi * 1.3 * t) * np.exp(-((t - 7) / 3) ** 2),
+                         np.cos(2 * np.pi * 0.7 * t)])
+    # a second fit at 1/q of the rate: its regressor and residual in place, zeros between
+    slow = np.arange(n) % q == 0
+    xb = np.where(slow, np.sin(2 * np.pi * 1.2 * t + 0.3) * np.exp(-((t - 7) / 3) ** 2)
+                  + np.cos(2 * np.pi * 0.6 * t), 0.0)[:, None]
+    # ε = e/2 + white: cov(ε_j, e_i) = γ_e(i − j)/2, γ_e the AR(1)'s
+    exact = 0.5 * x.T @ scipy.linalg.toeplitz(a ** np.arange(n) / (1 - a * a)) @ xb
+    est = []
+    for _ in range(200):
+        e = scipy.signal.lfilter([1.0], [1.0, -a], rng.standard_normal(n + 200))[200:]
+        eps = 0.5 * e + rng.standard_normal(n)
+        eb = np.where(slow, e, 0.0)
+        est.append(spectral_meat_cross_blocks(lambda i, j, r=eps: (x[i:j], r[i:j]),
+                                              lambda i, j, r=eb: (xb[i:j], r[i:j]),
+                                              n, 2, 1, dt, n, int(slow.sum()))[1])
+    np.testing.assert_allclose(np.mean(est, axis=0), exact, rtol=0.1)
+    # its first part is the fit's own meat, to the last bit; of a fit with itself the
+    # cross term is that meat too (one segment and several)
+    for seg in (64.0, 4.0):
+        def blk(i, j, e=eps):
+            return x[i:j], e[i:j]
+        own, cross = spectral_meat_cross_blocks(blk, blk, n, 2, 2, dt, n, n, segment_s=seg)
+        assert np.array_equal(own, spectral_meat_blocks(blk, n, 2, dt, segment_s=seg))
+        np.testing.assert_allclose(cross, own, rtol=1e-9)
 
 
 @pytest.mark.parametrize("paper", [False, True])
@@ -204,3 +240,37 @@ def test_bootstrap_bias_predicts_the_errors_in_variables_bias_of_oe(drive):
     se = np.std(errs, ddof=1) / math.sqrt(len(errs))
     assert np.mean(preds) < -2 * se                               # a real bias, low, …
     assert abs(np.mean(errs) - np.mean(preds)) < 2.5 * se          # … and predicted
+
+
+def test_coloured_residual_widens_the_rls_interval_by_its_bias(drive):
+    # a roll-rate disturbance low-passed at 1 Hz (in the roll band) biases the equation
+    # error of Method 1 (k1 low); the bootstrap, whose roll-rate noise has the record's
+    # own residual spectrum, predicts that bias from each record and widens the interval
+    # by it.  With the white sensor noise alone the same bootstrap widens little.  (A
+    # bootstrap with white roll-rate noise at the floor predicts ~0 here and fails.)
+    b, a = scipy.signal.butter(2, 1.0, fs=100.0)
+    out = {}
+    for coloured in (False, True):
+        errs, preds, widen = [], [], []
+        for seed in range(700, 712):
+            ay, rr = _noisy(drive, seed)
+            if coloured:
+                rng = np.random.default_rng(seed + 1)
+                c = scipy.signal.lfilter(b, a, rng.standard_normal(drive.t.size + 500))[500:]
+                rr = rr + math.radians(0.3) * c / np.std(c)
+            r = identify_record(Record(t=drive.t, ay=ay, roll_rate=rr, source="linear"),
+                                methods=("rls",), check=False)["rls"]
+            u = r.uncertainty
+            errs.append(r.model.k1 - TRUE.k1)
+            preds.append(r.diagnostics["covariance"]["bias"][0])
+            widen.append(abs(u["bias"]["k1"]) / u["sd"]["k1"])
+            lo, hi = u["k1_ci95"]
+            # the interval reaches the estimate less its bias, plus 1.96 sd
+            assert lo == pytest.approx(min(r.model.k1, r.model.k1 - preds[-1])
+                                       - 1.959964 * u["sd"]["k1"], rel=1e-9)
+        out[coloured] = errs, preds, widen
+    errs, preds, widen = out[True]
+    se = np.std(errs, ddof=1) / math.sqrt(len(errs))
+    assert np.mean(errs) < -4 * se                                 # a real bias, low, …
+    assert abs(np.mean(errs) - np.mean(preds)) < 2.5 * se          # … predicted, …
+    assert np.mean(widen) > 1.5 > 3 * np.mean(out[False][2])       # … widening by > 1.5 sd

@@ -570,7 +570,9 @@ def _smo_model(record: Record, config: str, options: dict[str, Any], k: float | 
 
 def _run_rls(record: Record, config: str, options: dict[str, Any],
              check: _Check | None = None, policy: Policy = DEFAULT_POLICY,
-             bias: bool = True) -> MethodResult:
+             bias: bool = True, keep: dict[str, Any] | None = None) -> MethodResult:
+    """Method 1; ``keep`` (when given) receives its k's first-order influence
+    (``"k_influence"``) for the covariance of an estimate that takes this k as given."""
     est = _rls_estimator(record, config, options)
     # the final state only: the result's series are streamed when a figure needs them
     # (settle times, error figures) and computed whole only for an output that reads them
@@ -593,7 +595,9 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     if model is None:
         return res
     cov, cdiag = est.estimate_covariance(record.ay, record.roll_rate, _rls_flags(est, record),
-                                         state)
+                                         state, k_influence=keep is not None)
+    if keep is not None and "k_influence" in cdiag:
+        keep["k_influence"] = cdiag.pop("k_influence")
     b = None
     if bias and np.all(np.isfinite(cov)):
         # (not when Method 1 only gives another method its k or start)
@@ -627,11 +631,13 @@ def _rls_flags(est: RecursiveLeastSquares, record: Record) -> SimpleNamespace:
 RLS_BASIS = ("recursive least squares: final P (the weighted least squares of its "
              "forgetting) scaled by the equation-error residual's smoothed spectrum; delta "
              "method through the pole mapping; widened to hold the estimate corrected for "
-             "its bootstrap bias (noise at the channels' noise floors)")
+             "its bootstrap bias (a_y noise at its noise floor, roll-rate noise with the "
+             "residual's spectrum)")
 SMO_BASIS = ("observer: its injection regression's covariance scaled by the residual's "
-             "smoothed spectrum, plus the prior k's variance through d(k1, k2)/dk; widened "
-             "to hold the estimate corrected for its bootstrap bias (noise at the "
-             "channels' noise floors)")
+             "smoothed spectrum, plus the prior k's variance through d(k1, k2)/dk and its "
+             "covariance with the regression (two-step estimate); widened "
+             "to hold the estimate corrected for its bootstrap bias (a_y noise at its "
+             "noise floor, roll-rate noise with the residual's spectrum)")
 
 
 def _with_uncertainty(res: MethodResult, record: Record, cov: np.ndarray | None,
@@ -662,8 +668,16 @@ BOOT_FINE_FS = 1000.0
 BOOT_FINE_MAX = 1 << 19
 #: Its noise seed: the same synthetic noise for every method and every run.
 BOOT_SEED = 2012
-#: Cut-off [Hz] of the zero-phase low-pass that makes its noise-free input from a_y.
+#: Its number of antithetic pairs.  One pair's even part is itself a random quantity: on
+#: the simulator's 0.5 m/s² drive (a linear plant, white noise, calibration seeds
+#: 1000-1009) Method 1's predicted phase bias ranged +0.39 to +1.81 sd over six noise
+#: seeds of one pair (its true bias +1.06 sd), k1's −0.58 to +0.78 (true +0.09); four
+#: pairs halve that spread (√4), for three more refit pairs per method.
+BOOT_PAIRS = 4
+#: Cut-off [Hz] and order of the (Butterworth, zero-phase) low-pass that makes its
+#: noise-free input from a_y.
 BOOT_INPUT_HZ = 10.0
+BOOT_INPUT_ORDER = 4
 #: Pre-roll [s] of its synthetic truth (a car's roll transient lasts ~1/(ζ·ω_n) < 1 s).
 BOOT_PRE_S = 5.0
 
@@ -696,55 +710,89 @@ def _bootstrap_bias(record: Record, model: RollModel,
                     fit: Callable[[np.ndarray, np.ndarray], np.ndarray | None],
                     var: tuple[float, float] | None = None) -> list[float] | None:
     """A method's bias E[θ̂] − θ in record-frame (k1, k2, k), by a parametric bootstrap
-    with one antithetic pair (Efron & Tibshirani 1993, §10.6; Hammersley & Morton 1956).
+    with ``BOOT_PAIRS`` antithetic pairs (Efron & Tibshirani 1993, §10.6; Hammersley &
+    Morton 1956).
 
     The method's own model is taken as the truth: its roll rate for the measured a_y
     (low-passed at ``BOOT_INPUT_HZ``, zero phase, as the noise-free input), simulated
-    finer than sampled (:func:`_synthetic_rate`); both channels then get white noise at
-    the level of their measured noise floors (:func:`rollid.uncertainty.noise_floor`),
-    once +n and once −n, and ``fit`` (the method, rerun) estimates from each and from
-    the noise-free synthetic record.  The mean of the pair less the noise-free refit
-    is the bias the noise causes; the pair cancels the part linear in the noise (the
-    estimate's scatter, which the covariance already holds), leaving the part even in
-    it — the errors-in-variables bias of noisy regressors (the roll rate in an
+    finer than sampled (:func:`_synthetic_rate`).  The a_y channel then gets white
+    noise at its measured noise floor (:func:`rollid.uncertainty.noise_floor`); the roll
+    rate gets noise with the spectrum of the record's own output residual, measured
+    roll rate less that synthetic one (:func:`rollid.uncertainty.like_residual`: the
+    smoothed periodogram, a frequency-domain parametric bootstrap) — white sensor noise
+    and any disturbance correlated over the roll time scale alike, which in an
+    equation error's regressors biases the fit (Ljung 1999, ch. 8: least squares on an
+    ARX structure is inconsistent when the equation error is coloured) and which a
+    floor measured far above the roll band does not see (measured on the coverage
+    benchmark's coloured case, calibration seeds 1000-1199: rls k1 error −0.93 sd,
+    white-floor bootstrap +0.19, this one −0.83).  Each noise is added once +n and
+    once −n, and ``fit`` (the method, rerun) estimates from each and from the
+    noise-free synthetic record.  The mean over the pairs of each pair's mean less the
+    noise-free refit is the bias the noise causes; a pair cancels the part linear in the
+    noise (the estimate's scatter, which the covariance already holds), leaving the part
+    even in it — the errors-in-variables bias of noisy regressors (the roll rate in an
     equation error, a_y in any fit), the gate's choice of samples, the curvature of the
-    map to (k1, k2, k).  Not in it: the method's discretisation error, offsets,
-    coloured disturbances, model error.  ``var``: the noise variances per
-    sample of ``record`` when known better than from its own floor (a decimated view,
-    whose anti-alias filter hides the floor).  None when a noise floor or a refit is
-    missing."""
+    map to (k1, k2, k).  Not in it: the method's discretisation error, offsets, model
+    error.  The residual also holds the response to the a_y noise, which the a_y noise
+    added here makes anew: that part of its spectrum (through the model, σ_a²·|G|²) is
+    taken out first, else it would count twice (near the roll resonance it is as large
+    as the roll-rate sensor's own noise on the benchmark's records; calibration seeds
+    1000-1199 at 0.5 m/s² on the simulator: predicted rls k2 bias −1.55 sd with it
+    twice, −1.25 without, measured −1.23).  ``var``: the noise variances per
+    sample (a_y, roll rate) of ``record`` when known better than from its own floor (a
+    decimated view, whose anti-alias filter hides the floor); only the a_y one is used.
+    None when the a_y floor or a refit is missing."""
     import scipy.signal
 
-    from .uncertainty import noise_floor
+    from .uncertainty import like_residual, noise_floor
 
     up = max(1, math.ceil(BOOT_FINE_FS * record.dt - 1e-9))
     n = min(record.n, BOOT_FINE_MAX // up)
     ay = np.ascontiguousarray(record.ay[:n], dtype=float)
-    if var is None:
-        var = (noise_floor(ay, record.dt), noise_floor(record.roll_rate[:n], record.dt))
-    if not all(math.isfinite(v) for v in var):
+    var_ay = noise_floor(ay, record.dt) if var is None else float(var[0])
+    if not math.isfinite(var_ay):
         return None
-    sos = scipy.signal.butter(4, min(BOOT_INPUT_HZ, 0.4 / record.dt), fs=1.0 / record.dt,
-                              output="sos")
+    f_c = min(BOOT_INPUT_HZ, 0.4 / record.dt)
+    sos = scipy.signal.butter(BOOT_INPUT_ORDER, f_c, fs=1.0 / record.dt, output="sos")
     ay = scipy.signal.sosfiltfilt(sos, ay)
     rr0 = _synthetic_rate(model, ay, record.dt)
     rng = np.random.default_rng(BOOT_SEED)
-    na = math.sqrt(var[0]) * rng.standard_normal(n)
-    nr = math.sqrt(var[1]) * rng.standard_normal(n)
-    fits = []
-    for sgn in (1.0, -1.0, 0.0):
+
+    def ay_response(f: np.ndarray) -> np.ndarray:
+        # the a_y noise's share of the residual: σ²·|G(j2πf)|² through the model and the
+        # input's zero-phase low-pass, |H|² each way (a digital Butterworth's |H|² in
+        # closed form: 1 / (1 + (tan(πf·dt) / tan(πf_c·dt))^2N))
+        s = 2j * np.pi * f
+        g = model.k * s / (s * s + model.k2 * s + model.k1)
+        h2 = 1.0 / (1.0 + (np.tan(np.pi * f * record.dt) / math.tan(np.pi * f_c * record.dt))
+                    ** (2 * BOOT_INPUT_ORDER))
+        return var_ay * np.abs(g) ** 2 * h2 * h2
+
+    nr = like_residual(np.asarray(record.roll_rate[:n], float) - rr0, record.dt, rng,
+                       known=ay_response, count=BOOT_PAIRS)
+
+    def refit(a: np.ndarray, r: np.ndarray) -> np.ndarray | None:
         try:
-            th = fit(ay + sgn * na, rr0 + sgn * nr)
+            th = fit(a, r)
         except (InputError, ValueError, ArithmeticError, np.linalg.LinAlgError):
-            th = None
-        if th is None or not np.all(np.isfinite(th)):
             return None
-        fits.append(np.asarray(th, float))
+        return None if th is None or not np.all(np.isfinite(th)) else np.asarray(th, float)
+
     # less the noise-free refit: the noise's bias only (the method's error on the
     # synthetic truth itself depends on how that truth is interpolated between samples
     # and did not reproduce the real one: observer k1 on the linear plant, oe on a 1 kHz
     # record with a broadband a_y)
-    return (0.5 * (fits[0] + fits[1]) - fits[2]).tolist()
+    th0 = refit(ay, rr0)
+    if th0 is None:
+        return None
+    pairs = []
+    for nr_j in nr:
+        na = math.sqrt(var_ay) * rng.standard_normal(n)
+        tp, tm = refit(ay + na, rr0 + nr_j), refit(ay - na, rr0 - nr_j)
+        if tp is None or tm is None:
+            return None
+        pairs.append(0.5 * (tp + tm) - th0)
+    return np.mean(pairs, axis=0).tolist()
 
 
 def _k_bias(rls_result: MethodResult | None) -> float | None:
@@ -766,9 +814,11 @@ def _k_variance(rls_result: MethodResult | None, record: Record) -> float:
 def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
              k_source: str, check: _Check | None = None, policy: Policy = DEFAULT_POLICY,
              rls_options: dict[str, Any] | None = None, k_var: float = 0.0,
-             k_bias: float | None = None) -> MethodResult:
-    """Method 2 with a fixed prior k; ``k_var`` its variance and ``k_bias`` its bootstrap
-    bias (Method 1's; a k the user gives is taken as exact) for the intervals."""
+             k_bias: float | None = None, k_influence: Any = None) -> MethodResult:
+    """Method 2 with a fixed prior k; ``k_var`` its variance, ``k_bias`` its bootstrap
+    bias and ``k_influence`` its first-order influence (Method 1's, for the covariance
+    of k with the observer's own error; a k the user gives is taken as exact) for the
+    intervals."""
     from .estimators.observer import SlidingModeObserver
 
     if config == "paper":
@@ -807,7 +857,7 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
     # re-runs the observer for, in chunks (none of them held whole)
     cov, cdiag = obs.estimate_covariance(record.ay, record.roll_rate,
                                          {"k1": np.array([k1f]), "k2": np.array([k2f])},
-                                         k_var=k_var)
+                                         k_var=k_var, k_influence=k_influence)
     res = res.replace(diagnostics={**res.diagnostics, "covariance": cdiag})
     basis = SMO_BASIS + (" (k given: taken as exact)" if k_source == "user" else
                          " (k and its variance from Method 1)")
@@ -1022,7 +1072,7 @@ def road_step(record: Record, *, bank: str = "auto", reference_frame: str = "roa
                      "with a leading '-' on its channel (e.g. --yaw-rate -NAME) or "
                      "--imu-frame. Road bank not estimated.")
         return record, None, notes
-    first = _run_rls(record, "default", {}, None)
+    first = _run_rls(record, "default", {}, None, bias=False)    # its model only
     est = rd.estimate_road(record.t, record.ay, record.roll_rate, record.speed,
                            record.yaw_rate, record.ax, first.model)
     figs = est.as_dict()
@@ -1326,8 +1376,10 @@ def _run_methods(record: Record, methods: tuple[str, ...], config: str,
     if "rls" in methods or k_user is None:
         if progress:
             progress("rls")
+        keep: dict[str, Any] = {}
         rls_result = _run_rls(record, config, rls, chk, policy,
-                              bias="rls" in methods or "smo" in methods)
+                              bias="rls" in methods or "smo" in methods,
+                              keep=keep if "smo" in methods else None)
         if "rls" in methods:
             results["rls"] = rls_result
     if "smo" in methods:
@@ -1347,7 +1399,8 @@ def _run_methods(record: Record, methods: tuple[str, ...], config: str,
                 # dynamic model is not identifiable, so the observer's answer is judged too
                 results["smo"] = _run_smo(record, config, cand.k, smo, "rls", chk, policy,
                                           rls, k_var=_k_variance(rls_result, record),
-                                          k_bias=_k_bias(rls_result))
+                                          k_bias=_k_bias(rls_result),
+                                          k_influence=keep.get("k_influence"))
         else:
             results["smo"] = _run_smo(record, config, k_user, smo, "user", chk, policy, rls)
     if "oe" in methods:
@@ -1489,8 +1542,8 @@ def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollMod
                              bias)
 
 
-OE_BIAS = ("; widened to hold the fit corrected for its bootstrap bias (noise at the "
-           "channels' noise floors)")
+OE_BIAS = ("; widened to hold the fit corrected for its bootstrap bias (a_y noise at "
+           "its noise floor, roll-rate noise with the residual's spectrum)")
 
 
 def _oe_refit(options: dict[str, Any], ay: np.ndarray, rr: np.ndarray, dt: float,

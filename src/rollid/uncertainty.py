@@ -36,8 +36,8 @@ import numpy as np
 from .model import G, RollModel
 
 __all__ = ["CI_KEYS", "SMOOTH_HZ", "Z95", "Columns", "figure_values", "intervals",
-           "road_to_body_covariance", "input_correlation", "noise_floor", "sandwich",
-           "spectral_meat", "spectral_meat_blocks"]
+           "road_to_body_covariance", "input_correlation", "like_residual", "noise_floor",
+           "sandwich", "spectral_meat", "spectral_meat_blocks", "spectral_meat_cross_blocks"]
 
 #: Two-sided 95 % quantile of the standard normal distribution.
 Z95 = 1.959963984540054
@@ -192,9 +192,19 @@ def _spectrum_weights(block: Block, n: int, n_eff: int, dt: float, smooth_hz: fl
         rf = scipy.fft.rfft(r if win is None else r * win, nf)
         per += rf.real ** 2 + rf.imag ** 2
     per /= n_eff
+    return _daniell_weights(per, dt, smooth_hz, nf)
+
+
+def _daniell_weights(per: np.ndarray, dt: float, smooth_hz: float, nf: int) -> np.ndarray:
+    """A half-spectrum periodogram (real, or a complex cross periodogram) smoothed over
+    ±smooth_hz (Daniell) and weighted for a full-spectrum sum over nf bins."""
     m = max(2, int(round(smooth_hz * nf * dt)))
-    # Daniell window; the periodogram is even in f, so reflect it at 0 and at Nyquist
-    ext = np.concatenate([per[1:m + 1][::-1], per, per[-m - 1:-1][::-1]])
+    # Daniell window; the periodogram is even in f (a cross periodogram Hermitian), so
+    # reflect it (conjugated) at 0 and at Nyquist
+    lo, hi = per[1:m + 1][::-1], per[-m - 1:-1][::-1]
+    if np.iscomplexobj(per):
+        lo, hi = np.conj(lo), np.conj(hi)
+    ext = np.concatenate([lo, per, hi])
     c = np.cumsum(np.concatenate([[0.0], ext]))
     spec = (c[2 * m + 1:] - c[:-2 * m - 1]) / (2 * m + 1)
     # full-spectrum sum from the half spectrum: inner bins count twice
@@ -299,6 +309,53 @@ def _meat_wide(x: Columns, win: np.ndarray | None, w: np.ndarray, nf: int) -> np
     return meat
 
 
+def spectral_meat_cross_blocks(block_a: Block, block_b: Block, n: int, pa: int, pb: int,
+                               dt: float, n_eff: int, n_pairs: int, *,
+                               smooth_hz: float = SMOOTH_HZ, segment_s: float = SEGMENT_S
+                               ) -> tuple[np.ndarray, np.ndarray]:
+    """(:func:`spectral_meat_blocks` of fit a, E[(Σ_j a_j·ε_j)(Σ_i b_i·e_i)ᵀ]) for two
+    least-squares fits on the same record — regressors a (pa columns) with residual ε,
+    b (pb columns) with residual e, both on the record's time base (samples a fit left
+    out are zero; a fit run at a lower rate has its samples in place and zeros between).
+    The second is the cross term of the two estimates: as the meat, with the residuals'
+    smoothed cross periodogram Ŝ_εe(f) = conj(Ε̂)·Ê / ``n_pairs`` in place of the
+    periodogram, the lag-window estimate of their cross covariance γ(l) = E[ε_j·e_{j+l}]
+    (Brillinger 1981, §7.4), summed as Σ_{j,i} a_j·b_iᵀ·γ(i − j) = Σ_f Re(Ŝ_εe·Â·B̂ᴴ).
+    ``n_eff``: the samples that entered fit a (as in :func:`spectral_meat_blocks`, whose
+    result the first is, to the last bit); ``n_pairs``: those where both residuals exist
+    (the count behind a lag-0 product sum).  One pass over the segments for both: the
+    transforms of a and ε serve both sums."""
+    import scipy.fft
+
+    if n_eff < 2 or n_pairs < 2:
+        return np.full((pa, pa), np.nan), np.full((pa, pb), np.nan)
+    nseg, nf = _plan(n, dt, segment_s)
+    per = np.zeros(nf // 2 + 1)
+    cross = np.zeros(nf // 2 + 1, complex)
+    for a, b, win in _segments(n, nseg):
+        ea, eb = block_a(a, b)[1], block_b(a, b)[1]
+        fa = scipy.fft.rfft(ea if win is None else ea * win, nf)
+        per += fa.real ** 2 + fa.imag ** 2
+        cross += np.conj(fa) * scipy.fft.rfft(eb if win is None else eb * win, nf)
+    wa = _daniell_weights(per / n_eff, dt, smooth_hz, nf)
+    wc = _daniell_weights(cross / n_pairs, dt, smooth_hz, nf)
+    meat = np.zeros((pa, pa))
+    meat_ab = np.zeros((pa, pb))
+    for a, b, win in _segments(n, nseg):
+        xa = np.asarray(block_a(a, b)[0], float).reshape(b - a, pa)
+        xb = np.asarray(block_b(a, b)[0], float).reshape(b - a, pb)
+        fa = scipy.fft.rfft(xa if win is None else xa * win[:, None], nf, axis=0)
+        fb = scipy.fft.rfft(xb if win is None else xb * win[:, None], nf, axis=0)
+        # by einsum, as spectral_meat_blocks (few columns); Re(Ŝ·Â·conj(B̂))
+        xw = fa * wa[:, None]
+        meat += (np.einsum("fi,fj->ij", xw.real, fa.real)
+                 + np.einsum("fi,fj->ij", xw.imag, fa.imag))
+        xc = fa * wc[:, None]
+        meat_ab += (np.einsum("fi,fj->ij", xc.real, fb.real)
+                    + np.einsum("fi,fj->ij", xc.imag, fb.imag))
+    return meat, meat_ab
+
+
 def spectral_meat(x: np.ndarray, r: np.ndarray, dt: float, *, weights: np.ndarray | None = None,
                   smooth_hz: float = SMOOTH_HZ, segment_s: float = SEGMENT_S) -> np.ndarray:
     """Xᵀ·Σ·X for regressors/sensitivities ``x`` (n, p) and residual ``r`` (n,) on a
@@ -371,6 +428,47 @@ def noise_floor(x: np.ndarray, dt: float, band: tuple[float, float] = FLOOR_BAND
     # a bin of the average is σ²·χ²_k/k, k = 2·segments: its median is (1 − 2/(9k))³·σ²
     k = 2.0 * starts.size
     return float(np.median(p[sel]) / (1.0 - 2.0 / (9.0 * k)) ** 3)
+
+
+def like_residual(r: np.ndarray, dt: float, rng: np.random.Generator, *,
+                  known: Callable[[np.ndarray], np.ndarray] | None = None,
+                  smooth_hz: float = SMOOTH_HZ, count: int | None = None) -> np.ndarray:
+    """A Gaussian series of ``r``'s length whose spectrum is ``r``'s periodogram (mean
+    removed) smoothed over ±``smooth_hz`` (Daniell, as :func:`spectral_meat`): white
+    noise shaped in the frequency domain, n_k = IDFT(W_f·√Ŝ(f)) — the frequency-domain
+    parametric bootstrap of a stationary series (Hurvich & Zeger 1987; Dahlhaus & Janas
+    1996, Ann. Statist. 24, §2), or phase-randomised surrogate data with a smoothed
+    amplitude (Theiler et al. 1992, Physica D 58).  Its variance is r's (up to the
+    smoothing); a residual correlated over the roll time scale gives noise correlated
+    over it, which a noise floor measured far above the roll band cannot show.
+
+    ``known(f)`` [f in Hz]: a part of r's spectrum (variance per sample, the units of
+    |R̂(f)|²/n: σ² for white noise of variance σ²) that is accounted for elsewhere and
+    is taken out, Ŝ ← max(Ŝ − known, 0) — e.g. the response to an input's noise that
+    the caller adds to that input itself.  ``count``: that many independent series,
+    (count, n), from one spectrum estimate.
+    """
+    import scipy.fft
+
+    r = np.asarray(r, float)
+    n = r.size
+    # on a fast FFT length nf ≥ n (zero-padded periodogram; the noise is made nf long
+    # and cut to n): a record's length is often a large prime times a few
+    nf = scipy.fft.next_fast_len(max(n, 1), real=True)
+    per = np.abs(scipy.fft.rfft(r - r.mean(), nf)) ** 2 / max(n, 1)
+    m = max(1, int(round(smooth_hz * nf * dt)))
+    m = min(m, per.size - 2) if per.size > 2 else 0
+    if m > 0:
+        ext = np.concatenate([per[1:m + 1][::-1], per, per[-m - 1:-1][::-1]])
+        c = np.cumsum(np.concatenate([[0.0], ext]))
+        per = (c[2 * m + 1:] - c[:-2 * m - 1]) / (2 * m + 1)
+    if known is not None:
+        per = np.maximum(per - known(scipy.fft.rfftfreq(nf, dt)), 0.0)
+    per[0] = 0.0        # no offset: the mean was removed from r
+    amp = np.sqrt(per)
+    out = np.array([scipy.fft.irfft(scipy.fft.rfft(rng.standard_normal(nf)) * amp, nf)[:n]
+                    for _ in range(1 if count is None else count)])
+    return out[0] if count is None else out
 
 
 #: p-value below which :func:`input_correlation` says the model misses part of the

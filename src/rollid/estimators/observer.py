@@ -89,7 +89,7 @@ import numpy as np
 
 from ..record import InputError, check_signal
 from ..signals import butter
-from ..uncertainty import SMOOTH_HZ, spectral_meat_blocks
+from ..uncertainty import SMOOTH_HZ, spectral_meat_blocks, spectral_meat_cross_blocks
 from ._kernels import observer as _k
 from ._settings import FrozenSettings, checked_state
 
@@ -429,7 +429,8 @@ class SlidingModeObserver(FrozenSettings):
         return out
 
     def estimate_covariance(self, ay: Any, roll_rate: Any, out: dict[str, Any], *,
-                            k_var: float = 0.0, smooth_hz: float = SMOOTH_HZ
+                            k_var: float = 0.0, smooth_hz: float = SMOOTH_HZ,
+                            k_influence: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
                             ) -> tuple[np.ndarray, dict[str, Any]]:
         """Covariance of the final (k1, k2, k) of a whole-record :meth:`run` (``out``),
         and diagnostics.  Only for ``solver="rls"`` (the delayed 2×2 solve is no least
@@ -448,9 +449,19 @@ class SlidingModeObserver(FrozenSettings):
         (:func:`rollid.uncertainty.spectral_meat`: the injection is low-passed, so the
         residual is coloured) — the observer's own covariance scaled by its residual.
         (2) The prior k: its variance ``k_var`` (e.g. from Method 1's interval) enters
-        k1 and k2 through ∂(k1, k2)/∂k, taken by re-running the observer at k·(1 ± 10⁻³);
-        k's row is k's own.  The two parts are added as independent (they are not quite:
-        Method 1 saw the same noise).
+        k1 and k2 through ∂(k1, k2)/∂k = g, taken by re-running the observer at
+        k·(1 ± 10⁻³); k's row is k's own.  (3) Their covariance c: k comes from the same
+        record, so its error is correlated with the regression's (a two-step estimate:
+        Murphy & Topel 1985, J. Bus. Econ. Stat. 3, §3; Newey & McFadden 1994, §6).
+        ``k_influence`` = (record sample indices, y, e) of Method 1's
+        k − k₀ ≈ Σ y_i·e_i (:meth:`rollid.estimators.rls.RecursiveLeastSquares.
+        estimate_covariance`) gives c = D·H⁻¹·E[Σ_j φ_w,j·ε_j·Σ_i y_i·e_i] from the two
+        residuals' smoothed cross spectrum (:func:`rollid.uncertainty.
+        spectral_meat_cross_blocks`), and cov(k1, k2) = C_reg + g·gᵀ·var(k) + g·cᵀ + c·gᵀ,
+        cov((k1, k2), k) = g·var(k) + c.  Without it the parts are added as independent,
+        which they are not: on the coverage benchmark's linear plant (calibration seeds
+        1000-1199) the observer's k1 sd came out 1.19× its spread with white noise and
+        0.80× with a coloured disturbance.
         """
         nan3 = np.full((3, 3), np.nan)
         k1f = float(np.asarray(out["k1"], float)[-1])
@@ -520,18 +531,41 @@ class SlidingModeObserver(FrozenSettings):
             hinv = np.linalg.inv(h)
         except np.linalg.LinAlgError:
             return nan3, diag
-        cov_th = hinv @ spectral_meat_blocks(block, n, 2, self.dt, n_eff=n_ok,
-                                             smooth_hz=smooth_hz) @ hinv
+        use_k = k_var > 0 and math.isfinite(k_var)
+        m_k = None
+        if use_k and k_influence is not None:
+            ki, ky, ke = (np.asarray(v) for v in k_influence)
+
+            def block_k(a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+                lo, hi = np.searchsorted(ki, [a, b])
+                x, r = np.zeros((b - a, 1)), np.zeros(b - a)
+                x[ki[lo:hi] - a, 0] = ky[lo:hi]
+                r[ki[lo:hi] - a] = ke[lo:hi]
+                return x, r
+
+            # the regression's meat and its cross term with k in one pass
+            meat, m_k = spectral_meat_cross_blocks(block, block_k, n, 2, 1, self.dt, n_ok,
+                                                   int(ok[ki].sum()), smooth_hz=smooth_hz)
+        else:
+            meat = spectral_meat_blocks(block, n, 2, self.dt, n_eff=n_ok, smooth_hz=smooth_hz)
+        cov_th = hinv @ meat @ hinv
         d = np.diag([1.0, 1.0 / om])
         cov = np.zeros((3, 3))
         cov[:2, :2] = d @ cov_th @ d
         diag["sd_regression"] = {"k1": float(math.sqrt(max(cov[0, 0], 0.0))),
                                  "k2": float(math.sqrt(max(cov[1, 1], 0.0)))}
-        if k_var > 0 and math.isfinite(k_var):
+        if use_k:
             grad = self.k_sensitivity(ay, roll_rate)
             diag["dk1k2_dk"] = grad.tolist()
-            cov[:2, :2] += np.outer(grad, grad) * k_var
-            cov[:2, 2] = cov[2, :2] = grad * k_var
+            cross = np.zeros(2)
+            if m_k is not None:
+                cross = (d @ hinv @ m_k)[:, 0]
+                if not np.all(np.isfinite(cross)):
+                    return nan3, diag
+                diag["k_cross"] = cross.tolist()
+            cov[:2, :2] += (np.outer(grad, grad) * k_var + np.outer(grad, cross)
+                            + np.outer(cross, grad))
+            cov[:2, 2] = cov[2, :2] = grad * k_var + cross
             cov[2, 2] = k_var
         elif not math.isfinite(k_var):
             return nan3, diag

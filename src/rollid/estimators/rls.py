@@ -416,7 +416,8 @@ class RecursiveLeastSquares(FrozenSettings):
 
     def estimate_covariance(self, ay: np.ndarray, roll_rate: np.ndarray, out: RLSOutput,
                             state: np.ndarray, *, smooth_hz: float = SMOOTH_HZ,
-                            dudt: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+                            dudt: np.ndarray | None = None, k_influence: bool = False
+                            ) -> tuple[np.ndarray, dict]:
         """Covariance of the final (k1, k2, k) of a whole-record run (``out, state`` from
         :meth:`run` on these signals), and diagnostics.  Of ``out`` it reads ``updated``
         and ``forgetting``, per input sample or only at the regression samples (every
@@ -432,6 +433,12 @@ class RecursiveLeastSquares(FrozenSettings):
         pole mapping to (k1, k2, k).  It knows nothing of the equation error's bias when
         the roll rate in ψ is noisy (errors in variables): that shows in the coverage
         benchmark, not here.
+
+        ``k_influence``: also return, as ``diag["k_influence"]``, k's first-order
+        influence (record sample indices i, y_i, e_i with k − k₀ ≈ Σ y_i·e_i,
+        y = Ψ_w·P_N·∇k) over the updated samples: what a second estimate that takes this
+        k as given needs for its covariance with it
+        (:meth:`rollid.estimators.observer.SlidingModeObserver.estimate_covariance`).
         """
         idx, psi, yk = self.regression(ay, roll_rate, dudt)
         npar = self.n_parameters
@@ -491,6 +498,9 @@ class RecursiveLeastSquares(FrozenSettings):
             tp[j] += step
             tm[j] -= step
             grad[:, j] = (cont(tp) - cont(tm)) / (2 * step)
+        if k_influence:
+            y = xw[upd] @ (hinv @ grad[2])
+            diag["k_influence"] = (idx[upd], y, e[upd])
         diag["sd_white"] = dict(zip(("k1", "k2", "k"),
                                     np.sqrt(np.maximum(np.diag(grad @ white @ grad.T), 0))
                                     .tolist(), strict=True))
