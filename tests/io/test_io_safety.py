@@ -201,6 +201,25 @@ def test_mdf_time_by_name(mf4):
     assert "'time'" in msg
 
 
+def test_asammdf_prints_stay_off_stdout(mf4, monkeypatch, capsys):
+    """asammdf prints to stdout (a timing line after long read loops, swallowed
+    tracebacks); rollid's stdout may be ``--json -``: the reader sends them to stderr."""
+    import asammdf
+
+    def noisy(orig):
+        def wrapped(*a, **k):
+            print("asammdf says")
+            return orig(*a, **k)
+        return wrapped
+
+    for name in ("select", "get"):
+        monkeypatch.setattr(asammdf.MDF, name, noisy(getattr(asammdf.MDF, name)))
+    rec = read_record(mf4)
+    assert rec.n == 3000
+    got = capsys.readouterr()
+    assert "asammdf says" not in got.out and "asammdf says" in got.err
+
+
 def _mdf_with(tmp_path, **sig) -> Path:
     from asammdf import MDF, Signal
 

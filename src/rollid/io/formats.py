@@ -666,6 +666,13 @@ def private_tempdir(prefix: str = "rollid-") -> Iterator[Path]:
         shutil.rmtree(path, ignore_errors=True)
 
 
+def _asammdf_stdout():
+    """asammdf (8.8) prints to stdout: a timing line when one of its read loops takes over
+    10 s, and tracebacks it swallows.  rollid's stdout may be a results stream
+    (``--json -``), so while asammdf works its prints go to stderr."""
+    return contextlib.redirect_stdout(sys.stderr)
+
+
 class _QuietUnraisable:
     """asammdf's ``MDF4.__del__`` fails on its own error path (it deletes ``self._file``
     before ``close`` reads it) and Python prints that as "Exception ignored in ...".  Those
@@ -700,7 +707,7 @@ def _read_mdf(path: Path) -> RawData:
     tmp = stack.enter_context(private_tempdir("rollid-mdf-"))
     try:
         failed = None
-        with _QuietUnraisable():
+        with _QuietUnraisable(), _asammdf_stdout():
             try:
                 stream = _mdf_stream(path)
                 if stream is not None:
@@ -747,6 +754,10 @@ def _read_mdf(path: Path) -> RawData:
     cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     def fetch(wanted: list[str], budget: int | None = None) -> None:
+        with _asammdf_stdout():
+            _fetch(wanted, budget)
+
+    def _fetch(wanted: list[str], budget: int | None = None) -> None:
         todo = [n for n in wanted if n not in cache]
         if not todo:
             return
