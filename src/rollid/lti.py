@@ -128,6 +128,42 @@ def foh_step(buf, a, b, u0, du):  # pragma: no cover - compiled
     return na, nb_
 
 
+@nb.njit(inline="always")
+def foh_advance(c0, c1, c2, c3, c4, c5, c6, c7, a, b, u0, du):  # pragma: no cover - compiled
+    """:func:`foh_step` with the step's entries as scalars (registers in a kernel's loop):
+    the state, or any response of the same dynamics (the skew's response to du)."""
+    return c0 * a + c1 * b + c4 * u0 + c6 * du, c2 * a + c3 * b + c5 * u0 + c7 * du
+
+
+@nb.njit(inline="always")
+def foh_sens_advance(c0, c1, c2, c3, d, p, q, a, b, u0, du):  # pragma: no cover - compiled
+    """One step of a sensitivity (p, q) = ∂(φ, φ̇)/∂θ_j of the FOH recursion, from the
+    state (a, b) before the step:  s ← Φ·s + ∂Φ_j·x + ∂Γ0_j·u0 + ∂Γ1_j·du,  with
+    ``d`` = ∂(Φ, Γ0, Γ1)/∂θ_j in :func:`foh_coefficients`' layout."""
+    return (c0 * p + c1 * q + d[0] * a + d[1] * b + d[4] * u0 + d[6] * du,
+            c2 * p + c3 * q + d[2] * a + d[3] * b + d[5] * u0 + d[7] * du)
+
+
+#: Below this the free responses are set to zero: their products would be denormal
+#: numbers (about 100× slower to compute with).
+FREE_TINY = 1e-150
+
+
+@nb.njit(inline="always")
+def free_advance(c0, c1, c2, c3, f00, f10, f01, f11):  # pragma: no cover - compiled
+    """One step of the free responses Φ^i·e_0 = (f00, f10) and Φ^i·e_1 = (f01, f11)
+    (the sensitivities to the initial state); once they have decayed below
+    :data:`FREE_TINY` they are exact zeros and the last value returned is False (the
+    caller may stop stepping them)."""
+    g00 = c0 * f00 + c1 * f10
+    g10 = c2 * f00 + c3 * f10
+    g01 = c0 * f01 + c1 * f11
+    g11 = c2 * f01 + c3 * f11
+    if abs(g00) + abs(g10) + abs(g01) + abs(g11) < FREE_TINY:
+        return 0.0, 0.0, 0.0, 0.0, False
+    return g00, g10, g01, g11, True
+
+
 @nb.njit(cache=True)
 def foh_simulate(buf, u, x0):  # pragma: no cover - compiled
     """States (n, 2) of the FOH recursion with the step in ``buf``; x[0] = x0."""
@@ -251,24 +287,13 @@ def foh_moments(c, dc, u, x0, s0, du, xs0, y, w, sens, skew):  # pragma: no cove
         ui = u[i]
         dui = u[i + 1] - ui
         if sens:
-            np0 = c0 * p0 + c1 * q0 + d0[0] * a + d0[1] * b + d0[4] * ui + d0[6] * dui
-            q0 = c2 * p0 + c3 * q0 + d0[2] * a + d0[3] * b + d0[5] * ui + d0[7] * dui
-            p0 = np0
-            np1 = c0 * p1 + c1 * q1 + d1[0] * a + d1[1] * b + d1[4] * ui + d1[6] * dui
-            q1 = c2 * p1 + c3 * q1 + d1[2] * a + d1[3] * b + d1[5] * ui + d1[7] * dui
-            p1 = np1
-            np2 = c0 * p2 + c1 * q2 + d2[0] * a + d2[1] * b + d2[4] * ui + d2[6] * dui
-            q2 = c2 * p2 + c3 * q2 + d2[2] * a + d2[3] * b + d2[5] * ui + d2[7] * dui
-            p2 = np2
+            p0, q0 = foh_sens_advance(c0, c1, c2, c3, d0, p0, q0, a, b, ui, dui)
+            p1, q1 = foh_sens_advance(c0, c1, c2, c3, d1, p1, q1, a, b, ui, dui)
+            p2, q2 = foh_sens_advance(c0, c1, c2, c3, d2, p2, q2, a, b, ui, dui)
         if skew:
             di = du[i]
-            ddi = du[i + 1] - di
-            nza = c0 * za + c1 * zb + c4 * di + c6 * ddi
-            zb = c2 * za + c3 * zb + c5 * di + c7 * ddi
-            za = nza
-        na = c0 * a + c1 * b + c4 * ui + c6 * dui
-        b = c2 * a + c3 * b + c5 * ui + c7 * dui
-        a = na
+            za, zb = foh_advance(c0, c1, c2, c3, c4, c5, c6, c7, za, zb, di, du[i + 1] - di)
+        a, b = foh_advance(c0, c1, c2, c3, c4, c5, c6, c7, a, b, ui, dui)
     g = np.empty((4, 4))
     g[0, 0], g[0, 1], g[0, 2], g[0, 3] = g00, g01, g02, g03
     g[1, 1], g[1, 2], g[1, 3] = g11, g12, g13

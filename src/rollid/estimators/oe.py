@@ -341,21 +341,10 @@ class OEProblem:
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1], self._cache[2]
         k1, k2 = _k12(p)
-        k = float(p[2])
         res, jac = [], []
         coef: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         for s, seg in enumerate(self.segments):
-            if seg.dt not in coef:
-                coef[seg.dt] = foh_derivatives(k1, k2, k, seg.dt)
-            c, dc = coef[seg.dt]
-            b, x0, tau = self.unpack(p, s)
-            u, du = self._input(seg, tau)
-            s0 = np.zeros((3, 2))
-            if x0 is None:
-                # steady state at the first sample: φ0 = (k/k1)·u0, a function of θ
-                x0 = np.array([k / k1 * u[0], 0.0])
-                s0[0, 0] = -k * u[0] / (k1 * k1)
-                s0[2, 0] = u[0] / k1
+            c, dc, b, x0, s0, u, du = self._start(p, s, coef)
             x, dy, fr = oe_simulate(c, dc, u, x0, s0, True)
             sc = self.scale[s]
             wr = seg.w * sc
@@ -389,14 +378,12 @@ class OEProblem:
         """∂residuals/∂p (exact sensitivities), n × n_params."""
         return self._evaluate(p)[1]
 
-    # -- the normal-equation form the fit runs on ------------------------------------------
-    def _pass(self, p: np.ndarray, s: int, coef: dict, proj: np.ndarray | None = None
-              ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray, np.ndarray]:
-        """One compiled pass over segment s (:func:`._kernels.oe.oe_moments`): its
-        normal equations in the columns v = (∂φ̇/∂k1, ∂φ̇/∂k2, ∂φ̇/∂k, 1, free responses,
-        skew response) — G (7, 7), h (7,), Σw²e² — the map M (7, n_params) from those
-        columns to ∂residual/∂p, and with ``proj`` (n_params, m) the unweighted residual
-        e (n,) and v·M·proj (n, m) of every sample."""
+    def _start(self, p: np.ndarray, s: int, coef: dict
+               ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray, np.ndarray,
+                          np.ndarray | None]:
+        """What a pass over segment s starts from: the FOH step and its derivatives
+        (``coef``, one per sample time), the roll-rate bias, the initial state and its
+        sensitivities, the (shifted) input and its skew response's input."""
         k1, k2 = _k12(p)
         k = float(p[2])
         seg = self.segments[s]
@@ -411,6 +398,19 @@ class OEProblem:
             x0 = np.array([k / k1 * u[0], 0.0])
             s0[0, 0] = -k * u[0] / (k1 * k1)
             s0[2, 0] = u[0] / k1
+        return c, dc, b, x0, s0, u, du
+
+    # -- the normal-equation form the fit runs on ------------------------------------------
+    def _pass(self, p: np.ndarray, s: int, coef: dict, proj: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray, np.ndarray]:
+        """One compiled pass over segment s (:func:`._kernels.oe.oe_moments`): its
+        normal equations in the columns v = (∂φ̇/∂k1, ∂φ̇/∂k2, ∂φ̇/∂k, 1, free responses,
+        skew response) — G (7, 7), h (7,), Σw²e² — the map M (7, n_params) from those
+        columns to ∂residual/∂p, and with ``proj`` (n_params, m) the unweighted residual
+        e (n,) and v·M·proj (n, m) of every sample."""
+        k1, k2 = _k12(p)
+        seg = self.segments[s]
+        c, dc, b, x0, s0, u, du = self._start(p, s, coef)
         use_skew = self.skew and du is not None
         act = np.array([True, True, True, self.rate_bias, self.initial_state,
                         self.initial_state, use_skew])

@@ -15,8 +15,7 @@ This is the exact Jacobian of the discrete model, not a finite-difference one.
 import numba as nb
 import numpy as np
 
-#: Below this the free response is set to zero: its products would be denormal numbers.
-TINY = 1e-150
+from ...lti import foh_advance, foh_sens_advance, free_advance
 
 
 @nb.njit(cache=True)
@@ -35,6 +34,7 @@ def oe_simulate(c, dc, u, x0, s0, want_sens):  # pragma: no cover - compiled
     fr = np.zeros((n, 2))
     a = x0[0]
     b = x0[1]
+    c0, c1, c2, c3, c4, c5, c6, c7 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
     s = np.empty((3, 2))
     for j in range(3):
         s[j, 0] = s0[j, 0]
@@ -56,30 +56,13 @@ def oe_simulate(c, dc, u, x0, s0, want_sens):  # pragma: no cover - compiled
         du = u[i + 1] - ui
         if want_sens:
             for j in range(3):
-                d = dc[j]
-                p = s[j, 0]
-                q = s[j, 1]
-                s[j, 0] = (c[0] * p + c[1] * q + d[0] * a + d[1] * b + d[4] * ui
-                           + d[6] * du)
-                s[j, 1] = (c[2] * p + c[3] * q + d[2] * a + d[3] * b + d[5] * ui
-                           + d[7] * du)
+                s[j, 0], s[j, 1] = foh_sens_advance(c0, c1, c2, c3, dc[j], s[j, 0], s[j, 1],
+                                                    a, b, ui, du)
                 dy[i + 1, j] = s[j, 1]
-            g00 = c[0] * f00 + c[1] * f10
-            g10 = c[2] * f00 + c[3] * f10
-            g01 = c[0] * f01 + c[1] * f11
-            g11 = c[2] * f01 + c[3] * f11
-            f00 = g00
-            f10 = g10
-            f01 = g01
-            f11 = g11
-            if abs(f00) + abs(f10) + abs(f01) + abs(f11) < TINY:
-                # a decayed free response: exact zeros, not denormals (100× slower to use)
-                f00 = f10 = f01 = f11 = 0.0
+            f00, f10, f01, f11, _ = free_advance(c0, c1, c2, c3, f00, f10, f01, f11)
             fr[i + 1, 0] = f10
             fr[i + 1, 1] = f11
-        na = c[0] * a + c[1] * b + c[4] * ui + c[6] * du
-        b = c[2] * a + c[3] * b + c[5] * ui + c[7] * du
-        a = na
+        a, b = foh_advance(c0, c1, c2, c3, c4, c5, c6, c7, a, b, ui, du)
         x[i + 1, 0] = a
         x[i + 1, 1] = b
     return x, dy, fr
@@ -173,22 +156,11 @@ def free_forced(c, u, x0):  # pragma: no cover - compiled
     out[0, 0] = b
     out[0, 1] = 0.0
     out[0, 2] = 1.0
+    c0, c1, c2, c3, c4, c5, c6, c7 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
     for i in range(n - 1):
         ui = u[i]
-        du = u[i + 1] - ui
-        na = c[0] * a + c[1] * b + c[4] * ui + c[6] * du
-        b = c[2] * a + c[3] * b + c[5] * ui + c[7] * du
-        a = na
-        g00 = c[0] * f00 + c[1] * f10
-        g10 = c[2] * f00 + c[3] * f10
-        g01 = c[0] * f01 + c[1] * f11
-        g11 = c[2] * f01 + c[3] * f11
-        f00 = g00
-        f10 = g10
-        f01 = g01
-        f11 = g11
-        if abs(f00) + abs(f10) + abs(f01) + abs(f11) < TINY:
-            f00 = f10 = f01 = f11 = 0.0
+        a, b = foh_advance(c0, c1, c2, c3, c4, c5, c6, c7, a, b, ui, u[i + 1] - ui)
+        f00, f10, f01, f11, _ = free_advance(c0, c1, c2, c3, f00, f10, f01, f11)
         out[i + 1, 0] = b
         out[i + 1, 1] = f10
         out[i + 1, 2] = f11
@@ -305,37 +277,16 @@ def oe_moments(c, dc, u, x0, s0, du, w, y, bias, act, proj, e_out, xs_out
             break
         ui = u[i]
         dui = u[i + 1] - ui
-        np0 = c0 * p0 + c1 * q0 + d0[0] * a + d0[1] * b + d0[4] * ui + d0[6] * dui
-        q0 = c2 * p0 + c3 * q0 + d0[2] * a + d0[3] * b + d0[5] * ui + d0[7] * dui
-        p0 = np0
-        np1 = c0 * p1 + c1 * q1 + d1[0] * a + d1[1] * b + d1[4] * ui + d1[6] * dui
-        q1 = c2 * p1 + c3 * q1 + d1[2] * a + d1[3] * b + d1[5] * ui + d1[7] * dui
-        p1 = np1
-        np2 = c0 * p2 + c1 * q2 + d2[0] * a + d2[1] * b + d2[4] * ui + d2[6] * dui
-        q2 = c2 * p2 + c3 * q2 + d2[2] * a + d2[3] * b + d2[5] * ui + d2[7] * dui
-        p2 = np2
+        p0, q0 = foh_sens_advance(c0, c1, c2, c3, d0, p0, q0, a, b, ui, dui)
+        p1, q1 = foh_sens_advance(c0, c1, c2, c3, d1, p1, q1, a, b, ui, dui)
+        p2, q2 = foh_sens_advance(c0, c1, c2, c3, d2, p2, q2, a, b, ui, dui)
         if live:
-            n00 = c0 * f00 + c1 * f10
-            n10 = c2 * f00 + c3 * f10
-            n01 = c0 * f01 + c1 * f11
-            n11 = c2 * f01 + c3 * f11
-            f00 = n00
-            f10 = n10
-            f01 = n01
-            f11 = n11
-            if abs(f00) + abs(f10) + abs(f01) + abs(f11) < TINY:
-                # a decayed free response: exact zeros, not denormals (as oe_simulate)
-                f00 = f10 = f01 = f11 = 0.0
-                live = False
+            # decayed: exact zeros, and no more steps of them
+            f00, f10, f01, f11, live = free_advance(c0, c1, c2, c3, f00, f10, f01, f11)
         if skew:
             di = du[i]
-            ddi = du[i + 1] - di
-            nza = c0 * za + c1 * zb + c4 * di + c6 * ddi
-            zb = c2 * za + c3 * zb + c5 * di + c7 * ddi
-            za = nza
-        na = c0 * a + c1 * b + c4 * ui + c6 * dui
-        b = c2 * a + c3 * b + c5 * ui + c7 * dui
-        a = na
+            za, zb = foh_advance(c0, c1, c2, c3, c4, c5, c6, c7, za, zb, di, du[i + 1] - di)
+        a, b = foh_advance(c0, c1, c2, c3, c4, c5, c6, c7, a, b, ui, dui)
     g = np.empty((7, 7))
     g[0, 0], g[0, 1], g[0, 2], g[0, 3], g[0, 4], g[0, 5], g[0, 6] = \
         g00, g01, g02, g03, g04, g05, g06
@@ -395,22 +346,9 @@ def ff_moments(c, u, x0, w, y, free):  # pragma: no cover - compiled
         if i == n - 1:
             break
         ui = u[i]
-        dui = u[i + 1] - ui
-        na = c0 * a + c1 * b + c4 * ui + c6 * dui
-        b = c2 * a + c3 * b + c5 * ui + c7 * dui
-        a = na
+        a, b = foh_advance(c0, c1, c2, c3, c4, c5, c6, c7, a, b, ui, u[i + 1] - ui)
         if live:
-            n00 = c0 * f00 + c1 * f10
-            n10 = c2 * f00 + c3 * f10
-            n01 = c0 * f01 + c1 * f11
-            n11 = c2 * f01 + c3 * f11
-            f00 = n00
-            f10 = n10
-            f01 = n01
-            f11 = n11
-            if abs(f00) + abs(f10) + abs(f01) + abs(f11) < TINY:
-                f00 = f10 = f01 = f11 = 0.0
-                live = False
+            f00, f10, f01, f11, live = free_advance(c0, c1, c2, c3, f00, f10, f01, f11)
     g = np.empty((4, 4))
     g[0, 0], g[0, 1], g[0, 2], g[0, 3] = g00, g01, g02, g03
     g[1, 1], g[1, 2], g[1, 3] = g11, g12, g13
