@@ -29,7 +29,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-__all__ = ["DEFAULT_BUDGET", "ColumnSink", "is_mapped", "release", "scratch", "watch"]
+__all__ = ["DEFAULT_BUDGET", "ColumnSink", "is_mapped", "release", "scratch"]
 
 #: Bytes of float64 channels above which a record is read out of core (64 MiB: 28 min of
 #: five channels at 1 kHz).  Below it the record is held in memory.  Measured at 1 h,
@@ -49,11 +49,7 @@ _THREAD: list[threading.Thread] = []
 def _release_loop() -> None:
     while True:
         time.sleep(RELEASE_S)
-        with _LOCK:
-            maps = list(_MAPS)
-        for mm in maps:
-            release_map(mm)
-        del maps
+        release()
 
 
 def release_map(mm: mmap.mmap) -> None:
@@ -62,12 +58,6 @@ def release_map(mm: mmap.mmap) -> None:
         mm.madvise(mmap.MADV_DONTNEED)
     except (ValueError, OSError):   # closed meanwhile
         pass
-
-
-def watch(mm: mmap.mmap) -> None:
-    """Give back the resident pages of ``mm`` every :data:`RELEASE_S` seconds while it
-    lives (a file mapping only: the data stay in the file)."""
-    _register(mm)
 
 
 def _register(mm: mmap.mmap) -> None:
