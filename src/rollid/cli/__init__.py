@@ -239,17 +239,19 @@ def _print_error(text: str) -> None:
 
 
 #: glibc malloc settings of the ``rollid`` process (``mallopt``), fixed (which also stops
-#: glibc raising its mmap threshold by itself): blocks up to 1 MiB — the 0.5 MB chunk
-#: temporaries of the streamed stages (rollid.stream, result.series_blocks) — come from
-#: the heap and are reused, and up to 32 MiB of free heap top is kept; full-length arrays
-#: (29 MB per channel per hour at 1 kHz) are mapped and given back when freed, so that
-#: they do not stay resident in a fragmenting heap (a glibc that has raised its threshold
-#: keeps them).  Chosen for peak memory (issue 13 before speed).  Measured on the final
-#: code, quiet machine, `rollid identify` 1 h at 1 kHz Parquet (max RSS, user + sys CPU,
-#: one run each; the CPU varies by ±2 s from run to run): this setting 657-660 MiB,
-#: 17.9-20.9 s; glibc's default 668 MiB, 18.6 s; 4 MiB / 64 MiB 667-673 MiB, 16.9-18.3 s;
-#: 8 MiB / 128 MiB 682-683 MiB, 15.0-18.9 s; 32 MiB / 256 MiB 718 MiB, 17.5 s.
-_MALLOC = ((-3, 1 << 20), (-1, 32 << 20))      # (M_MMAP_THRESHOLD, M_TRIM_THRESHOLD)
+#: glibc raising its mmap threshold by itself): blocks up to 8 MiB — the chunk temporaries
+#: of the streamed stages (rollid.stream, result.series_blocks, 0.5 MB; the 1 Mi-sample
+#: blocks of the out-of-core readers, 8 MB) — come from the heap and are reused, and up
+#: to 64 MiB of free heap top is kept; full-length arrays (29 MB per channel per hour at
+#: 1 kHz) are mapped and given back when freed, so that they do not stay resident in a
+#: fragmenting heap (a glibc that has raised its threshold keeps them).  The earlier
+#: 1 MiB / 32 MiB mapped (and the kernel zeroed) every 1-8 MB block afresh: measured
+#: on `rollid identify` 1 h at 1 kHz Parquet (user + sys CPU, max RSS, /usr/bin/time,
+#: three runs each, alternating, load 1.8-2.8): 1 MiB / 32 MiB 12.5, 11.2, 10.8 s,
+#: 421-458 MB, 1.23 M minor faults; 8 MiB / 64 MiB 10.1, 9.7, 10.4 s, 468-479 MB,
+#: 0.22 M; 4 MiB / 64 MiB 9.9, 10.3, 10.5 s, 466-469 MB; 16 MiB / 128 MiB 10.0, 9.6 s,
+#: 496-506 MB (docs/benchmarks-memory.md has the peaks per format).
+_MALLOC = ((-3, 8 << 20), (-1, 64 << 20))      # (M_MMAP_THRESHOLD, M_TRIM_THRESHOLD)
 
 
 def _tune_malloc() -> None:

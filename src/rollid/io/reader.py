@@ -92,6 +92,7 @@ class _Channel:
     alias: Alias | None = None
     t: np.ndarray = field(default_factory=lambda: np.empty(0))
     x: np.ndarray = field(default_factory=lambda: np.empty(0))
+    peak: float = math.inf  # max |x| once cleaned
 
 
 # -- public API ------------------------------------------------------------------
@@ -162,14 +163,17 @@ def read_records(
         chans = _pick_channels(raw, given, user_units, notes, warnings)
         if ay_frame == "road":   # the hint to pass --ay-frame road has been followed
             warnings[:] = [w for w in warnings if "--ay-frame road" not in w]
+        bases = _TimeBases()
         # Everything needed is read before the file is closed (and its temporaries removed).
-        tinfo = _load_time(raw, chans, time, user_units, fs, notes, warnings)
+        tinfo = _load_time(raw, chans, time, user_units, fs, notes, warnings, bases)
     grouped: dict[str, list[str]] = {}
     for ch in chans.values():
-        _clean_channel(ch, raw, grouped, warnings)
+        _clean_channel(ch, raw, grouped, warnings, bases)
     _flush(grouped, notes)
     _plausibility(chans, warnings)
-    records = _segments(raw, chans, tinfo, fs, on_gap, max_gap, ay_frame, notes, warnings)
+    records = _segments(raw, chans, tinfo, fs, on_gap, max_gap, ay_frame, notes, warnings,
+                        bases)
+    del bases
     if check:
         records = _checked(records, src)
     return records
@@ -330,7 +334,7 @@ def _looks_like_time(name: str) -> bool:
 
 def _load_time(raw: RawData, chans: dict[str, _Channel], time: str | None,
                user_units: dict[str, str], fs: float | None, notes: list[str],
-               warnings: list[str]) -> _TimeInfo:
+               warnings: list[str], bases: _TimeBases) -> _TimeInfo:
     """Give every chosen channel its time stamps [s] (in ``ch.t``) and its values."""
     src = raw.source
     tname: str | None = None
@@ -373,7 +377,7 @@ def _load_time(raw: RawData, chans: dict[str, _Channel], time: str | None,
         for ch in chans.values():
             ch.t = np.asarray(raw.time_of(ch.name), dtype=np.float64)
             _check_time_scale(ch.t, f"MDF master of '{ch.name}'", "s", "from the file", src,
-                              ch.name)
+                              ch.name, bases)
         if master_given:
             notes.append(f"time: '{master_given}' is {raw.masters[master_given]}; each channel "
                          "on its own group's master (s)")
@@ -398,7 +402,7 @@ def _load_time(raw: RawData, chans: dict[str, _Channel], time: str | None,
     unit, text, origin = _resolve_unit(raw, "t", tname, alias, user_units, notes)
     notes.append(f"time: '{tname}' [{text}, {origin}]")
     tvals = _scaled(raw.values(tname), unit.factor, src, tname, text)
-    _check_time_scale(tvals, tname, text, origin, src, tname)
+    _check_time_scale(tvals, tname, text, origin, src, tname, bases)
     for ch in chans.values():
         tv = tvals
         if raw.time_candidates is not None and ch.x.size != tvals.size:
@@ -512,6 +516,43 @@ def _median_step(t: np.ndarray) -> float:
     return float(np.median(_diff(t), overwrite_input=True))
 
 
+@dataclass(frozen=True)
+class _Steps:
+    """The steps of a time base whose stamps are all finite and strictly increasing:
+    their median, smallest and largest (``np.median``, ``min``, ``max`` of ``np.diff(t)``)."""
+
+    median: float
+    lo: float
+    hi: float
+
+
+class _TimeBases:
+    """:class:`_Steps` of each time base of one read, found once: every channel of a file
+    usually shares one time array (3.6 M stamps at 1 h and 1 kHz), which the time-scale
+    check, each channel's order and duplicate checks and the uniformity test all read.
+    Kept for the read only (it holds the arrays it has seen)."""
+
+    def __init__(self) -> None:
+        self._seen: dict[int, tuple[np.ndarray, _Steps | None]] = {}
+
+    def of(self, t: np.ndarray) -> _Steps | None:
+        """The steps of ``t``; ``None`` if a stamp is not finite or not after the one
+        before it (the callers then take their general paths)."""
+        hit = self._seen.get(id(t))
+        if hit is not None and hit[0] is t:
+            return hit[1]
+        got = None
+        if t.size >= 2 and bool(np.isfinite(t).all()):
+            step = _diff(t)
+            lo = float(step.min())
+            if lo > 0:   # no NaN in the steps of finite stamps: increasing throughout
+                got = _Steps(float(np.median(step, overwrite_input=True)), lo,
+                             float(step.max()))
+            del step
+        self._seen[id(t)] = (t, got)
+        return got
+
+
 #: Plausible sample intervals of a vehicle measurement [s]: 10 kHz to 1 Hz.
 TIME_STEP_RANGE = (1e-4, 1.0)
 #: Time stamps beyond this many seconds are absolute (epoch) times.
@@ -519,26 +560,33 @@ EPOCH_LIKE_S = 1e8
 
 
 def _check_time_scale(t: np.ndarray, tname: str, text: str, origin: str, src: str,
-                      channel: str) -> None:
+                      channel: str, bases: _TimeBases | None = None) -> None:
     """Refuse a time channel whose unit is evidently wrong, naming the fix.
 
     A time in ms labelled s steps by 10 "s" at 100 Hz; epoch nanoseconds read as s step by
     1e7 "s".  Both would end deep in the filters with an error that names nothing."""
-    ok = np.isfinite(t)
-    finite = t if ok.all() else _take(t, ok, temporary=False)
-    del ok
-    if finite.size < 3:
-        return
-    step = _diff(finite)
-    up = step > 0
-    pos = step if up.all() else _take(step, up, temporary=True)
-    del up, step
-    if pos.size == 0:
-        return   # no increasing stamps: the per-channel checks say what is wrong
-    dt = float(np.median(pos, overwrite_input=True))   # pos is a temporary: reordered
-    del pos
+    steps = (bases or _TimeBases()).of(t)
+    if steps is not None:   # finite and increasing: the median step is the steps' median
+        if t.size < 3:
+            return
+        dt = steps.median
+        big = max(float(t[-1]), -float(t[0]))
+    else:
+        ok = np.isfinite(t)
+        finite = t if ok.all() else _take(t, ok, temporary=False)
+        del ok
+        if finite.size < 3:
+            return
+        step = _diff(finite)
+        up = step > 0
+        pos = step if up.all() else _take(step, up, temporary=True)
+        del up, step
+        if pos.size == 0:
+            return   # no increasing stamps: the per-channel checks say what is wrong
+        dt = float(np.median(pos, overwrite_input=True))   # pos is a temporary: reordered
+        del pos
+        big = max(float(np.max(finite)), -float(np.min(finite)))   # max |t| without |t|
     lo, hi = TIME_STEP_RANGE
-    big = max(float(np.max(finite)), -float(np.min(finite)))   # max |t| without |t|
     if lo <= dt <= hi:
         if big > EPOCH_LIKE_S and np.spacing(big) > dt / 100:
             raise InputError(f"time stamps of {big:.4g} s (absolute, epoch-like) cannot "
@@ -575,11 +623,15 @@ def _flush(grouped: dict[str, list[str]], notes: list[str]) -> None:
 
 
 def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
-                   warnings: list[str]) -> None:
+                   warnings: list[str], bases: _TimeBases | None = None) -> None:
     src, word = raw.source, f"{_ROLE_WORDS[ch.role]} '{ch.spec}'"
     t, x = ch.t, ch.x
-    ok = np.isfinite(t)
-    ok &= np.isfinite(x)
+    # a time base known finite and strictly increasing (and so is any subset of it) needs
+    # no order or duplicate checks
+    increasing = (bases or _TimeBases()).of(t) is not None
+    ok = np.isfinite(x)
+    if not increasing:
+        ok &= np.isfinite(t)
     nok = int(np.count_nonzero(ok))
     if nok == 0:
         raise InputError("no finite samples (all empty or NaN)", source=src, channel=ch.name)
@@ -587,6 +639,26 @@ def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
         _say(grouped, ch, f"{ok.size - nok} NaN/empty sample(s) skipped (treated as gaps)")
         t, x = _take(t, ok, temporary=False), _take(x, ok, temporary=False)
     del ok
+    if not increasing:
+        t, x = _ordered(ch, t, x, src, word, grouped, warnings)
+    if t.size < 2:
+        raise InputError(f"too short: {t.size} usable sample(s)", source=src, channel=ch.name)
+    top, bottom = float(np.max(x)), float(np.min(x))
+    _check_magnitude(ch, x, src, top, bottom)
+    # Held steering angles and speeds are how manoeuvres are driven, not clipping; only
+    # the channels the identification reads are checked.
+    clip = _clipping(x, top, bottom) if ch.role in ("ay", "roll_rate", "roll_angle") else None
+    if clip:
+        warnings.append(f"{word}: {clip} - looks saturated (sensor range exceeded); "
+                        "estimates there are biased")
+    ch.t, ch.x, ch.peak = t, x, max(top, -bottom)
+
+
+def _ordered(ch: _Channel, t: np.ndarray, x: np.ndarray, src: str, word: str,
+             grouped: dict[str, list[str]], warnings: list[str]
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """``t, x`` sorted by time (refused if the time jumps far back) and with duplicate
+    stamps merged by averaging."""
     dt = _diff(t)
     if np.any(dt < 0):
         back = dt[dt < 0]
@@ -608,16 +680,7 @@ def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
         x = np.bincount(inv, weights=x) / counts
         t = uniq
         _say(grouped, ch, f"{ndup} duplicate time stamp(s) merged by averaging")
-    if t.size < 2:
-        raise InputError(f"too short: {t.size} usable sample(s)", source=src, channel=ch.name)
-    _check_magnitude(ch, x, src)
-    # Held steering angles and speeds are how manoeuvres are driven, not clipping; only
-    # the channels the identification reads are checked.
-    clip = _clipping(x) if ch.role in ("ay", "roll_rate", "roll_angle") else None
-    if clip:
-        warnings.append(f"{word}: {clip} - looks saturated (sensor range exceeded); "
-                        "estimates there are biased")
-    ch.t, ch.x = t, x
+    return t, x
 
 
 #: Magnitudes [SI] no car reaches even with a wrong unit (mg read as m/s², deg/s read as
@@ -627,11 +690,13 @@ HARD_LIMITS = {"ay": 1e4, "roll_rate": 1e4, "roll_angle": 1e4, "speed": 1e5, "st
                "yaw_rate": 1e4, "ax": 1e4}
 
 
-def _check_magnitude(ch: _Channel, x: np.ndarray, src: str) -> None:
+def _check_magnitude(ch: _Channel, x: np.ndarray, src: str, top: float, bottom: float
+                     ) -> None:
+    """Refuse impossible magnitudes (``top``, ``bottom``: max and min of ``x``)."""
     limit = HARD_LIMITS.get(ch.role)
     if limit is None:
         return
-    peak = max(float(np.max(x)), -float(np.min(x)))   # |x| without a copy of x
+    peak = max(top, -bottom)   # |x| without a copy of x
     if peak > limit:
         i = int(np.argmax(np.abs(x)))
         fix = _IMPLAUSIBLE.get(ch.role, (0, "", ""))[2]
@@ -643,7 +708,8 @@ def _check_magnitude(ch: _Channel, x: np.ndarray, src: str) -> None:
                          source=src, channel=ch.name)
 
 
-def _clipping(x: np.ndarray) -> str | None:
+def _clipping(x: np.ndarray, top: float | None = None, bottom: float | None = None
+              ) -> str | None:
     """Describe stretches pinned at the extreme value that are entered and left steeply.
 
     A natural peak flattens out (steps into it shrink to the quantisation step, or for
@@ -651,18 +717,16 @@ def _clipping(x: np.ndarray) -> str | None:
     runs into the rail at full slope, sticks there and leaves it at full slope.  Both
     ends must be steep: a record that starts at rest (a run-in before a step) or comes to
     rest is pinned at its extreme too, but is not entered (or left) at full slope.
+    ``top``, ``bottom``: ``x.max()`` and ``x.min()`` if known.
     """
-    if x.size < 10 or np.ptp(x) == 0:
+    top = float(x.max()) if top is None else top
+    bottom = float(x.min()) if bottom is None else bottom
+    if x.size < 10 or top == bottom:   # np.ptp(x) == 0 (x is finite)
         return None
-    steps = _diff(x)
-    np.abs(steps, out=steps)
-    nz = _take(steps, steps > 0, temporary=True)
-    quantum = float(nz.min()) if nz.size else 0.0
-    # For float data the smallest step is ~1e-17: judge steepness by the usual step too.
-    steep_step = max(3 * quantum, 0.25 * _median_inplace(nz)) if nz.size else 0.0
-    del nz
+    steps = None
+    steep_step = 0.0
     found = []
-    for level in (float(x.max()), float(x.min())):
+    for level in (top, bottom):
         at = x == level
         idx = np.flatnonzero(at)
         # runs of consecutive samples at the level
@@ -673,6 +737,18 @@ def _clipping(x: np.ndarray) -> str | None:
         for s, e in zip(starts, ends, strict=True):
             if e - s + 1 < 3:
                 continue
+            if steps is None:
+                # the steps are needed only once a stretch is held (a float signal's
+                # extremes are single samples): |diff|, its smallest nonzero value and
+                # median
+                steps = _diff(x)
+                np.abs(steps, out=steps)
+                nz = _take(steps, steps > 0, temporary=True)
+                quantum = float(nz.min()) if nz.size else 0.0
+                # For float data the smallest step is ~1e-17: judge steepness by the
+                # usual step too.
+                steep_step = max(3 * quantum, 0.25 * _median_inplace(nz)) if nz.size else 0.0
+                del nz
             enter = steps[s - 1] if s > 0 else 0.0
             leave = steps[e] if e < x.size - 1 else 0.0
             if min(enter, leave) >= steep_step:
@@ -695,6 +771,8 @@ def _plausibility(chans: dict[str, _Channel], warnings: list[str]) -> None:
         if role not in _IMPLAUSIBLE or ch.x.size == 0:
             continue
         limit, why, fix = _IMPLAUSIBLE[role]
+        if ch.unit.name == fix or ch.peak <= limit:
+            continue   # no warning: its 99.9th percentile of |x| is at most max |x|
         # the |x| temporary is reordered, not copied again
         peak = float(np.percentile(_abs(ch.x), 99.9, overwrite_input=True))
         if peak > limit and ch.unit.name != fix:
@@ -761,31 +839,36 @@ def _nice_rate(f: float) -> float:
     return float(r) if r > 0 and abs(r - f) / f < 1e-3 else f
 
 
-def _uniform(t: np.ndarray, ts: float | None = None) -> bool:
+def _uniform(t: np.ndarray, ts: float | None = None, steps: _Steps | None = None) -> bool:
     """Steps within :data:`UNIFORM_TOLERANCE` of their median ``ts`` (given, or computed).
     max |dt - ts| is max(max dt - ts, ts - min dt): rounding is monotonic, so the same
-    value without the |dt - ts| temporaries."""
-    if ts is None:
-        ts = _median_step(t)
-    if not ts > 0:
-        return False
-    hi = max(float(np.max(t[i + 1:j + 1] - t[i:j])) for i, j in blocks(t.size - 1))
-    lo = min(float(np.min(t[i + 1:j + 1] - t[i:j])) for i, j in blocks(t.size - 1))
+    value without the |dt - ts| temporaries.  ``steps``: ``t``'s steps, if known."""
+    if steps is not None:
+        ts, lo, hi = steps.median, steps.lo, steps.hi
+    else:
+        if ts is None:
+            ts = _median_step(t)
+        if not ts > 0:
+            return False
+        hi = max(float(np.max(t[i + 1:j + 1] - t[i:j])) for i, j in blocks(t.size - 1))
+        lo = min(float(np.min(t[i + 1:j + 1] - t[i:j])) for i, j in blocks(t.size - 1))
     return max(hi - ts, ts - lo) / ts <= UNIFORM_TOLERANCE
 
 
 def _segments(raw: RawData, chans: dict[str, _Channel], tinfo: _TimeInfo, fs: float | None,
               on_gap: str, max_gap: float, ay_frame: str, notes: list[str],
-              warnings: list[str]) -> list[Record]:
+              warnings: list[str], bases: _TimeBases | None = None) -> list[Record]:
     src = raw.source
+    bases = bases or _TimeBases()
     steps: dict[int, float] = {}   # the median step of each distinct time base
     for c in chans.values():
         if id(c.t) not in steps:
-            steps[id(c.t)] = _median_step(c.t)
+            known = bases.of(c.t)   # cleaned stamps are increasing: known from the checks
+            steps[id(c.t)] = known.median if known is not None else _median_step(c.t)
     rate = {r: 1.0 / steps[id(c.t)] for r, c in chans.items()}
     # Pass-through: every channel on the same, already uniform time base at the wanted rate.
     same = all(_same(c.t, chans["ay"].t) for c in chans.values())
-    if same and _uniform(chans["ay"].t, steps[id(chans["ay"].t)]) and \
+    if same and _uniform(chans["ay"].t, steps[id(chans["ay"].t)], bases.of(chans["ay"].t)) and \
             (fs is None or abs(rate["ay"] - fs) / fs < 1e-6):
         t = chans["ay"].t
         notes.append(f"time base uniform at {rate['ay']:.6g} Hz: samples used as stored, "
