@@ -79,3 +79,70 @@ def test_fit_with_skew_recovers_a_simulated_model():
     assert fit.model.k == pytest.approx(1.2, rel=0.01)
     assert abs(fit.skew) < 2e-3
     assert math.isfinite(fit.cond) and fit.rel_sd["skew_s"] < 1e-3
+
+
+def _frozen_copy(x):
+    x = np.array(x, dtype=float)
+    x.setflags(write=False)
+    return x
+
+
+def test_banded_band_passes_a_read_only_signal_once_and_nothing_else():
+    from rollid import fits
+    from rollid.signals import bandpass
+
+    rng = np.random.default_rng(5)
+    x = _frozen_copy(rng.standard_normal(4000))
+    a = fits.banded(x, 100.0, 0.1, 5.0)
+    np.testing.assert_array_equal(a, bandpass(x, 100.0, 0.1, 5.0))
+    assert fits.banded(x, 100.0, 0.1, 5.0) is a                  # kept: computed once
+    assert fits.banded(x, 100.0, 0.2, 5.0) is not a              # another band
+    w = rng.standard_normal(4000)                                # writable: anyone may
+    assert fits.banded(w, 100.0, 0.1, 5.0) is not fits.banded(w, 100.0, 0.1, 5.0)
+    # an entry left by an array that died, under an id a new array now has, is not served
+    y = _frozen_copy(rng.standard_normal(4000))
+    dead = _frozen_copy(np.zeros(1))
+    key = (id(y), 100.0, 0.1, 5.0, 2)
+    fits._BANDED[key] = (__import__("weakref").ref(dead), np.zeros(4000))
+    np.testing.assert_array_equal(fits.banded(y, 100.0, 0.1, 5.0),
+                                  bandpass(y, 100.0, 0.1, 5.0))
+    for _ in range(fits.BANDED_KEEP + 2):
+        fits.banded(_frozen_copy(rng.standard_normal(500)), 100.0, 0.1, 5.0)
+    assert len(fits._BANDED) <= fits.BANDED_KEEP
+
+
+def test_fold_refit_from_the_whole_fit_finds_the_cold_starts_optimum(monkeypatch):
+    # a noisy plant, simulated 10x finer than sampled: the fold refit from the whole
+    # record's fit alone (search=False) ends where the cold starts end, near the truth
+    from rollid.signals import interleaved_folds
+    from rollid.testing import linear_drive
+
+    true = RollModel(150.0, 10.0, 1.3)
+    d = linear_drive(true, fs=100.0, duration=120.0)
+    rng = np.random.default_rng(8)
+    ay = d.ay + 0.05 * rng.standard_normal(d.ay.size)
+    rr = d.roll_rate + 2e-3 * rng.standard_normal(d.ay.size)
+    whole = fit_output_error(d.t, ay, rr)
+    fold = interleaved_folds(d.t.size, 100.0, 5.0)
+    from rollid import fits
+
+    calls = []
+    real = fits._foh_moments
+    monkeypatch.setattr(fits, "_foh_moments", lambda *a: calls.append(1) or real(*a))
+    for f in (0, 1):
+        calls.clear()
+        cold = fit_output_error(d.t, ay, rr, mask=fold != f).model
+        n_cold = len(calls)
+        calls.clear()
+        warm = fit_output_error(d.t, ay, rr, mask=fold != f, start=whole.model_in_frame,
+                                search=False).model
+        # one start, already at the optimum's doorstep: far fewer passes than two cold ones
+        assert 0 < len(calls) <= n_cold // 2
+        for a in ("k1", "k2", "k"):
+            assert getattr(warm, a) == pytest.approx(getattr(cold, a), rel=1e-5)
+            assert getattr(warm, a) == pytest.approx(getattr(true, a), rel=0.03)
+    # without a stable start, search=False still takes the cold starts
+    bad = RollModel(-1.0, 1.0, 1.0)
+    a = fit_output_error(d.t, ay, rr, mask=fold == 0, start=bad, search=False).model
+    b = fit_output_error(d.t, ay, rr, mask=fold == 0).model
+    assert (a.k1, a.k2, a.k) == (b.k1, b.k2, b.k)

@@ -269,3 +269,34 @@ def test_cli_method_oe_json(tmp_path):
     for key in CI_KEYS:
         lo, hi = m[f"{key}_ci95"]
         assert lo <= m[key] <= hi
+
+
+def test_held_out_refits_start_from_the_whole_fit_only_where_they_can_be_scored(
+        monkeypatch):
+    # a step steer: its one transient lies in one of the two training stretches; that
+    # refit starts from the whole record's fit (no grid), the other one (a steady corner,
+    # nothing to fit: not scored) keeps the start grid, so it cannot just return the start
+    import rollid.identify as ident
+    from rollid.identifiability import trains_dynamics
+    from rollid.sim import simulate
+
+    rec = simulate("suv", "step", sensor="mems", seed=1).record
+    calls = []
+    real = ident._oe_model
+
+    def spy(r, config, options, start, view_q=1, search=True):
+        calls.append((float(r.t[0]), float(r.t[-1]), search, options.get("lowpass_hz")))
+        return real(r, config, options, start, view_q, search)
+
+    monkeypatch.setattr(ident, "_oe_model", spy)
+    res = identify_record(rec, methods=("oe",))
+    assert res.identifiability["identifiable"] == "dynamic"
+    assert len(calls) == 2
+    view = ident.analysis_view(rec)
+    for t0, t1, search, lowpass in calls:
+        excited = trains_dynamics(view, (view.t >= t0) & (view.t <= t1))
+        assert search is not excited
+        # a warm refit keeps the whole fit's low-pass (a number); the grid refit finds its
+        # own ("auto", the default)
+        assert isinstance(lowpass, float) if excited else lowpass is None
+    assert {c[2] for c in calls} == {True, False}

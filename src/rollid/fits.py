@@ -10,6 +10,9 @@ verdict) use them and never each other.
 from __future__ import annotations
 
 import math
+import threading
+import weakref
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +25,7 @@ from .lti import foh_moments as _foh_moments
 from .lti import foh_prefilter as _correct
 from .model import G, RollModel
 from .policy import DEFAULT_POLICY, Policy
-from .record import InputError, Record
+from .record import InputError, Record, _frozen
 from .signals import bandpass, integrate, interleaved_folds, mean_frequency
 
 __all__ = ["GradientFit", "OutputErrorFit", "as_record", "fit_output_error", "gradient_fit",
@@ -42,6 +45,36 @@ def as_record(record: Record | None = None, t: np.ndarray | None = None,
     if t is None or ay is None or roll_rate is None:
         raise InputError("give a Record or all of t, ay and roll_rate")
     return Record(t=t, ay=ay, roll_rate=roll_rate, ay_frame=ay_frame, source=source)
+
+
+#: Band-passes of read-only signals kept by :func:`banded` (their number: a 1 h view's
+#: dynamic-band a_y and roll rate are 2.9 MB each; the check, the model choice and the
+#: held-out scores of every method band-pass those two a dozen times per record).
+BANDED_KEEP = 4
+_BANDED: OrderedDict[tuple, tuple[weakref.ref, np.ndarray]] = OrderedDict()
+_BANDED_LOCK = threading.Lock()
+
+
+def banded(x: np.ndarray, fs: float, lo: float | None, hi: float | None,
+           order: int = 2) -> np.ndarray:
+    """:func:`rollid.signals.bandpass` of ``x``, computed once for a signal nobody can
+    change (a :class:`Record`'s read-only channel, by identity while it lives; the last
+    :data:`BANDED_KEEP` are kept).  The same array as one call; callers must not change
+    it (any other ``x`` gets a fresh band-pass)."""
+    if not _frozen(x):
+        return bandpass(x, fs, lo, hi, order)
+    key = (id(x), float(fs), lo, hi, int(order))
+    with _BANDED_LOCK:
+        got = _BANDED.get(key)
+        if got is not None and got[0]() is x:
+            _BANDED.move_to_end(key)
+            return got[1]
+    y = bandpass(x, fs, lo, hi, order)
+    with _BANDED_LOCK:
+        _BANDED[key] = (weakref.ref(x), y)
+        while len(_BANDED) > BANDED_KEEP:
+            _BANDED.popitem(last=False)
+    return y
 
 
 def plausible(model: RollModel, policy: Policy = DEFAULT_POLICY) -> tuple[bool, tuple[str, ...]]:
@@ -386,7 +419,7 @@ def fit_output_error(
     band: tuple[float, float] | None = None, mask: np.ndarray | None = None,
     f_n_hint: float | None = None, skew: bool = False, max_skew: float = 0.1,
     model: RollModel | None = None, edge: float = 1.0, start: RollModel | None = None,
-    policy: Policy = DEFAULT_POLICY,
+    search: bool = True, policy: Policy = DEFAULT_POLICY,
 ) -> OutputErrorFit:
     """Fit (f_n, ζ, K0) [and a skew τ] so that G(s)·s·e^(−sτ) driven by B·a_y
     reproduces B·φ̇ (B the zero-phase band-pass on ``band``).
@@ -398,14 +431,18 @@ def fit_output_error(
     as ``at_bound``.  Only samples in ``mask`` (and not within ``edge`` s of the
     ends) enter the cost; the model is simulated over the whole record, so the
     input before a masked stretch sets its initial state.  With ``model`` given
-    only the skew is fitted; ``start`` (in the frame of ``ay``) adds a start point.
+    only the skew is fitted; ``start`` (in the frame of ``ay``) adds a start point, and
+    with ``search=False`` it is the only one (a refit on part of the record from the
+    whole record's fit, which lies in the refit's basin: the interleaved folds of
+    :func:`rollid.identifiability.cross_validate`); without a stable ``start`` the cold
+    starts are used all the same.
     """
     rec = _gate(record, ay, roll_rate, ay_frame)
     t, ay, rr, ay_frame, fs = rec.t, rec.ay, rec.roll_rate, rec.ay_frame, rec.fs
     band = policy.dynamic_band if band is None else band
     dt = 1.0 / fs
-    bu = bandpass(ay, fs, *band)
-    by = bandpass(rr, fs, *band)
+    bu = banded(ay, fs, *band)
+    by = banded(rr, fs, *band)
     w = np.ones(t.size, bool)
     ne = int(edge * fs)
     w[:ne] = False
@@ -523,14 +560,15 @@ def fit_output_error(
 
     fn0 = f_n_hint or policy.f_n_default
     starts = []
-    for f0 in ((fn0,) if fixed else (fn0, 2.5 * fn0)):
+    warm = start is not None and not fixed and start.is_stable
+    for f0 in ((fn0,) if fixed else () if warm and not search else (fn0, 2.5 * fn0)):
         p0 = [] if fixed else [math.log(2 * math.pi * min(f0, 0.9 * fn_hi)), math.log(0.4),
                                ks if ks else 1e-3]
         for tau0 in ((0.0,) if not skew else (0.0,)):
             starts.append(np.array(p0 + ([tau0] if skew else []), float))
     if not fixed:
         starts = [best_gain(p0) for p0 in starts]
-    if start is not None and not fixed and start.is_stable:
+    if warm:
         fz = min(max(start.natural_frequency, math.exp(lo[0]) * 1.01), math.exp(hi[0]) * 0.99)
         zz = min(max(start.damping_ratio, 0.021), 4.9)
         starts.insert(0, np.array([math.log(fz), math.log(zz), start.roll_gradient]

@@ -40,6 +40,7 @@ from .fits import (
     GradientFit,
     OutputErrorFit,
     as_record,
+    banded,
     fit_output_error,
     gradient_fit,
     plausible,
@@ -77,6 +78,7 @@ __all__ = [
     "plausible",
     "score_held_out",
     "static_gradient_fit",
+    "trains_dynamics",
 ]
 
 
@@ -104,16 +106,19 @@ def cross_validate(
     Returns the pooled held-out error ratio ``cv_ratio`` = SSE_dynamic / SSE_static
     (< 1: the dynamic model generalises better; nan when no pair could be scored),
     the static model's held-out R², the per-fold models (body frame) and fold energies.
-    ``fit_dynamic(t, ay, roll_rate, train_mask) -> RollModel | None`` (in the frame of
-    the a_y given) replaces the output-error fit.
+    ``start`` (in the frame of the a_y given): the whole record's output-error fit, from
+    which each fold is refitted alone (it lies in the fold's basin; without it, from the
+    cold starts of :func:`~rollid.fits.fit_output_error`).
+    ``fit_dynamic(t, ay, roll_rate, train_mask, start) -> RollModel | None`` (in the frame
+    of the a_y given) replaces the output-error fit.
     """
     rec = as_record(record if isinstance(record, Record) else None,
                     None if isinstance(record, Record) else record, ay, roll_rate,
                     ay_frame=ay_frame)
     t, ay, rr, fs = rec.t, rec.ay, rec.roll_rate, rec.fs
     band = policy.dynamic_band
-    bu = bandpass(ay, fs, *band)
-    by = bandpass(rr, fs, *band)
+    bu = banded(ay, fs, *band)
+    by = banded(rr, fs, *band)
     du = static_rate(bu, fs)
     fold = interleaved_folds(t.size, fs, policy.block_s)
     ne = int(fs)
@@ -131,9 +136,9 @@ def cross_validate(
             continue
         if fit_dynamic is None:
             m = fit_output_error(rec, mask=train, f_n_hint=f_n_hint, start=start,
-                                 policy=policy).model_in_frame
+                                 search=False, policy=policy).model_in_frame
         else:
-            m = fit_dynamic(t, ay, rr, train)
+            m = fit_dynamic(t, ay, rr, train, start)
         models.append(m)
         if energy[f] < policy.min_fold_share:
             continue
@@ -157,6 +162,23 @@ def cross_validate(
             "fold_energy": tuple(energy), "n_scored": n_scored}
 
 
+def _inner(n: int, fs: float) -> np.ndarray:
+    """The samples scored: all but a second at each end (the band-pass's transients)."""
+    ne = int(fs)
+    inner = np.zeros(n, bool)
+    inner[ne:n - ne] = True
+    return inner
+
+
+def trains_dynamics(record: Record, train: np.ndarray, policy: Policy = DEFAULT_POLICY
+                    ) -> bool:
+    """Whether the samples ``train`` hold at least ``policy.min_fold_share`` of the
+    record's band-passed a_y energy: a model fitted on less is not scored by
+    :func:`score_held_out` (nothing to fit it on)."""
+    bu = banded(record.ay, record.fs, *policy.dynamic_band)
+    return _fold_energy(bu, train & _inner(record.n, record.fs)) >= policy.min_fold_share
+
+
 def score_held_out(
     record: Record, folds: list[tuple[np.ndarray, np.ndarray, RollModel | None]], *,
     policy: Policy = DEFAULT_POLICY,
@@ -172,12 +194,10 @@ def score_held_out(
     scored.
     """
     fs = record.fs
-    bu = bandpass(record.ay, fs, *policy.dynamic_band)
-    by = bandpass(record.roll_rate, fs, *policy.dynamic_band)
+    bu = banded(record.ay, fs, *policy.dynamic_band)
+    by = banded(record.roll_rate, fs, *policy.dynamic_band)
     du = static_rate(bu, fs)
-    ne = int(fs)
-    inner = np.zeros(record.n, bool)
-    inner[ne:record.n - ne] = True
+    inner = _inner(record.n, fs)
     sse_d = sse_s = sst = 0.0
     n_scored, n_missing = 0, 0
     for train, test, m in folds:
@@ -229,7 +249,7 @@ def damping_nonlinearity(record: Record, policy: Policy = DEFAULT_POLICY) -> flo
 
     br = band(rr)
     x = np.column_stack([-band(integrate(rr, 1.0 / fs)), -br, -band(rlp ** 3),
-                         band(record.ay)])[ne:n - ne]
+                         banded(record.ay, fs, lo, hi)])[ne:n - ne]
     y = np.gradient(br, 1.0 / fs)[ne:n - ne]
     try:
         th, *_ = np.linalg.lstsq(x, y, rcond=None)

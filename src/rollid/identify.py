@@ -405,13 +405,16 @@ class _Check:
                                      "reasons": list(w.result.reasons)})
 
     def _fit_fold(self, t: np.ndarray, ay: np.ndarray, rr: np.ndarray,
-                  train: np.ndarray) -> RollModel | None:
+                  train: np.ndarray, start: RollModel | None = None) -> RollModel | None:
         # The verdict and each method's model choice cross-validate on the same folds:
-        # fit each fold's output-error model once per record, not once per question.
+        # fit each fold's output-error model once per record, not once per question (the
+        # verdict asks first, from the whole record's fit: the model choice, which asks
+        # only on a "dynamic" verdict, gets those fits)
         key = np.packbits(train).tobytes()
         if key not in self._fold_fits:
             self._fold_fits[key] = idf.fit_output_error(
-                self.view, mask=train, policy=self.policy).model_in_frame
+                self.view, mask=train, start=start, search=False,
+                policy=self.policy).model_in_frame
         return self._fold_fits[key]
 
     def _transient_fit(self) -> RollModel | None:
@@ -496,26 +499,32 @@ def _fold_stretches(record: Record, policy: Policy) -> list[tuple[float, float, 
 
 
 def _held_out(record: Record, check: _Check, fit: Callable[[Record], RollModel | None],
-              policy: Policy, on_view: bool = False) -> dict[str, Any]:
+              policy: Policy, on_view: bool = False,
+              fit_unscored: Callable[[Record], RollModel | None] | None = None
+              ) -> dict[str, Any]:
     """Score a method on blocks it never saw: ``fit`` runs the method on a sub-record and
     returns its model in the record's a_y frame (or None).  The streaming methods get
     stretches of the record at its own rate; an offline fit (``on_view``) stretches of
-    the analysis view."""
+    the analysis view.  ``fit_unscored`` (default ``fit``) runs instead on a stretch
+    without the dynamic excitation a scored fold needs
+    (:func:`rollid.identifiability.trains_dynamics`)."""
     view = check.view
     src = view if on_view else record
     folds = []
     models = []
     for a, b, ta, tb in _fold_stretches(record, policy):
         i0, i1 = np.searchsorted(src.t, [ta, tb])
+        train = (view.t >= ta) & (view.t <= tb)
+        test = (view.t >= a) & (view.t <= b)
+        run = fit if fit_unscored is None or idf.trains_dynamics(view, train, policy) \
+            else fit_unscored
         m = None
         if i1 - i0 >= 50:
             try:
-                m = fit(src.slice(int(i0), int(i1) + 1))
+                m = run(src.slice(int(i0), int(i1) + 1))
             except InputError:
                 m = None
         models.append(m)
-        train = (view.t >= ta) & (view.t <= tb)
-        test = (view.t >= a) & (view.t <= b)
         folds.append((train, test, m))
     out = idf.score_held_out(view, folds, policy=policy)
     body = [None if m is None else (model_road_to_body(m) if record.ay_frame == "road" else m)
@@ -1469,16 +1478,19 @@ def _oe_fit(record: Record, config: str, options: dict[str, Any], start: RollMod
 
 
 def _oe_model(record: Record, config: str, options: dict[str, Any],
-              start: RollModel | None, view_q: int = 1) -> RollModel | None:
+              start: RollModel | None, view_q: int = 1, search: bool = True
+              ) -> RollModel | None:
     """Method 3 on a stretch of the record (or of its analysis view, decimated by
-    ``view_q``), for its held-out score: the fit alone, without its fold cross-check."""
+    ``view_q``), for its held-out score: the fit alone, without its fold cross-check;
+    ``search=False``: from ``start`` alone, not the start grid."""
     from .offline import fit_record
 
     try:
         res = fit_record(record.ay, record.roll_rate, record.dt, ay_frame=record.ay_frame,
                          start=start, options=options,
                          edge=10 if view_q > 1 and "fit_fs" not in options else None,
-                         folds=False, residual_test=False, covariance=False)
+                         folds=False, residual_test=False, covariance=False,
+                         search=search)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError):
         return None
     m = res.model_in_frame
@@ -1506,10 +1518,21 @@ def _run_oe(record: Record, config: str, options: dict[str, Any], start: RollMod
     held = None
     if check is not None and check.verdict.verdict == "dynamic" and not res.reasons:
         # held out like the other methods: the fit re-run on stretches without the block
-        # (on the analysis view unless the user set the fit's own rate)
+        # (on the analysis view unless the user set the fit's own rate), each from the
+        # whole record's fit alone: the verdict is "dynamic", so the optimum of a
+        # training stretch with dynamic excitation lies in that fit's basin, and the start
+        # grid (~50 ms a refit at 1 h) would only find it again; the fit itself sees the
+        # training samples only.  A stretch without excitation (a step steer's steady
+        # part: not scored) keeps the grid, so that it does not just return the start.
+        # They keep the fit's low-pass, like the bootstrap refits: an "auto" cut-off comes
+        # from a_y alone, which the held-out score takes as known everywhere
         on_view = "fit_fs" not in options
-        held = _held_out(record, check, lambda r: _oe_model(
-            r, config, options, start, check.decimation if on_view else 1), policy, on_view)
+        same = {**options, "lowpass_hz": res.fit.lowpass_hz}
+        q = check.decimation if on_view else 1
+        held = _held_out(record, check,
+                         lambda r: _oe_model(r, config, same, model, q, search=False),
+                         policy, on_view,
+                         lambda r: _oe_model(r, config, options, start, q))
     out = _finish("oe", config, record, model, list(res.reasons), *hist, phi, phid,
                   res.diagnostics, check, held, policy)
     if not out.valid:

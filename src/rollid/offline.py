@@ -67,7 +67,7 @@ def fit_record(
     ay: np.ndarray, roll_rate: np.ndarray, dt: float, *, ay_frame: str = "body",
     start: RollModel | None = None, options: dict[str, Any] | None = None,
     edge: int | None = None, folds: bool = True, residual_test: bool = True,
-    covariance: bool = True,
+    covariance: bool = True, search: bool = True,
 ) -> OERecordFit:
     """Output-error fit of one record (signals in SI; a_y in ``ay_frame``).
 
@@ -77,12 +77,15 @@ def fit_record(
     ``folds`` adds the interleaved-fold refits to the diagnostics; ``residual_test``
     the residual-vs-a_y test and its warning (a held-out refit, whose model alone is
     used, needs neither); ``covariance=False`` leaves the covariance and the intervals
-    nan (the same model, for a caller that uses only it).
+    nan (the same model, for a caller that uses only it); ``search=False`` starts from
+    ``start`` alone instead of the start grid (a refit on part of a record from the whole
+    record's fit).
     """
     est = OutputError(**(options or {}))
     # one view (decimation, low-pass) for the fit, its residual test and its fold refits
     prob = est.problem([(ay, roll_rate, dt, None, edge)])
-    fit = est.fit_problem(prob.with_masks([None]), start=start, covariance=covariance)
+    fit = est.fit_problem(prob.with_masks([None]), start=start, covariance=covariance,
+                          search=search)
     reasons: list[str] = []
     if not fit.success:
         reasons.append(f"output-error fit did not converge: {fit.message}")

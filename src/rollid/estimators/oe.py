@@ -801,7 +801,9 @@ class OutputError:
         if start is not None and start.is_stable:
             pairs.append((start.k1, start.k2))
         # the grid on a coarse view (a start needs no accuracy), the winner on the fit's view
-        grid = prob.coarse(START_FS) if len(pairs) > 1 else prob
+        if len(pairs) == 1:
+            return prob.profile(*pairs[0])[1]
+        grid = prob.coarse(START_FS)
         best = min(pairs, key=lambda kk: grid.profile(*kk)[0])
         return prob.profile(*best)[1]
 
