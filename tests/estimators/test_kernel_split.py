@@ -28,14 +28,16 @@ DRIVE = truth_drive(LIGHT, 100.0, 30.0, noise_ay=0.05, noise_rate=math.radians(0
                     seed=3)
 
 OBSERVERS = {
-    "default": {},
+    # recorded with the default of then, align="central" (align="smooth", a new rule
+    # and not a split, has no digest here)
+    "central": {"align": "central"},
     "paper": "paper",
-    "explicit": {"discretization": "explicit"},
+    "explicit": {"discretization": "explicit", "align": "central"},
     "quartic": {"align": "quartic"},
     "none": {"align": "none", "filter_regressors": False},
-    "delayed": {"solver": "delayed"},
-    "forgetting": {"forgetting": 0.999, "lowpass_order": 6},
-    "dudt": {"drive": "dudt", "discretization": "explicit"},
+    "delayed": {"solver": "delayed", "align": "central"},
+    "forgetting": {"forgetting": 0.999, "lowpass_order": 6, "align": "central"},
+    "dudt": {"drive": "dudt", "discretization": "explicit", "align": "central"},
 }
 RLS = {
     "default": {},
@@ -61,10 +63,11 @@ def observer_digest(name: str) -> str:
     else:
         obs = SlidingModeObserver(0.01, LIGHT.k, 260.0, 15.6, **kw)
     out, st = obs.process(DRIVE.ay, DRIVE.roll_rate, obs.initial_state())
-    # The digests predate the state's layout tag (slot S_TAG, inserted before the filters):
-    # without it the state has the layout they were recorded with.
+    # The digests predate the state's layout tag (slot S_TAG) and the slot S_V3 (v at
+    # i − 3, for align="smooth"), both inserted before the filters: without them the
+    # state has the layout they were recorded with.
     assert st[OK.S_TAG] == OK.STATE_TAG
-    return digest([*(out[k] for k in sorted(out)), np.delete(st, OK.S_TAG)])
+    return digest([*(out[k] for k in sorted(out)), np.delete(st, [OK.S_TAG, OK.S_V3])])
 
 
 def rls_digest(name: str) -> str:
@@ -79,7 +82,7 @@ def rls_digest(name: str) -> str:
 
 
 OBSERVER_DIGESTS: dict[str, str] = {
-    'default': '1e08cf339d3f9001',
+    'central': '1e08cf339d3f9001',
     'paper': 'fedfb85feed55a25',
     'explicit': 'b1400d7b96d77074',
     'quartic': '83f20eb744e2a643',

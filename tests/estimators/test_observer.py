@@ -43,16 +43,18 @@ def rel_err(est: float, true: float) -> float:
 
 
 # -- accuracy ---------------------------------------------------------------------------
-# Bounds are 3× what the code measured on this truth (2026-12-15, worst of the ±30 %
-# nominal values, k1 or k2): end of record / last 20 s, noise-free; end, noisy seeds 1-2.
-#   light 100 Hz: 0.087 % / 0.139 %, noisy 0.089 %;  light 1 kHz: 0.0009 % / 0.0014 %, 0.029 %
-#   real  100 Hz: 0.279 % / 0.279 %, noisy 0.571 %;  real  1 kHz: 0.0028 % / 0.0028 %, 0.068 %
-CLEAN_TOL = {("light", 0.01): 0.0026, ("light", 0.001): 2.6e-5,
-             ("real-poles", 0.01): 0.0083, ("real-poles", 0.001): 8.4e-5}
-TAIL_TOL = {("light", 0.01): 0.0041, ("light", 0.001): 4.1e-5,
-            ("real-poles", 0.01): 0.0083, ("real-poles", 0.001): 8.4e-5}
-NOISY_TOL = {("light", 0.01): 0.0026, ("light", 0.001): 8.8e-4,
-             ("real-poles", 0.01): 0.017, ("real-poles", 0.001): 0.002}
+# Bounds are 3× what the code measured on this truth (2026-12-15, align="smooth", worst
+# of the ±30 % nominal values, k1 or k2; at 1 kHz at least 1e-6): end of record / last
+# 20 s, noise-free; end, noisy seeds 1-2.
+#   light 100 Hz: 0.00105 % / 0.00105 %, noisy 0.048 %;  1 kHz: 1.1e-5 % / 1.1e-5 %, 0.029 %
+#   real  100 Hz: 0.00081 % / 0.00081 %, noisy 0.294 %;  1 kHz: 1.4e-5 % / 1.4e-5 %, 0.065 %
+# (align="central", the default before: light 0.087 % / 0.139 % / 0.089 %, 1 kHz 0.0009 %;
+# real poles 0.279 % / 0.279 % / 0.571 %, 1 kHz 0.0028 %: its O(T²) error)
+CLEAN_TOL = {("light", 0.01): 3.2e-5, ("light", 0.001): 1e-6,
+             ("real-poles", 0.01): 2.5e-5, ("real-poles", 0.001): 1e-6}
+TAIL_TOL = CLEAN_TOL
+NOISY_TOL = {("light", 0.01): 0.0015, ("light", 0.001): 8.8e-4,
+             ("real-poles", 0.01): 0.0089, ("real-poles", 0.001): 0.002}
 PLANTS = {"light": LIGHT, "real-poles": REAL_POLES}
 
 
@@ -76,12 +78,12 @@ def test_default_recovers_k1_k2_noise_free(plant, dt, offset):
 
 def test_default_nominal_values_far_off():
     # The passenger-car default (k̄1 ≈ 88.8, −56 %) still identifies the light plant
-    # (measured: k1 0.099 %, k2 0.0002 %).
+    # (measured: k1 0.00016 %, k2 0.00092 %; with align="central" k1 0.099 %).
     k1, k2, k = LIGHT
     ay, rr, _ = make_plant(LIGHT, 0.01)
     out = SlidingModeObserver(0.01, k).run(ay, rr)
-    assert rel_err(out["k1"][-1], k1) < 0.003
-    assert rel_err(out["k2"][-1], k2) < 0.003
+    assert rel_err(out["k1"][-1], k1) < 2.8e-5
+    assert rel_err(out["k2"][-1], k2) < 2.8e-5
 
 
 @pytest.mark.parametrize("plant", ["light", "real-poles"])
@@ -113,8 +115,9 @@ def test_observer_state_tracks_roll_acceleration():
 
 def test_ingredients_matter_at_100hz():
     # Each change from the recipe earns its place: without it the error is far above
-    # the default's. Measured (worst of k1, k2): default 0.074 %, explicit 28 %, no
-    # alignment 22 %, unfiltered regressors 31 %, quartic alignment 0.27 %.
+    # the default's. Measured (worst of k1, k2): default 0.00105 %, explicit 28 %, no
+    # alignment 22 %, unfiltered regressors 31 %, quartic alignment 0.27 %, central
+    # alignment 0.074 %.
     k1, k2, k = LIGHT
     dt = 0.01
     ay, rr, _ = make_plant(LIGHT, dt)
@@ -124,12 +127,16 @@ def test_ingredients_matter_at_100hz():
         return max(rel_err(out["k1"][-1], k1), rel_err(out["k2"][-1], k2))
 
     best = worst()
-    assert best < 0.0022
+    assert best < 3.2e-5
     assert worst(discretization="explicit") > 0.09
     assert worst(align=False) > 0.07
     assert worst(filter_regressors=False) > 0.1
-    # on a plant simulated finer than sampled the quartic rule is the worse one
+    # on a plant simulated finer than sampled the quartic rule is the worse one: its
+    # input term is exact only for an input linear between samples
     assert 0.0009 < worst(align="quartic") < 0.0082
+    # the central rule's terms carry different O(T²) errors; the smooth rule's all the
+    # same operator (1 + T²D²/12), so its error is O(T⁴)
+    assert 0.0005 < worst(align="central") < 0.0022
 
 
 def test_paper_configuration_runs_and_is_reported():

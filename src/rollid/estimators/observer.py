@@ -56,12 +56,22 @@ What this implementation changes, and why (measured numbers in ``docs/observer.m
           = κ2·s_{n+1} + k̄1·(⟨z1⟩_n − z1_{n+1}) + k̄2·(⟨z2⟩_n − ẑ2_{n+1}) − k·(v_n − v_{n+1})/2
 
   i.e. the equivalent injection with its nominal terms moved to t_n, regressors ⟨z1⟩_n,
-  ⟨z2⟩_n (two samples of latency).  ``align="central"`` (default) uses z1_n and
+  ⟨z2⟩_n (two samples of latency).  ``align="central"`` uses z1_n and
   (s_{n+½} + s_{n−½})/2 (O(T²), one sample). The quartic rule is O(T⁴) only when the
-  input really is linear between samples; for a car, whose a_y is smooth and not
-  piecewise linear, both are O(T²), and on plants simulated 16× finer than sampled the
-  central rule was the more accurate at 50-100 Hz on a calibration set of four plants that
-  no test or benchmark uses (``docs/observer.md``), so it is the default.
+  input really is linear between samples: for a smooth input (a car's a_y) its input
+  term (u_{n+1} − u_{n−1})/(2T) = (1 + T²D²/6)·u̇ + O(T⁴) is off by T²/12·u⃛, while its
+  other three terms are all (1 + T²D²/12) applied to the exact ones, D = d/dt
+  (δ²z1/T² = (1 + T²D²/12)·ż2, Numerov's ⟨z1⟩ = (1 + T²D²/12)·z1, the 5-point ⟨z2⟩ =
+  (1 + T²D²/12)·z2, each + O(T⁴)).  ``align="smooth"`` (default) applies that same
+  operator to the input term too, by the same 5-point rule on the half-step slopes
+  v_m = (u_m − u_{m−1})/T that ⟨z2⟩ uses on s::
+
+      ⟨v⟩_n = (13·(v_n + v_{n+1}) − (v_{n−1} + v_{n+2}))/24 = (1 + T²D²/12)·u̇ + O(T⁴)
+
+  so the whole identity is the model under one operator, exact to O(T⁴) for a smooth
+  input (the central rule's terms each carry a different O(T²) error: it biased k1 by
+  −0.074 % on the light plant at 100 Hz and by −0.024 % on the coverage benchmark's
+  plant, 0.7 of the noise sd there; the smooth rule +0.0003 % and +0.0001 %).
 * **Same filter on both sides.**  The low-pass (Butterworth, ``lowpass_hz``) that turns
   the injection into b also filters the regressors, so the linear identity survives
   the filter's delay exactly (``filter_regressors=True``).
@@ -213,10 +223,10 @@ class SlidingModeObserver(FrozenSettings):
         with explicit Euler the previous sample's v is used, as a literal Euler step).
     solver : "rls" (recursive least squares on the injection; default) or "delayed"
         (the paper's 2×2 solve at t and t − T_u).
-    align : evaluate the nominal terms of the injection at a common instant: "central"
-        (= True, default; O(T²), one sample of latency), "quartic" (O(T⁴) for an input
-        linear between samples, two samples) or "none" (= False, the bare injection as in
-        eq. 30).
+    align : evaluate the nominal terms of the injection at a common instant: "smooth"
+        (= True, default; O(T⁴) for a smooth input, two samples of latency), "central"
+        (O(T²), one sample), "quartic" (O(T⁴) for an input linear between samples, two
+        samples) or "none" (= False, the bare injection as in eq. 30).
     filter_regressors : pass z1 and ẑ2 through the injection's low-pass too.
     lowpass_hz : cut-off of the Butterworth low-pass making b [Hz]; default 2·f̄_n.
     lowpass_order : its order.
@@ -244,7 +254,7 @@ class SlidingModeObserver(FrozenSettings):
         discretization: str = "implicit",
         drive: str = "u",
         solver: str = "rls",
-        align: bool | str = "central",
+        align: bool | str = "smooth",
         filter_regressors: bool = True,
         lowpass_hz: float | None = None,
         lowpass_order: int = 2,
@@ -280,10 +290,10 @@ class SlidingModeObserver(FrozenSettings):
         self.drive = _choice("drive", drive, ("u", "dudt"))
         self.solver = _choice("solver", solver, ("rls", "delayed"))
         if align is True:
-            align = "central"
+            align = "smooth"
         elif align is False:
             align = "none"
-        self.align = _choice("align", align, ("none", "central", "quartic"))
+        self.align = _choice("align", align, ("none", "central", "quartic", "smooth"))
         self.filter_regressors = bool(filter_regressors)
         fn = math.sqrt(self.k1_nominal) / (2 * math.pi)
         self.lowpass_hz = 2.0 * fn if lowpass_hz is None else _positive("lowpass_hz", lowpass_hz)
@@ -365,7 +375,7 @@ class SlidingModeObserver(FrozenSettings):
         p[_k.P_EXT_V] = 0.0
         p[_k.P_V_LAG] = self.drive == "dudt"
         p[_k.P_RLS] = self.solver == "rls"
-        p[_k.P_ALIGN] = ("none", "central", "quartic").index(self.align)
+        p[_k.P_ALIGN] = ("none", "central", "quartic", "smooth").index(self.align)
         p[_k.P_FILT_REG] = self.filter_regressors
         p[_k.P_LAMBDA] = self.forgetting
         p[_k.P_GATE] = self.gate

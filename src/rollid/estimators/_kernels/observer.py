@@ -23,7 +23,8 @@ P_IMPLICIT = 6
 P_EXT_V = 7  # 1: v supplied by the caller (drive="dudt" with dudt=...)
 P_V_LAG = 8  # 1: explicit step uses v of the previous sample (paper's eq. 23 with dv backward)
 P_RLS = 9
-P_ALIGN = 10  # 0 none, 1 central (O(T²)), 2 quartic (O(T⁴), two samples of latency)
+P_ALIGN = 10  # 0 none, 1 central (O(T²)), 2 quartic (O(T⁴) for a first-order-hold input),
+#              3 smooth (O(T⁴) for a smooth input); 2 and 3: two samples of latency
 P_FILT_REG = 11
 P_LAMBDA = 12
 P_GATE = 13
@@ -51,10 +52,11 @@ S_NUPD = 17
 S_HAVE = 18  # delayed solver: a solution exists
 S_RING_FILL = 19
 S_TAG = 20  # layout tag: STATE_TAG, so a state of another layout is refused
-S_FILT = 21  # 3 channels x n_sections x 2 (direct form II transposed)
+S_V3 = 21  # v at sample i−3 (align="smooth")
+S_FILT = 22  # 3 channels x n_sections x 2 (direct form II transposed)
 #: changes whenever the state layout does (the number is the layout's version; untagged
-#: states, before the tag, had the filters at 20)
-STATE_TAG = 1.0
+#: states, before the tag, had the filters at 20; version 1 had them at 21, without S_V3)
+STATE_TAG = 2.0
 
 
 def state_size(n_sections, delay):
@@ -122,6 +124,8 @@ def observer_process(u, z1, vext, par, sos, st, out):  # pragma: no cover - comp
     # recipe); other combinations share the generic copy.
     if implicit and not ext_v and align == 1 and filt_reg and use_rls:
         _run(u, z1, vext, par, sos, st, out, True, False, False, True, 1, True)
+    elif implicit and not ext_v and align == 3 and filt_reg and use_rls:
+        _run(u, z1, vext, par, sos, st, out, True, False, False, True, 3, True)
     elif not implicit and align == 0 and not filt_reg and not use_rls and v_lag:
         _run(u, z1, vext, par, sos, st, out, False, ext_v, True, False, 0, False)
     else:
@@ -177,8 +181,8 @@ def _explicit_step(zh1, zh2, z1_prev, zi, vv, T, ka1, ka2, k1n, k2n, k):  # prag
 
 
 @nb.njit(inline="always")
-def _injection(align, off, inj, zi, zh2_new, h1s, h2s, h3s, h4s, v_prev, vi, v2s, z1_prev,
-               z1b, z1c, T, k, k1n, k2n):  # pragma: no cover - compiled
+def _injection(align, off, inj, zi, zh2_new, h1s, h2s, h3s, h4s, v_prev, vi, v2s, v3s,
+               z1_prev, z1b, z1c, T, k, k1n, k2n):  # pragma: no cover - compiled
     """The equivalent injection b and its regressors (r1, r2) (eq. 30; aligned or bare)."""
     if align > 0:
         # s_{m+½}: the ẑ2 that equals (z1_{m+1} − z1_m)/T on the sliding set, i.e. z2
@@ -204,7 +208,15 @@ def _injection(align, off, inj, zi, zh2_new, h1s, h2s, h3s, h4s, v_prev, vi, v2s
             # 5-point rule (7/12, −1/24): both O(T⁴).
             sp = h1
             sm = h2
-            vbar = 0.5 * (v2s + v_prev)
+            if align == 2:
+                vbar = 0.5 * (v2s + v_prev)
+            else:
+                # smooth input: ∫hat·u̇ = (1 + T²D²/12)·u̇ + O(T⁴), the same operator
+                # as on the other three terms, is the 5-point rule on the half-step
+                # slopes v_m = (u_m − u_{m−1})/T, exactly as ⟨z2⟩ is on s; the plain
+                # mean (u_{n+1} − u_{n−1})/(2T) = (1 + T²D²/6)·u̇ carries an O(T²) error
+                # (exact only when u is linear between samples)
+                vbar = (13.0 * (v2s + v_prev) - (v3s + vi)) / 24.0
             r2 = (13.0 * (h1 + h2) - (h0 + h3)) / 24.0
             r1 = (z1c + 10.0 * z1b + z1_prev) / 12.0
         b = (sp - sm) / T - k * vbar + k1n * r1 + k2n * r2
@@ -428,6 +440,7 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
     cf = _coefficients(sos, nsec)
     (cnt, zh1, h1s, h2s, h3s, h4s, z1a, z1b, z1c, u_prev, v1s, v2s, th0, th1,
      p00, p01, p11, nupd, have_f, wcount) = _unpack(st)
+    v3s = st[S_V3]
     # Ring write slot w = wcount mod (m + 1) and the slot after it.
     w = wcount % nring
     wr = w + 1 if w + 1 < nring else 0
@@ -452,6 +465,7 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
         u_prev = u[0]
         v1s = vext[0] if ext_v else 0.0
         v2s = v1s
+        v3s = v1s
         cnt = 1.0
         _emit(out, 0, nan, nan, zi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
         start = 1
@@ -474,7 +488,7 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
 
         # eq. 30: the equivalent injection b = Δ1·z1 + Δ2·z2 and its regressors, low-passed
         b, r1, r2 = _injection(align, off, inj, zi, zh2_new, h1s, h2s, h3s, h4s, v_prev, vi,
-                               v2s, z1_prev, z1b, z1c, T, k, k1n, k2n)
+                               v2s, v3s, z1_prev, z1b, z1c, T, k, k1n, k2n)
         bf, sb = _cascade(nsec, cf, sb, b)
         if filt_reg:
             r1f, s1f = _cascade(nsec, cf, s1f, r1)
@@ -521,11 +535,12 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
         z1c, z1b, z1a = z1b, z1a, zi
         zh1 = zh1_new
         u_prev = ui
-        v2s, v1s = v1s, vi
+        v3s, v2s, v1s = v2s, v1s, vi
         cnt = cnt + 1.0
 
     _pack(st, cnt, zh1, h1s, h2s, h3s, h4s, z1a, z1b, z1c, u_prev, v1s, v2s, th0, th1,
           p00, p01, p11, nupd, have_f, wcount)
+    st[S_V3] = v3s
     _store_filter(st, fb, nsec, sb)
     _store_filter(st, f1, nsec, s1f)
     _store_filter(st, f2, nsec, s2f)
