@@ -10,11 +10,13 @@ unless the row says −30 %. Noisy: σ(a_y,m) = 0.05 m/s², σ(φ̇) = 0.1 °/s 
 simulated from the true a_y,m with the identified model against the true one, t ≥ 40 s,
 worst of the first 3 noisy seeds.
 
-The default's alignment rule ("central" against "quartic") was chosen on a separate
-calibration set, printed first: four other plants, the paper-like drive of
+The default's alignment rule ("smooth" against "central" and "quartic") was chosen on a
+separate calibration set, printed first: four other plants, the paper-like drive of
 ``rollid.testing.paper_like_ay`` (80 s, 2.5 m/s²), 50/100/200 Hz, nominal k̄1 −20 %,
 k̄2 +20 %, noise-free and two noise seeds (11, 12). Neither those plants nor that drive
-appear in the table below or in any test.
+appear in the table below or in any test. The rule's own (discretisation) error shows
+noise-free; with noise the worst error is mostly the noise's (each rule sees the same
+noise, so "wins" there compare the noise's error plus the rule's).
 
 Run:  python benchmarks/observer_ablation.py [--seeds N] [--write] [--out PATH]
 """
@@ -48,6 +50,7 @@ ROWS = [
     ("default, explicit Euler, drive dudt (v of the previous sample)", "default", 1.3,
      {"discretization": "explicit", "drive": "dudt"}),
     ("default, align none", "default", 1.3, {"align": "none"}),
+    ("default, align central", "default", 1.3, {"align": "central"}),
     ("default, align quartic", "default", 1.3, {"align": "quartic"}),
     ("default, regressors unfiltered", "default", 1.3, {"filter_regressors": False}),
     ("default, solver delayed", "default", 1.3, {"solver": "delayed"}),
@@ -83,25 +86,33 @@ def one(d, params, preset, factor, kw, phi_err):
     return e1, e2, ephi
 
 
+ALIGN_RULES = ("smooth", "central", "quartic")
+
+
 def calibration() -> list[str]:
-    lines = ["| rate | align | median worst error of k1, k2 | max | wins |",
-             "|---|---|---|---|---|"]
+    lines = ["| rate | align | noise-free: median worst error of k1, k2 | max | best of the "
+             "three | noisy: median | max | best |", "|---|---|---|---|---|---|---|---|"]
     for fs in (50.0, 100.0, 200.0):
-        err = {"central": [], "quartic": []}
+        err = {al: {False: [], True: []} for al in ALIGN_RULES}
         for p in CALIBRATION_PLANTS:
             for seed in (None, 11, 12):
                 d = truth_drive(RollModel(*p), fs, 80.0, amplitude=2.5, oversample=16,
                                 noise_ay=SIGMA_AY if seed else 0.0,
                                 noise_rate=SIGMA_RR if seed else 0.0, seed=seed)
-                for al in err:
+                for al in ALIGN_RULES:
                     out = SlidingModeObserver(1 / fs, p[2], 0.8 * p[0], 1.2 * p[1],
                                               align=al).run(d.ay, d.roll_rate)
-                    err[al].append(max(abs(out["k1"][-1] / p[0] - 1),
-                                       abs(out["k2"][-1] / p[1] - 1)))
-        c, q = np.array(err["central"]), np.array(err["quartic"])
-        for al, e, other in (("central", c, q), ("quartic", q, c)):
-            lines.append(f"| {fs:g} Hz | {al} | {100 * np.median(e):.3f} % | "
-                         f"{100 * e.max():.3f} % | {(e < other).sum()}/{e.size} |")
+                    err[al][seed is not None].append(max(abs(out["k1"][-1] / p[0] - 1),
+                                                         abs(out["k2"][-1] / p[1] - 1)))
+        arr = {al: {nz: np.array(v) for nz, v in e.items()} for al, e in err.items()}
+        for al in ALIGN_RULES:
+            cells = []
+            for nz in (False, True):
+                e = arr[al][nz]
+                best = np.all([e <= arr[o][nz] for o in ALIGN_RULES if o != al], axis=0)
+                cells += [f"{100 * np.median(e):.4f} %", f"{100 * e.max():.4f} %",
+                          f"{int(best.sum())}/{e.size}"]
+            lines.append(f"| {fs:g} Hz | {al} | " + " | ".join(cells) + " |")
             print(lines[-1], flush=True)
     return lines
 

@@ -157,8 +157,10 @@ def test_delayed_solver_noise_free():
     k1, k2, k = LIGHT
     ay, rr, _ = make_plant(LIGHT, 0.01)
     out = SlidingModeObserver(0.01, k, 1.3 * k1, 1.3 * k2, solver="delayed").run(ay, rr)
-    assert rel_err(out["k1"][-1], k1) < 0.017  # measured 0.58 %
-    assert rel_err(out["k2"][-1], k2) < 0.017
+    # measured 0.0068 % (0.58 % with align="central": the delayed solve is exact on an
+    # exact injection, so it shows the alignment's error)
+    assert rel_err(out["k1"][-1], k1) < 2.1e-4
+    assert rel_err(out["k2"][-1], k2) < 2.1e-4
 
 
 def test_prior_k_error_goes_into_k2():
@@ -167,7 +169,7 @@ def test_prior_k_error_goes_into_k2():
     ay, rr, _ = make_plant(LIGHT, 0.01)
     for eps in (-0.05, 0.05):
         out = SlidingModeObserver(0.01, k * (1 + eps), 1.3 * k1, 1.3 * k2).run(ay, rr)
-        assert abs((out["k2"][-1] / k2 - 1) - eps) < 2.3e-4  # measured 7.6e-5
+        assert abs((out["k2"][-1] / k2 - 1) - eps) < 2.3e-4  # measured 1.0e-4
 
 
 def test_gate_stops_drift_in_straight_driving():

@@ -64,6 +64,12 @@ def state_size(n_sections, delay):
     return S_FILT + 6 * n_sections + 3 * (delay + 1)
 
 
+# weights of align="smooth" (_injection)
+C13_24 = 13.0 / 24.0
+C1_24 = 1.0 / 24.0
+C1_12 = 1.0 / 12.0
+C10_12 = 10.0 / 12.0
+
 # Low-pass cascades of up to this many biquads (Butterworth order ≤ 8) run on scalars.
 MAX_SECTIONS = 4
 
@@ -199,6 +205,20 @@ def _injection(align, off, inj, zi, zh2_new, h1s, h2s, h3s, h4s, v_prev, vi, v2s
             vbar = 0.5 * (v_prev + vi)
             r2 = 0.5 * (sp + sm)
             r1 = z1_prev
+        elif align == 3:
+            # Common instant t_{i−2}, every term under the operator 1 + T²D²/12 of the
+            # hat-function integral (quartic below) for a smooth input: ⟨z1⟩ by
+            # Numerov's 1-10-1 weights, ⟨z2⟩ and ⟨u̇⟩ by the 5-point rule (13, −1)/24 on
+            # the half-step values s and v_m = (u_m − u_{m−1})/T.  The plain mean
+            # (u_{n+1} − u_{n−1})/(2T) of the quartic rule is (1 + T²D²/6)·u̇: an O(T²)
+            # error unless u is linear between samples.  Products by constants instead
+            # of divisions (this rule has no older digest to keep): with the three
+            # divisions the default's loop was 6 % slower than "central", now as fast.
+            sp = h1
+            sm = h2
+            vbar = C13_24 * (v2s + v_prev) - C1_24 * (v3s + vi)
+            r2 = C13_24 * (h1 + h2) - C1_24 * (h0 + h3)
+            r1 = C1_12 * (z1c + z1_prev) + C10_12 * z1b
         else:
             # Common instant t_{i−2}.  The model integrated against the hat function
             # of width 2T is exact for a first-order-hold input:
@@ -208,15 +228,7 @@ def _injection(align, off, inj, zi, zh2_new, h1s, h2s, h3s, h4s, v_prev, vi, v2s
             # 5-point rule (7/12, −1/24): both O(T⁴).
             sp = h1
             sm = h2
-            if align == 2:
-                vbar = 0.5 * (v2s + v_prev)
-            else:
-                # smooth input: ∫hat·u̇ = (1 + T²D²/12)·u̇ + O(T⁴), the same operator
-                # as on the other three terms, is the 5-point rule on the half-step
-                # slopes v_m = (u_m − u_{m−1})/T, exactly as ⟨z2⟩ is on s; the plain
-                # mean (u_{n+1} − u_{n−1})/(2T) = (1 + T²D²/6)·u̇ carries an O(T²) error
-                # (exact only when u is linear between samples)
-                vbar = (13.0 * (v2s + v_prev) - (v3s + vi)) / 24.0
+            vbar = 0.5 * (v2s + v_prev)
             r2 = (13.0 * (h1 + h2) - (h0 + h3)) / 24.0
             r1 = (z1c + 10.0 * z1b + z1_prev) / 12.0
         b = (sp - sm) / T - k * vbar + k1n * r1 + k2n * r2
