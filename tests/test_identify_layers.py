@@ -12,7 +12,7 @@ FLOORS = {
     "errors": -1, "policy": 0, "record": 0, "model": 1, "lti": 0, "result": 2, "signals": 1,
     "frames": 2,
     "fits": 3, "preprocess": 4, "identifiability": 4, "conventions": 4, "offline": 4,
-    "roll_angle": 5, "identify": 6, "stream": 1,
+    "roll_angle": 5, "identify": 6, "stream": 1, "scores": 3,
 }
 
 

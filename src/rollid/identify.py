@@ -45,6 +45,7 @@ from .result import (
     streams,
 )
 from .roll_angle import TAU_DYNAMIC, ModelChoice, RollAngleFusion, choose_model, fuse_reference
+from .scores import ScoreParts, score_series
 from .signals import decimate, decimation_factor
 from .stream import CHUNK, iter_chunks, output, run_chunked
 
@@ -174,20 +175,26 @@ def _finish(
         fused = phi_f
     else:
         fused = nan
-    # streamed by blocks where the series are (rollid.result.Lazy.iter_blocks)
-    settle = settle_times(record.t, {"k1": k1, "k2": k2, "k": k}, phi, phi_f,
-                          band=policy.settle_band, error=policy.settle_roll_error,
-                          last=last)
-    return MethodResult(
+    res = MethodResult(
         method=method, config=config, model=body if valid else None, valid=valid,
         reasons=tuple(reasons) if reasons else ("ok",), t=record.t, k1=k1, k2=k2, k=k,
-        settle=settle, roll_angle=phi, roll_rate=phid,
+        settle={}, roll_angle=phi, roll_rate=phid,
         roll_angle_final=phi_f, roll_rate_final=phid_f, roll_angle_fused=fused,
         identifiable=identifiable,
         model_used=used, gradient=gradient,
         diagnostics={**diagnostics, "rejected_model": body if not valid else None,
                      "candidate_in_record_frame": model},
     )
+    # streamed by blocks where the series are (rollid.result.Lazy.iter_blocks); the error
+    # figures' sums are gathered in the same pass (scores.ScoreParts: the series are
+    # computed once for both; the fused series only for a valid dynamic model, the final
+    # ones for any model used, as scores.used_roll_angle reads them)
+    parts = ScoreParts(record.t, score_series(res, record, used == "dynamic" and valid,
+                                              used != "none"))
+    settle = settle_times(record.t, {"k1": k1, "k2": k2, "k": k}, phi, phi_f,
+                          band=policy.settle_band, error=policy.settle_roll_error,
+                          last=last, also=parts.series, visit=parts.visit)
+    return res.replace(settle=settle, score_parts=parts)
 
 
 # The per-sample series a result gives are recomputed when read (rollid.result.Lazy): a

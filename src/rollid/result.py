@@ -42,6 +42,25 @@ def _blocks(n: int, start: int = 0):
     return ((i, min(i + BLOCK, n)) for i in range(start, n, BLOCK))
 
 
+def settled_at(settle: dict[str, float]) -> float:
+    """:attr:`MethodResult.settle_time` of the settle times ``settle``."""
+    vals = list(settle.values())
+    return math.nan if any(math.isnan(v) for v in vals) else max(vals)
+
+
+def window_start(t: np.ndarray, settle: dict[str, float], t_from: float | None = None,
+                 final: bool = False) -> float:
+    """:meth:`MethodResult.error_start` of a method with time base ``t`` and settle times
+    ``settle``."""
+    if t_from is not None:
+        return float(t_from)
+    start = float(t[0])
+    if final:
+        return start
+    ts = settled_at(settle) + SETTLE_MARGIN
+    return start if math.isnan(ts) else max(start, float(ts))
+
+
 def _when(t: np.ndarray, last: int) -> float:
     """The time after the last sample ``last`` outside a band: ``t[0]`` when there is none
     (-1), nan when it is the record's last sample (never settled)."""
@@ -79,7 +98,9 @@ def roll_settle_time(t: np.ndarray, online: Any, final: Any,
 
 def settle_times(t: np.ndarray, histories: dict[str, Any], online: Any, final: Any, *,
                  band: float = SETTLE_BAND, error: float = SETTLE_ROLL_ERROR,
-                 last: dict[str, float] | None = None) -> dict[str, float]:
+                 last: dict[str, float] | None = None, also: Sequence[Any] = (),
+                 visit: Callable[[int, tuple[Any, ...], dict[str, float]], None] | None = None
+                 ) -> dict[str, float]:
     """The settle times of one method, the one definition every output uses.
 
     Per parameter (``k1``, ``k2``, ``k``): the time after which its online history stays
@@ -94,6 +115,11 @@ def settle_times(t: np.ndarray, histories: dict[str, Any], online: Any, final: A
     1 kHz needs no full-length copy, and a streamed series is never held whole.
     ``last``: the histories' last samples when the caller has them (the final values of
     the run that streams them): the first pass then reads only ``final``.
+
+    ``also``, ``visit``: further series streamed beside the second pass (when there is
+    one), and ``visit(start, blocks of also, settle times as far as known)`` called per
+    block: other figures of the same series are gathered in the same pass
+    (:func:`rollid.scores.method_scores`'s, by ``identify._finish``).
     """
     t = np.asarray(t)
     n = t.size
@@ -119,23 +145,30 @@ def settle_times(t: np.ndarray, histories: dict[str, Any], online: Any, final: A
     peak = float(np.max(peaks)) if peaks else math.nan
     rtol = error * peak if roll and peak > 0 and math.isfinite(peak) else None
     hits = [-1] * (len(src) + 1)
+
+    def settled() -> dict[str, float]:
+        out = {name: _when(t, hits[j]) if tols[j] is not None else math.nan
+               for j, name in enumerate(names)}
+        out["roll_angle"] = _when(t, hits[-1]) if rtol is not None else math.nan
+        return out
+
     if rtol is not None or any(x is not None for x in tols):
         stream = [s if tol is not None else None for s, tol in zip(src, tols, strict=True)]
         stream += [online, final] if rtol is not None else [None, None]
-        for i, b in series_blocks(stream, n):
+        m = len(stream)
+        for i, b in series_blocks([*stream, *also], n):
             for j, tol in enumerate(tols):
                 if tol is not None:
                     k = np.flatnonzero(~(np.abs(b[j] - ends[j]) <= tol))
                     if k.size:
                         hits[j] = i + int(k[-1])
             if rtol is not None:
-                k = np.flatnonzero(~(np.abs(b[-2] - b[-1]) <= rtol))
+                k = np.flatnonzero(~(np.abs(b[m - 2] - b[m - 1]) <= rtol))
                 if k.size:
                     hits[-1] = i + int(k[-1])
-    out = {name: _when(t, hits[j]) if tols[j] is not None else math.nan
-           for j, name in enumerate(names)}
-    out["roll_angle"] = _when(t, hits[-1]) if rtol is not None else math.nan
-    return out
+            if visit is not None:
+                visit(i, b[m:], settled())
+    return settled()
 
 
 # -- per-sample series that are not kept ---------------------------------------------------
@@ -407,14 +440,34 @@ class ErrorFigures:
         }
 
 
+def start_index(t: np.ndarray, t_from: float) -> int:
+    """The first sample of a window from ``t_from`` [s] on (``t.size`` for nan): ``t``
+    increases, so the window is a suffix of the record."""
+    return int(np.searchsorted(t, t_from, side="left")) if t_from == t_from else t.size
+
+
+def error_part(i0: int, i: int, ref: np.ndarray, est: np.ndarray, dref: np.ndarray | None,
+               dest: np.ndarray | None) -> tuple[int, float, float, float | None] | None:
+    """One block's share of :class:`ErrorSums` (the block's samples ``i, i + 1, ...``; the
+    window from sample ``i0``): samples, max |e|, Σe², max |ė| (``None`` without rates),
+    or ``None`` for a block before the window."""
+    a = max(0, i0 - i)
+    if a >= ref.size:
+        return None
+    e = ref[a:] - est[a:]
+    edmax = None
+    if dref is not None and dest is not None:
+        edmax = float(np.max(np.abs(dref[a:] - dest[a:])))
+    return e.size, float(np.max(np.abs(e))), float(np.dot(e, e)), edmax
+
+
 class ErrorSums:
     """The sums behind :class:`ErrorFigures`, gathered block by block (so that the figures
     of several series come from one pass over them: :func:`rollid.scores.method_scores`)."""
 
     def __init__(self, t: np.ndarray, t_from: float) -> None:
         self.t_from = t_from
-        # t increases: the window is a suffix of the record
-        self.i0 = int(np.searchsorted(t, t_from, side="left")) if t_from == t_from else t.size
+        self.i0 = start_index(t, t_from)
         self.n = 0
         self.emax: list[float] = []
         self.edmax: list[float] = []
@@ -423,15 +476,18 @@ class ErrorSums:
     def add(self, i: int, ref: np.ndarray, est: np.ndarray, dref: np.ndarray | None,
             dest: np.ndarray | None) -> None:
         """Samples ``i, i + 1, ...`` of the reference and estimate (roll angle, rate)."""
-        a = max(0, self.i0 - i)
-        if a >= ref.size:
+        self.take(error_part(self.i0, i, ref, est, dref, dest))
+
+    def take(self, part: tuple[int, float, float, float | None] | None) -> None:
+        """Add one block's :func:`error_part` (blocks in the order of the record)."""
+        if part is None:
             return
-        e = ref[a:] - est[a:]
-        self.n += e.size
-        self.emax.append(float(np.max(np.abs(e))))
-        self.ss += float(np.dot(e, e))
-        if dref is not None and dest is not None:
-            self.edmax.append(float(np.max(np.abs(dref[a:] - dest[a:]))))
+        n, emax, ss, edmax = part
+        self.n += n
+        self.emax.append(emax)
+        self.ss += ss
+        if edmax is not None:
+            self.edmax.append(edmax)
 
     def figures(self, peak: float) -> ErrorFigures:
         """The figures, ``peak`` = max |reference| over the whole record."""
@@ -538,6 +594,11 @@ class MethodResult:
     gradient: float = math.nan
     diagnostics: dict[str, Any] = field(default_factory=dict)
     uncertainty: dict[str, Any] = field(default_factory=dict)
+    #: :func:`rollid.scores.method_scores`'s sums, gathered block by block in the pass
+    #: that found the settle times (``identify._finish``): used only while they are for
+    #: this result's very series and window (checked), else the figures take a pass of
+    #: their own.
+    score_parts: Any = field(default=None, repr=False, compare=False)
 
     def replace(self, **changes: Any) -> MethodResult:
         """A copy with some fields changed; series given lazily stay lazy
@@ -559,8 +620,7 @@ class MethodResult:
     def settle_time(self) -> float:
         """Time [s] by which the method has settled: its parameters within their band
         and its online roll angle within its error (max over :attr:`settle`)."""
-        vals = list(self.settle.values())
-        return math.nan if any(math.isnan(v) for v in vals) else max(vals)
+        return settled_at(self.settle)
 
     def error_start(self, t_from: float | None = None, final: bool = False) -> float:
         """The one definition of where error figures begin [s, record time].
@@ -570,13 +630,7 @@ class MethodResult:
         (the whole record when a method never settles); for the final model's roll
         angle, which uses no pre-settle parameter, the whole record.
         """
-        if t_from is not None:
-            return float(t_from)
-        start = float(self.t[0])
-        if final:
-            return start
-        ts = self.settle_time + SETTLE_MARGIN
-        return start if math.isnan(ts) else max(start, float(ts))
+        return window_start(self.t, self.settle, t_from, final)
 
     def errors(
         self, roll_angle_ref: np.ndarray, roll_rate_ref: np.ndarray | None = None,

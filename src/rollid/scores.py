@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .record import InputError
+from .record import InputError, Record
 from .result import (
     SETTLE_BAND,
     SETTLE_MARGIN,
@@ -24,8 +24,11 @@ from .result import (
     Identification,
     MethodResult,
     error_figures,
+    error_part,
     peak_abs,
     series_blocks,
+    start_index,
+    window_start,
 )
 
 __all__ = ["ERROR_WINDOW", "ROAD_ERROR_WINDOW", "SETTLED", "MethodScores", "method_scores",
@@ -115,20 +118,31 @@ def _flags(x: Any, n: int) -> tuple[bool, bool]:
     return some, every
 
 
+def _residual_part(i0: int, i: int, a: np.ndarray, b: np.ndarray
+                   ) -> tuple[bool, float] | None:
+    """One block's share of :class:`_Residual` (any |a − b| finite, its max ignoring nan),
+    ``None`` for a block before the window from sample ``i0``."""
+    k = max(0, i0 - i)
+    if k >= a.size:
+        return None
+    e = np.abs(a[k:] - b[k:])
+    return bool(np.isfinite(e).any()), float(np.max(e, where=~np.isnan(e), initial=0.0))
+
+
 class _Residual:
     """max |φ̇ − φ̂̇| over ``t >= t0``, ignoring nan (nan when no sample is finite)."""
 
     def __init__(self, t: np.ndarray, t0: float) -> None:
-        self.i0 = int(np.searchsorted(t, t0, side="left")) if t0 == t0 else t.size
+        self.i0 = start_index(t, t0)
         self.peak, self.finite = 0.0, False
 
     def add(self, i: int, a: np.ndarray, b: np.ndarray) -> None:
-        k = max(0, self.i0 - i)
-        if k >= a.size:
-            return
-        e = np.abs(a[k:] - b[k:])
-        self.finite = self.finite or bool(np.isfinite(e).any())
-        self.peak = max(self.peak, float(np.max(e, where=~np.isnan(e), initial=0.0)))
+        self.take(_residual_part(self.i0, i, a, b))
+
+    def take(self, part: tuple[bool, float] | None) -> None:
+        if part is not None:
+            self.finite = self.finite or part[0]
+            self.peak = max(self.peak, part[1])
 
     def value(self) -> float:
         return math.degrees(self.peak) if self.finite else math.nan
@@ -143,45 +157,129 @@ def _max_abs_difference(a: np.ndarray, b: np.ndarray, t: np.ndarray, t0: float) 
     return acc.value()
 
 
+def score_series(r: MethodResult, record: Record, fused: bool, final: bool
+                 ) -> tuple[Any, ...]:
+    """The series :func:`method_scores` reads, side by side (``None`` where not read):
+    k, the online roll angle and rate, the fused roll angle (``fused``: for a valid
+    dynamic model), the final roll angle and rate (``final``: for a model used), the
+    reference roll angle and the measured roll rate."""
+    has_ref = record.roll_angle is not None
+    fin = [r.source("roll_angle_final"), r.source("roll_rate_final")] \
+        if has_ref and final else [None, None]
+    return (r.source("k"), r.source("roll_angle"), r.source("roll_rate"),
+            r.source("roll_angle_fused") if has_ref and fused else None, *fin,
+            record.roll_angle, record.roll_rate)
+
+
+class ScoreParts:
+    """:func:`method_scores`'s sums, gathered block by block (:meth:`add`), each block
+    from the start of the online window as known when it was read: the pass that finds
+    the settle times (``identify._finish``, :func:`rollid.result.settle_times`) gathers
+    them while the window still moves with the settle times.  :meth:`take` hands them
+    to the figures only if every block was read with the final window's start, so the
+    figures are the same sums in the same order as one pass over that window."""
+
+    def __init__(self, t: np.ndarray, series: tuple[Any, ...]) -> None:
+        self.t, self.series = t, series
+        self.ran = self.phi_any = False
+        self.fused_ok = self.final_ok = True
+        # per block: start, size, online window start, final window start, the parts
+        self.blocks: list[tuple[int, int, int, int, tuple[Any, ...]]] = []
+
+    def visit(self, i: int, blocks: tuple[np.ndarray | None, ...],
+              settle: dict[str, float]) -> None:
+        """``settle_times``'s per-block call: the window from the settle times so far."""
+        self.add(i, blocks, start_index(self.t, window_start(self.t, settle)),
+                 start_index(self.t, window_start(self.t, settle, final=True)))
+
+    def add(self, i: int, blocks: tuple[np.ndarray | None, ...], i0: int, i0_final: int
+            ) -> None:
+        k, phi, phid, fu, phf, phdf, a, ad = blocks
+        self.ran = self.ran or bool(np.isfinite(k).any())
+        # parts: residual, then online, fused, final errors (None where not read)
+        parts: tuple[Any, ...] = (_residual_part(i0, i, ad, phid),)
+        if a is not None:
+            self.phi_any = self.phi_any or bool(np.isfinite(phi).any())
+            on = error_part(i0, i, a, phi, ad, phid)
+            fus = fin = None
+            if fu is not None:
+                self.fused_ok = self.fused_ok and bool(np.isfinite(fu).all())
+                fus = error_part(i0, i, a, fu, None, None)
+            if phf is not None:
+                self.final_ok = self.final_ok and bool(np.isfinite(phf).all())
+                fin = error_part(i0_final, i, a, phf, ad, phdf)
+            parts += (on, fus, fin)
+        self.blocks.append((i, ad.size, i0, i0_final, parts))
+
+    def fits(self, r: MethodResult, series: tuple[Any, ...]) -> bool:
+        """Gathered over the whole of these very series (identity: a result whose series
+        were replaced does not fit)."""
+        at = 0
+        for i, size, *_ in self.blocks:
+            if i != at:
+                return False
+            at += size
+        return (at == r.t.size and r.t is self.t and len(series) == len(self.series)
+                and all(x is None or x is y for x, y in zip(series, self.series, strict=True)))
+
+    def take(self, resid: _Residual, sums: list[ErrorSums | None]) -> bool:
+        """Add the parts to ``resid`` and ``sums`` (online, fused, final; ``None`` where
+        not wanted; empty without a reference), if every block was read with their
+        windows' starts (a block's part depends only on where in it the window starts)."""
+        def cut(i: int, size: int, start: int) -> int:
+            return min(max(start - i, 0), size)
+
+        wants = [resid, *sums]
+        for i, size, i0, i0_final, _ in self.blocks:
+            used = (i0, i0, i0, i0_final)   # residual, online, fused, final
+            for j, acc in enumerate(wants):
+                # a block before the window adds nothing, whatever start it was read with
+                if acc is not None and cut(i, size, acc.i0) < size and \
+                        cut(i, size, used[j]) != cut(i, size, acc.i0):
+                    return False
+        for i, size, *_, parts in self.blocks:
+            for acc, part in zip(wants, parts, strict=False):
+                if acc is not None and cut(i, size, acc.i0) < size:
+                    acc.take(part)
+        return True
+
+
 def method_scores(r: MethodResult, ident: Identification, t_from: float | None = None
                   ) -> MethodScores:
     """Error figures of one method; ``t_from`` [s, record time] overrides every window.
 
     One pass over the method's series by blocks (:func:`rollid.result.series_blocks`):
-    a series that is computed when read (``Lazy``) is streamed, never held whole."""
+    a series that is computed when read (``Lazy``) is streamed, never held whole; or
+    none, when the pass that found the settle times gathered the same sums
+    (:class:`ScoreParts`)."""
     rec = ident.record
     used = used_roll_angle(r)
     notes: list[str] = []
     n = r.t.size
     t0 = r.error_start(t_from)
-    ref, dref = rec.roll_angle, rec.roll_rate
+    ref = rec.roll_angle
     has_ref = ref is not None
     dynamic = used.model_used == "dynamic"
     final_used = used.model_used != "none"
-    src = [r.source(k) for k in ("k", "roll_angle", "roll_rate")]
-    fused_src = r.source("roll_angle_fused") if has_ref and dynamic else None
-    final_src = [r.source("roll_angle_final"), r.source("roll_rate_final")] \
-        if has_ref and final_used else [None, None]
+    series = score_series(r, rec, dynamic, final_used)
+    fused_src = series[3]
     resid = _Residual(r.t, t0)
     online = ErrorSums(r.t, t0)
     fused = ErrorSums(r.t, t0)
     final = ErrorSums(r.t, r.error_start(t_from, final=True))
-    ran = phi_any = False
-    fused_ok = final_ok = True
-    for i, (k, phi, phid, fu, phf, phdf, a, ad) in series_blocks(
-            [*src, fused_src, *final_src, ref if has_ref else None, dref], n):
-        ran = ran or bool(np.isfinite(k).any())
-        resid.add(i, ad, phid)
-        if not has_ref:
-            continue
-        phi_any = phi_any or bool(np.isfinite(phi).any())
-        online.add(i, a, phi, ad, phid)
-        if fu is not None:
-            fused_ok = fused_ok and bool(np.isfinite(fu).all())
-            fused.add(i, a, fu, None, None)
-        if phf is not None:
-            final_ok = final_ok and bool(np.isfinite(phf).all())
-            final.add(i, a, phf, ad, phdf)
+    wanted = [online, fused if series[3] is not None else None,
+              final if series[4] is not None else None] if has_ref else []
+    # the sums of the settle pass, when they are this result's; else a pass of our own
+    parts = r.score_parts
+    if not (isinstance(parts, ScoreParts) and parts.fits(r, series)
+            and parts.take(resid, wanted)):
+        parts = ScoreParts(r.t, series)
+        for i, b in series_blocks(series, n):
+            parts.add(i, b, resid.i0, final.i0)
+        ok = parts.take(resid, wanted)
+        assert ok   # read with these very windows
+    ran, phi_any, fused_ok, final_ok = parts.ran, parts.phi_any, parts.fused_ok, \
+        parts.final_ok
     if not r.valid and ran:
         notes.append("online estimate: no valid dynamic model (reasons above), so it and "
                      "its figures are not results")
