@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Iterator, Sequence
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -594,7 +593,15 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     # (settle times, error figures) and computed whole only for an output that reads them
     # (the final k1, k2, k are the histories' last samples: settle_times needs no pass
     # over the histories to find them)
-    last, state = run_chunked(est, record.ay, record.roll_rate, ("k1", "k2", "k"), last=True)
+    # ... and the same run gathers what the covariance reads of it (no second run)
+    flags = _RLSFlags(est, record.n)
+    last = {"k1": math.nan, "k2": math.nan, "k": math.nan}
+    state = est.initial_state()
+    for i, out, after in iter_chunks(est, record.ay, record.roll_rate):
+        flags.add(i, out)
+        state = after
+        if out.k1.size:
+            last = {"k1": float(out.k1[-1]), "k2": float(out.k2[-1]), "k": float(out.k[-1])}
     series = Lazy(_rls_rows, est, record)
     model, why = est.model(state)
     reasons = [] if model is not None else [why]
@@ -610,8 +617,9 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
                   policy, last)
     if model is None:
         return res
-    cov, cdiag = est.estimate_covariance(record.ay, record.roll_rate, _rls_flags(est, record),
-                                         state, k_influence=keep is not None)
+    cov, cdiag = est.estimate_covariance(record.ay, record.roll_rate, flags, state,
+                                         k_influence=keep is not None)
+    del flags
     if keep is not None and "k_influence" in cdiag:
         keep["k_influence"] = cdiag.pop("k_influence")
     b = None
@@ -625,22 +633,33 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     return _with_uncertainty(res, record, cov, RLS_BASIS, b)
 
 
-def _rls_flags(est: RecursiveLeastSquares, record: Record) -> SimpleNamespace:
-    """What the RLS covariance reads of a run, from a second run in chunks (the same
-    numbers): ``updated`` and ``forgetting`` at the regression samples only (every
-    ``decimation``-th input sample), not held beside the series (at 100 Hz of a 1 kHz
-    record: 3 MB instead of 33)."""
-    q = est.decimation
-    m = -(-record.n // q)
-    updated = np.empty(m, bool)
-    forgetting = np.empty(m)
-    for i, out, _ in iter_chunks(est, record.ay, record.roll_rate):
-        j0 = -(-i // q)                 # the first regression sample in this chunk
-        sel = slice(j0 * q - i, None, q)
+class _RLSFlags:
+    """What the RLS covariance reads of a run, gathered chunk by chunk as the run goes
+    (``add(start, outputs)``): ``updated`` and ``forgetting`` at the regression samples
+    only (every ``decimation``-th input sample), not held beside the series (at 100 Hz of
+    a 1 kHz record: 3 MB instead of 33)."""
+
+    def __init__(self, est: RecursiveLeastSquares, n: int) -> None:
+        self.q = est.decimation
+        m = -(-int(n) // self.q)
+        self.updated = np.zeros(m, bool)
+        self.forgetting = np.ones(m)
+
+    def add(self, i: int, out: Any) -> None:
+        j0 = -(-i // self.q)                 # the first regression sample in this chunk
+        sel = slice(j0 * self.q - i, None, self.q)
         vals = out.updated[sel]
-        updated[j0:j0 + vals.size] = vals > 0.5
-        forgetting[j0:j0 + vals.size] = out.forgetting[sel]
-    return SimpleNamespace(updated=updated, forgetting=forgetting)
+        self.updated[j0:j0 + vals.size] = vals > 0.5
+        self.forgetting[j0:j0 + vals.size] = out.forgetting[sel]
+
+
+def _rls_flags(est: RecursiveLeastSquares, record: Record) -> _RLSFlags:
+    """:class:`_RLSFlags` of a whole-record run, from a run of its own in chunks (the same
+    numbers as the flags gathered by the run that made the estimate)."""
+    flags = _RLSFlags(est, record.n)
+    for i, out, _ in iter_chunks(est, record.ay, record.roll_rate):
+        flags.add(i, out)
+    return flags
 
 
 #: How the online methods' intervals are formed (``uncertainty["basis"]``).
