@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from rollid.estimators.observer import REGRESSION_OUTPUTS, SlidingModeObserver, _Replay
+from rollid.estimators import observer as observer_module
+from rollid.estimators.observer import SlidingModeObserver
 from rollid.estimators.rls import RecursiveLeastSquares
 from rollid.identify import _rls_flags
 from rollid.model import RollModel
@@ -17,6 +18,7 @@ from rollid.testing import linear_drive
 from rollid.uncertainty import (
     WIDE_COLUMNS,
     Columns,
+    _lagged_meat,
     input_correlation,
     spectral_meat,
     spectral_meat_blocks,
@@ -83,18 +85,86 @@ def test_input_correlation_matches_its_direct_covariance():
     assert res["p"] < 1e-6          # the residual holds u lagged by 0.2 s: found
 
 
-def test_observer_replay_gives_the_whole_runs_outputs(drive_1k):
+@pytest.mark.parametrize("gaps", [0, 3, 40])
+def test_lagged_meat_equals_the_meat_of_the_lag_columns(gaps):
+    # the few-transform form of input_correlation's covariance (uncertainty._lagged_meat:
+    # two series and the columns' ends) against the lag columns formed and transformed one
+    # by one, on windowed segments with left-out stretches (40 of them: more column ends
+    # than the form takes, the column-by-column path per segment)
+    rng = np.random.default_rng(20 + gaps)
+    n, dt, seg = 26000, 0.01, 60.0
+    u = np.convolve(rng.standard_normal(n), np.ones(15) / 15, "same")
+    r = 0.1 * rng.standard_normal(n) + 0.05 * np.roll(u, 20)
+    keep = np.ones(n, bool)
+    keep[:10] = keep[-7:] = False
+    for g in rng.integers(0, n - 400, gaps):
+        keep[g:g + rng.integers(1, 400)] = False
+    uc = np.where(keep, u - u[keep].mean(), 0.0)
+    rr = np.where(keep, r, 0.0)
+    lags = np.arange(0, 200, 5)
+
+    def block(a, b):
+        x = np.zeros((b - a, lags.size))
+        for j, lg in enumerate(lags):
+            lo = max(a - lg, 0)
+            x[lo + lg - a:, j] = uc[lo:b - lg]
+        x[~keep[a:b]] = 0.0
+        return x, rr[a:b]
+
+    n_eff = int(keep.sum())
+    direct = spectral_meat_blocks(block, n, lags.size, dt, n_eff=n_eff, segment_s=seg)
+    fast = _lagged_meat(uc, keep, rr, lags, dt, n_eff, seg,
+                        lambda a, b: (Columns.of(block(a, b)[0]), rr[a:b]))
+    np.testing.assert_allclose(fast, direct, rtol=1e-9, atol=1e-11 * abs(direct).max())
+
+
+def test_observer_rows_gathered_by_the_run_equal_a_second_run(drive_1k):
+    # the rows the estimate's own run gathers (identify._run_smo) give the covariance of
+    # the observer re-run for it, to the last bit
     ay, rr = _noisy(drive_1k, 1)
     obs = SlidingModeObserver(1e-3, TRUE.k)
-    whole = obs.run(ay, rr)
-    rep = _Replay(obs, ay, rr, REGRESSION_OUTPUTS, chunk=5000)
-    # increasing, overlapping, a range across chunk ends, the record's end, then back
-    for a, b in [(0, 10), (5, 12000), (9000, 9001), (9000, 31234), (100000, ay.size),
-                 (0, 7), (64000, 70000)]:
-        got = rep(a, b)
-        for name, v in zip(REGRESSION_OUTPUTS, got, strict=True):
-            np.testing.assert_array_equal(v, whole[name][a:b])
-    assert rep.runs == 2            # once through, and once more for the range at 0
+    rows = obs.covariance_rows(ay.size)
+    state = obs.initial_state()
+    for a in range(0, ay.size, 1 << 16):
+        out, state = obs.process(ay[a:a + (1 << 16)], rr[a:a + (1 << 16)], state)
+        rows.add(out)
+    final = {"k1": out["k1"][-1:], "k2": out["k2"][-1:]}
+    assert rows.q == 10
+    gathered, dg = obs.estimate_covariance(ay, rr, final, k_var=1e-6, rows=rows)
+    rerun, dr = obs.estimate_covariance(ay, rr, final, k_var=1e-6)
+    assert np.all(np.isfinite(gathered))
+    np.testing.assert_array_equal(gathered, rerun)
+    assert dg == dr
+
+
+@pytest.mark.parametrize("forgetting", [1.0, 0.9999])
+def test_observer_meat_on_the_decimated_grid_equals_the_full_rate_one(drive_1k, forgetting,
+                                                                      monkeypatch):
+    # at 1 kHz the meat's spectral sums run on a 100 Hz grid of the decimated regression
+    # (its filter's response divided out, q² per pair of grid points, q per point of the
+    # cross term with Method 1's k); the same sums over every sample agree to 1e-5 (the
+    # regression's residual is broadband: a grid without the filter, or without q², is
+    # off by a factor 2 or 100)
+    ay, rr = _noisy(drive_1k, 4)
+    rec = Record(drive_1k.t, ay, rr)
+    est = RecursiveLeastSquares(rec.dt)
+    out, state = est.run(ay, rr)
+    cov_k, dk = est.estimate_covariance(ay, rr, out, state, k_influence=True)
+    obs = SlidingModeObserver(1e-3, TRUE.k, forgetting=forgetting)
+    o = obs.run(ay, rr)
+    final = {"k1": o["k1"][-1:], "k2": o["k2"][-1:]}
+    assert obs._cov_step() == 10
+    grid, dg = obs.estimate_covariance(ay, rr, final, k_var=float(cov_k[2, 2]),
+                                       k_influence=dk["k_influence"])
+    monkeypatch.setattr(observer_module, "COV_FS", 1e9)
+    assert obs._cov_step() == 1
+    full, df = obs.estimate_covariance(ay, rr, final, k_var=float(cov_k[2, 2]),
+                                       k_influence=dk["k_influence"])
+    np.testing.assert_allclose(grid, full, rtol=1e-5, atol=1e-5 * math.sqrt(
+        full[0, 0] * full[1, 1]))
+    np.testing.assert_allclose(dg["k_cross"], df["k_cross"], rtol=1e-2)
+    assert dg["residual_rms"] == pytest.approx(df["residual_rms"], rel=1e-12)
+    assert dg["n_updates"] == df["n_updates"]
 
 
 @pytest.mark.parametrize("forgetting", [1.0, 0.9999])

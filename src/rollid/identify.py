@@ -861,8 +861,14 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
     else:
         obs = SlidingModeObserver(record.dt, k, **options)
     # the final k1, k2 only: the result's series are streamed when a figure needs them
-    # (settle times, error figures) and computed whole only for an output that reads them
-    last, _ = run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2"), last=True)
+    # (settle times, error figures) and computed whole only for an output that reads them;
+    # the same run gathers what the covariance reads of it (no second run)
+    rows = obs.covariance_rows(record.n)
+    last = {"k1": math.nan, "k2": math.nan}
+    for _, out, _ in iter_chunks(obs, record.ay, record.roll_rate):
+        rows.add(out)
+        if out["k1"].size:
+            last = {"k1": float(out["k1"][-1]), "k2": float(out["k2"][-1])}
     k1f, k2f = last["k1"], last["k2"]
     series = Lazy(_smo_rows, obs, record)
     kh = constant_series(float(k), record.n)
@@ -888,11 +894,12 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
                   {"k1": k1f, "k2": k2f, "k": float(k)})
     if not res.valid:
         return res
-    # of k1, k2 the covariance reads the final values only; its regression outputs it
-    # re-runs the observer for, in chunks (none of them held whole)
+    # of k1, k2 the covariance reads the final values only; its regression the rows the
+    # run gathered
     cov, cdiag = obs.estimate_covariance(record.ay, record.roll_rate,
                                          {"k1": np.array([k1f]), "k2": np.array([k2f])},
-                                         k_var=k_var, k_influence=k_influence)
+                                         k_var=k_var, k_influence=k_influence, rows=rows)
+    del rows
     res = res.replace(diagnostics={**res.diagnostics, "covariance": cdiag})
     basis = SMO_BASIS + (" (k given: taken as exact)" if k_source == "user" else
                          " (k and its variance from Method 1)")

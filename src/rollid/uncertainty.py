@@ -178,12 +178,12 @@ def _plan(n: int, dt: float, segment_s: float) -> tuple[int, int]:
     return nseg, scipy.fft.next_fast_len(2 * nseg, real=True)
 
 
-def _spectrum_weights(block: Block, n: int, n_eff: int, dt: float, smooth_hz: float,
-                      nseg: int, nf: int) -> np.ndarray:
+def _spectrum_weights(block: Block, n: int, n_eff: float, dt: float, smooth_hz: float,
+                      nseg: int, nf: int, gain: Gain | None = None) -> np.ndarray:
     """Per-bin weights w(f) of the half spectrum such that Σ_f w·|X̂(f)|² is xᵀ·Σ·x for
     one segment's (windowed, zero-padded) x: the residual's periodogram, averaged over
     the segments (Welch) and smoothed over ±smooth_hz (Daniell), normalised by the
-    number of samples that entered the fit."""
+    number of samples that entered the fit (``gain``: see :func:`spectral_meat_blocks`)."""
     import scipy.fft
 
     per = np.zeros(nf // 2 + 1)
@@ -192,7 +192,27 @@ def _spectrum_weights(block: Block, n: int, n_eff: int, dt: float, smooth_hz: fl
         rf = scipy.fft.rfft(r if win is None else r * win, nf)
         per += rf.real ** 2 + rf.imag ** 2
     per /= n_eff
-    return _daniell_weights(per, dt, smooth_hz, nf)
+    if gain is None:
+        return _daniell_weights(per, dt, smooth_hz, nf)
+    g, good = _gain(gain, nf, dt)
+    per = np.where(good, per / np.where(good, g * g, 1.0), 0.0)
+    w = _daniell_weights(per, dt, smooth_hz, nf)
+    return np.where(good, w / np.where(good, g * g, 1.0), 0.0)
+
+
+#: ``gain(f) -> g``: the real amplitude response [-] at frequencies f [Hz] of a
+#: zero-phase filter the data went through before they were handed over (see
+#: :func:`spectral_meat_blocks`)
+Gain = Callable[[np.ndarray], np.ndarray]
+#: Below this |gain| a bin is taken as outside the band the data carry (weight 0).
+GAIN_MIN = 0.5
+
+
+def _gain(gain: Gain, nf: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    import scipy.fft
+
+    g = np.asarray(gain(scipy.fft.rfftfreq(nf, dt)), float)
+    return g, np.abs(g) >= GAIN_MIN
 
 
 def _daniell_weights(per: np.ndarray, dt: float, smooth_hz: float, nf: int) -> np.ndarray:
@@ -215,22 +235,30 @@ def _daniell_weights(per: np.ndarray, dt: float, smooth_hz: float, nf: int) -> n
     return spec * mult / nf
 
 
-def spectral_meat_blocks(block: Block, n: int, p: int, dt: float, *, n_eff: int | None = None,
-                         smooth_hz: float = SMOOTH_HZ, segment_s: float = SEGMENT_S
+def spectral_meat_blocks(block: Block, n: int, p: int, dt: float, *,
+                         n_eff: float | None = None, smooth_hz: float = SMOOTH_HZ,
+                         segment_s: float = SEGMENT_S, gain: Gain | None = None
                          ) -> np.ndarray:
     """:func:`spectral_meat` of a record handed over in pieces: ``block(a, b)`` returns
     (x[a:b] (m, p), r[a:b] (m,)) with the samples left out of the fit already zero.  No
     more than a segment (``segment_s``) of transforms exists at a time, so the caller
     can form its regressors piece by piece too (bounded memory on long records).  The
     x of a block may also be a :class:`Columns` (its columns formed a group at a time,
-    and not at all where only the residual is read)."""
+    and not at all where only the residual is read).
+
+    ``gain``: x and r were both filtered by a zero-phase filter of amplitude response
+    g(f) (e.g. decimated from a faster record, whose regressors carry nothing above
+    the filter's flat band): the residual's periodogram and the products are divided
+    by g² each, bins with |g| < :data:`GAIN_MIN` left out — the meat of the data before
+    the filter in the band they carry.  ``n_eff`` (then the fit's samples over the
+    decimation factor) need not be whole."""
     import scipy.fft
 
-    n_eff = n if n_eff is None else int(n_eff)
+    n_eff = n if n_eff is None else float(n_eff)
     if n_eff < 2:
         return np.full((p, p), np.nan)
     nseg, nf = _plan(n, dt, segment_s)
-    w = _spectrum_weights(block, n, n_eff, dt, smooth_hz, nseg, nf)
+    w = _spectrum_weights(block, n, n_eff, dt, smooth_hz, nseg, nf, gain)
     meat = np.zeros((p, p))
     for a, b, win in _segments(n, nseg):
         x = block(a, b)[0]
@@ -310,8 +338,9 @@ def _meat_wide(x: Columns, win: np.ndarray | None, w: np.ndarray, nf: int) -> np
 
 
 def spectral_meat_cross_blocks(block_a: Block, block_b: Block, n: int, pa: int, pb: int,
-                               dt: float, n_eff: int, n_pairs: int, *,
-                               smooth_hz: float = SMOOTH_HZ, segment_s: float = SEGMENT_S
+                               dt: float, n_eff: float, n_pairs: int, *,
+                               smooth_hz: float = SMOOTH_HZ, segment_s: float = SEGMENT_S,
+                               gain_a: Gain | None = None
                                ) -> tuple[np.ndarray, np.ndarray]:
     """(:func:`spectral_meat_blocks` of fit a, E[(Σ_j a_j·ε_j)(Σ_i b_i·e_i)ᵀ]) for two
     least-squares fits on the same record — regressors a (pa columns) with residual ε,
@@ -324,9 +353,11 @@ def spectral_meat_cross_blocks(block_a: Block, block_b: Block, n: int, pa: int, 
     ``n_eff``: the samples that entered fit a (as in :func:`spectral_meat_blocks`, whose
     result the first is, to the last bit); ``n_pairs``: those where both residuals exist
     (the count behind a lag-0 product sum).  One pass over the segments for both: the
-    transforms of a and ε serve both sums."""
+    transforms of a and ε serve both sums.  ``gain_a``: fit a's data were filtered
+    (as ``gain`` of :func:`spectral_meat_blocks`; fit b's are its own samples)."""
     import scipy.fft
 
+    n_eff = float(n_eff)
     if n_eff < 2 or n_pairs < 2:
         return np.full((pa, pa), np.nan), np.full((pa, pb), np.nan)
     nseg, nf = _plan(n, dt, segment_s)
@@ -337,8 +368,18 @@ def spectral_meat_cross_blocks(block_a: Block, block_b: Block, n: int, pa: int, 
         fa = scipy.fft.rfft(ea if win is None else ea * win, nf)
         per += fa.real ** 2 + fa.imag ** 2
         cross += np.conj(fa) * scipy.fft.rfft(eb if win is None else eb * win, nf)
-    wa = _daniell_weights(per / n_eff, dt, smooth_hz, nf)
-    wc = _daniell_weights(cross / n_pairs, dt, smooth_hz, nf)
+    if gain_a is None:
+        wa = _daniell_weights(per / n_eff, dt, smooth_hz, nf)
+        wc = _daniell_weights(cross / n_pairs, dt, smooth_hz, nf)
+    else:
+        # as _spectrum_weights: g² out of the periodogram and of the products, g out of
+        # the cross periodogram and of the cross products (b unfiltered)
+        g, good = _gain(gain_a, nf, dt)
+        g1, g2 = np.where(good, g, 1.0), np.where(good, g * g, 1.0)
+        wa = np.where(good, _daniell_weights(np.where(good, per / g2, 0.0) / n_eff, dt,
+                                             smooth_hz, nf) / g2, 0.0)
+        wc = np.where(good, _daniell_weights(np.where(good, cross / g1, 0.0) / n_pairs, dt,
+                                             smooth_hz, nf) / g1, 0.0)
     meat = np.zeros((pa, pa))
     meat_ab = np.zeros((pa, pb))
     for a, b, win in _segments(n, nseg):
@@ -523,8 +564,135 @@ def input_correlation(u: np.ndarray, r: np.ndarray, dt: float, *,
     # one segment while its lag columns are ≤ 16 MB (≤ 8.7 min at 100 Hz): segments cost
     # more transforms, and below that size memory is no concern
     seg = max(segment_s, (1 << 21) / lags.size * dt)
-    cov = spectral_meat_blocks(block, n, lags.size, dt, n_eff=n_eff, segment_s=seg)
+    if lags[0] == 0:
+        cov = _lagged_meat(uc, keep, rr, lags, dt, n_eff, seg, block)
+    else:
+        cov = spectral_meat_blocks(block, n, lags.size, dt, n_eff=n_eff, segment_s=seg)
     return _chi2(c, cov, lag_s)
+
+
+#: Above this many samples near the ends of the kept stretches (per segment) the meat of
+#: :func:`_lagged_meat` is formed column by column instead (:func:`_meat_wide`).
+_LAGGED_SPARSE_MAX = 1024
+
+
+def _lagged_meat(uc: np.ndarray, keep: np.ndarray, rr: np.ndarray, lags: np.ndarray,
+                 dt: float, n_eff: int, segment_s: float, block: Block,
+                 smooth_hz: float = SMOOTH_HZ) -> np.ndarray:
+    """:func:`spectral_meat_blocks` of the lagged inputs x_j[a] = keep_a·u_{a − l_j} (u
+    zero before the record and where not kept; ``lags`` from 0) with residual ``rr``, the
+    same sum formed from a few transforms per segment instead of one per lag.
+
+    In a segment [A, B) with window W (a sine, or none), the meat is
+    Σ_{a,b} x_i[a]·x_j[b]·Γ(a − b), Γ the residual's lag-window covariance (the inverse
+    transform of the weights).  A column is x_j[a] = W(a)·κ(a)·u(a − l_j), κ the kept
+    rows of the segment.  Where every lag's row is kept (κ_c(a') = Π_l κ(a' + l) = 1)
+    the column is a shifted copy of one series, and the sine's addition theorem
+    W(a' + l) = S(a')·cos θl + C(a')·sin θl splits the window:
+    x_j[a] = cos θl_j·P(a − l_j) + sin θl_j·Q(a − l_j) + s_j[a], P = u·S·κ_c,
+    Q = u·C·κ_c, and s_j is non-zero only within the longest lag of the ends of the kept
+    stretches.  Then every product is a correlation of P, Q, s with Γ: P with P, P with
+    Q, Q with Q at the lag differences (three inverse transforms), P and Q with the s
+    (two), s with s on their few samples (Γ itself, one) — eight transforms per segment
+    for any number of lags, against one per lag, and no products over frequencies.  The
+    same sum in another order: equal to rounding (``tests/test_memory_layout.py``).
+    Segments with many kept-stretch ends (> :data:`_LAGGED_SPARSE_MAX` samples in s)
+    take the column-by-column form."""
+    import scipy.fft
+
+    n, p = uc.size, lags.size
+    nseg, nf = _plan(n, dt, segment_s)
+    w = _spectrum_weights(lambda a, b: (None, rr[a:b]), n, n_eff, dt, smooth_hz, nseg, nf)
+    # w holds the half spectrum's multiplicities and 1/nf: the spectrum itself
+    mult = np.full(w.size, 2.0)
+    mult[0] = 1.0
+    if nf % 2 == 0:
+        mult[-1] = 1.0
+    spec = w * (nf / mult)
+    gam = scipy.fft.irfft(spec, nf)                  # Γ(l) at l mod nf
+    d = (lags[:, None] - lags[None, :])              # l_i − l_j
+    meat = np.zeros((p, p))
+    hop = nseg // 2
+    windowed = n > nseg
+    starts = range(-hop, n, hop) if windowed else [0]
+    theta = np.pi / (2 * hop) if windowed else 0.0
+    cl, sl = np.cos(theta * lags), np.sin(theta * lags)
+    for s0 in starts:
+        a0, b0 = max(s0, 0), min(s0 + 2 * hop, n) if windowed else n
+        if b0 <= a0:
+            continue
+        m = b0 - a0
+        kap = keep[a0:b0]
+        # κ_c over the segment: every lag's row kept
+        kc = kap.copy()
+        for lg in lags[1:]:
+            kc[:m - lg] &= kap[lg:]
+            kc[max(m - lg, 0):] = False
+        ucs = uc[a0:b0]
+        if windowed:
+            ph = theta * (np.arange(a0, b0) - s0 + 0.5)
+            wa = np.sin(ph)
+            pp, qq = ucs * wa * kc, ucs * np.cos(ph) * kc
+        else:
+            wa = None
+            pp, qq = ucs * kc, None
+        # the rest of each column: where its row is kept but not every lag's (the row
+        # t of column l is dense where κ_c(t − l)); candidates: rows dense for no lag
+        alld = kap.copy()
+        for lg in lags[1:]:
+            alld[lg:] &= kc[:m - lg]
+            alld[:min(lg, m)] = False
+        alld[:m] &= kc
+        cand = np.flatnonzero(kap & ~alld)
+        idx_s, val_s = [], []
+        for lg in lags:
+            src = cand - lg
+            dense = np.zeros(cand.size, bool)
+            inside = src >= 0
+            dense[inside] = kc[src[inside]]
+            t_s = cand[~dense & (src + a0 >= 0)]
+            v = uc[t_s + a0 - lg] * (1.0 if wa is None else wa[t_s])
+            nz = v != 0.0
+            idx_s.append(t_s[nz])
+            val_s.append(v[nz])
+        union = np.unique(np.concatenate(idx_s)) if idx_s else np.zeros(0, int)
+        if union.size > _LAGGED_SPARSE_MAX:
+            meat += _meat_wide(block(a0, b0)[0], wa, w, nf)
+            continue
+        fp = scipy.fft.rfft(pp, nf)
+        sp_p = spec * fp
+        t_pp = scipy.fft.irfft(sp_p * np.conj(fp), nf)
+        h_p = scipy.fft.irfft(sp_p, nf)             # (P ∗ Γ) at positions mod nf
+        if qq is not None:
+            fq = scipy.fft.rfft(qq, nf)
+            sp_q = spec * fq
+            # T_FG(l_i − l_j) = Σ_t F_t·(G ∗ Γ)_{t + l_i − l_j}
+            t_pq = scipy.fft.irfft(np.conj(fp) * sp_q, nf)
+            t_qq = scipy.fft.irfft(sp_q * np.conj(fq), nf)
+            h_q = scipy.fft.irfft(sp_q, nf)
+            dd = (np.outer(cl, cl) * t_pp[d % nf] + np.outer(cl, sl) * t_pq[d % nf]
+                  + np.outer(sl, cl) * t_pq[(-d) % nf] + np.outer(sl, sl) * t_qq[d % nf])
+        else:
+            dd = t_pp[d % nf]
+        # dense column i with the rest of column j: Σ_b s_j[b]·(x_i^dense ∗ Γ)(b)
+        e = np.zeros((p, p))
+        for j in range(p):
+            if not idx_s[j].size:
+                continue
+            pos = (idx_s[j][None, :] - lags[:, None]) % nf          # b − l_i − A
+            conv = cl[:, None] * h_p[pos]
+            if qq is not None:
+                conv += sl[:, None] * h_q[pos]
+            e[:, j] = conv @ val_s[j]
+        ss = np.zeros((p, p))
+        if union.size:
+            rm = np.zeros((p, union.size))
+            for j in range(p):
+                rm[j, np.searchsorted(union, idx_s[j])] = val_s[j]
+            g_u = gam[(union[:, None] - union[None, :]) % nf]
+            ss = rm @ g_u @ rm.T
+        meat += dd + e + e.T + ss
+    return meat
 
 
 def _chi2(c: np.ndarray, cov: np.ndarray, lag_s: float) -> dict[str, float]:

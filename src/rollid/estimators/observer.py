@@ -99,6 +99,7 @@ import numpy as np
 
 from ..record import InputError, check_signal
 from ..signals import butter
+from ..stream import CHUNK, iter_chunks
 from ..uncertainty import SMOOTH_HZ, spectral_meat_blocks, spectral_meat_cross_blocks
 from ._kernels import observer as _k
 from ._settings import FrozenSettings, checked_state
@@ -123,42 +124,121 @@ _OUT_NAMES = ("k1", "k2", "z1_hat", "z2_hat", "e1", "injection_raw", "injection"
 REGRESSION_OUTPUTS = ("excited", "z1_reg", "z2_reg", "injection")
 
 
-class _Replay:
-    """Outputs ``names`` of ``obs`` over samples [a, b) of a record, by re-running it in
-    chunks from a fresh state: only the chunks from the earliest sample still asked for
-    are kept, so ranges asked in increasing order (the overlapping segments of
-    :func:`rollid.uncertainty.spectral_meat_blocks`) cost one run and a few chunks of
-    memory; a range that starts before the kept part starts the run over (``runs``
-    counts them).  The observer streams: the outputs equal one whole-record run's."""
+#: Rate [Hz] at which :meth:`SlidingModeObserver.estimate_covariance` forms the spectral
+#: sums of its meat on a faster record: every q-th sample of the regression decimated
+#: (:func:`rollid.signals.decimate`, flat to 0.2·``COV_FS``), so that the sums run over
+#: a tenth of the samples at 1 kHz.  The regressors are low-passed at the observer's
+#: ``lowpass_hz`` (3 Hz by default: their power above 10 Hz is 1e-6 of the whole), and
+#: a grid is used only if its flat band is ``COV_BAND`` times that.  100 Hz is Method 1's
+#: regression rate, so the cross term with Method 1's k lies on the same grid.
+COV_FS = 100.0
+COV_BAND = 6.0
 
-    def __init__(self, obs: SlidingModeObserver, ay: Any, roll_rate: Any,
-                 names: tuple[str, ...], chunk: int = 1 << 16) -> None:
-        self.obs, self.names, self.chunk = obs, names, int(chunk)
-        self.ay = np.asarray(ay, float)
-        self.rr = np.asarray(roll_rate, float)
-        self.runs = 0
-        self._restart()
 
-    def _restart(self) -> None:
-        self._state = self.obs.initial_state()
-        self._parts: list[tuple[int, tuple[np.ndarray, ...]]] = []
-        self._end = 0
-        self.runs += 1
+class CovarianceRows:
+    """What :meth:`SlidingModeObserver.estimate_covariance` reads of a run, gathered chunk
+    by chunk as the run goes (``add(outputs)``, in order from the record's first sample):
+    the injection regression's sums over every sample — H = Σ w·φ·φᵀ (w the forgetting
+    weights), Σ φ·φᵀ, Σ b·φ, Σ b² (b the injection, φ its regressors, zero where the
+    sample did not enter) — and on every ``q``-th sample from the first
+    (:meth:`SlidingModeObserver._cov_step`) which samples entered, the count of updates
+    so far and φ and b, decimated (:func:`rollid.signals.decimate`; as they are when
+    q = 1): 4 numbers per grid sample, at 1 kHz 10 MB per hour.  No second run of the
+    observer."""
 
-    def __call__(self, a: int, b: int) -> tuple[np.ndarray, ...]:
-        if a < (self._parts[0][0] if self._parts else self._end):
-            self._restart()
-        while self._end < b:
-            e = min(self._end + self.chunk, self.ay.size)
-            out, self._state = self.obs.process(self.ay[self._end:e], self.rr[self._end:e],
-                                                self._state)
-            self._parts.append((self._end, tuple(out[name] for name in self.names)))
-            self._end = e
-        while self._parts and self._parts[0][0] + self._parts[0][1][0].size <= a:
-            self._parts.pop(0)
-        pieces = [(s, v) for s, v in self._parts if s < b]
-        return tuple(np.concatenate([v[j][max(a - s, 0):b - s] for s, v in pieces])
-                     for j in range(len(self.names)))
+    def __init__(self, obs: SlidingModeObserver, n: int, q: int | None = None) -> None:
+        self.q = obs._cov_step() if q is None else int(q)
+        self.n = int(n)
+        self._om = obs._omega
+        self._lam = obs.forgetting
+        m = -(-self.n // self.q)
+        self.ok = np.zeros(m, bool)
+        self.count = np.zeros(m, np.int64)
+        self._parts: list[tuple[np.ndarray, ...]] = []
+        self._zi: list[np.ndarray | None] = [None, None, None]
+        self._rows: tuple[np.ndarray, ...] | None = None
+        self.h = np.zeros((2, 2))
+        self._g = np.zeros((2, 2))
+        self._gb = np.zeros(2)
+        self._bb = 0.0
+        self.n_ok = 0
+        self.filled = 0
+
+    def add(self, out: dict[str, Any]) -> None:
+        """The outputs of the next chunk of the run."""
+        ex, z1, z2, inj = (np.asarray(out[name], float) for name in REGRESSION_OUTPUTS)
+        a = self.filled
+        k = (ex > 0.5) & np.isfinite(z1) & np.isfinite(z2) & np.isfinite(inj)
+        p0 = np.where(k, z1, 0.0)
+        p1 = np.where(k, z2 / self._om, 0.0)
+        b = np.where(k, inj, 0.0)
+        # sums as dot products of columns (no tall BLAS product: see spectral_meat_blocks)
+        g = np.array([[p0 @ p0, p0 @ p1], [0.0, p1 @ p1]])
+        g[1, 0] = g[0, 1]
+        self._g += g
+        self._gb += np.array([b @ p0, b @ p1])
+        self._bb += float(b @ b)
+        cnt = np.cumsum(k, dtype=np.int64) + self.n_ok
+        nk = int(cnt[-1] - self.n_ok) if cnt.size else 0
+        if self._lam == 1.0:
+            self.h += g
+        else:
+            # H ← λ^(updates in the chunk)·H + the chunk's rows weighted to its end
+            w = np.where(k, self._lam ** (self.n_ok + nk - cnt), 0.0)
+            wp0, wp1 = w * p0, w * p1
+            self.h = self._lam ** nk * self.h + np.array([[wp0 @ p0, wp0 @ p1],
+                                                          [wp1 @ p0, wp1 @ p1]])
+        j0 = -(-a // self.q)                 # the first grid sample in this chunk
+        sel = slice(j0 * self.q - a, None, self.q)
+        kk = k[sel]
+        self.ok[j0:j0 + kk.size] = kk
+        self.count[j0:j0 + kk.size] = cnt[sel]
+        if self.q == 1:
+            self._parts.append((p0, p1, b))
+        else:
+            self._parts.append(self._decimate((p0, p1, b), final=False))
+        self.n_ok += nk
+        self.filled = a + ex.size
+
+    def _decimate(self, xs: tuple[np.ndarray | None, ...], final: bool) -> tuple[np.ndarray, ...]:
+        from ..signals import decimate
+
+        out = []
+        for j, x in enumerate(xs):
+            y, self._zi[j] = decimate(x, self.q, self._zi[j], final=final)
+            out.append(y)
+        return tuple(out)
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(φ1, φ2, b) on the grid, once the run has ended."""
+        if self._rows is None:
+            if self.q > 1:
+                self._parts.append(self._decimate((None, None, None), final=True))
+            self._rows = tuple(np.concatenate([part[j] for part in self._parts])
+                               if self._parts else np.zeros(0) for j in range(3))
+            self._parts = []
+        return self._rows
+
+    def gain(self, dt: float) -> Any:
+        """The decimation's amplitude response g(f) [f in Hz] for records at ``dt``, or
+        None when q = 1 (no filter)."""
+        if self.q == 1:
+            return None
+        from ..signals import antialias_taps
+
+        h = antialias_taps(self.q)
+        half = h.size // 2
+        lag = np.arange(1, half + 1)
+
+        def g(f: np.ndarray) -> np.ndarray:
+            # the symmetric FIR's zero-phase response, h_0 + 2·Σ h_l·cos(2π·f·l·dt)
+            return h[half] + 2.0 * np.cos(2.0 * np.pi * dt * np.outer(f, lag)) @ h[half + 1:]
+
+        return g
+
+    def ss(self, th: np.ndarray) -> float:
+        """Σ e² over every sample, e = −b − φᵀ·θ."""
+        return float(self._bb + 2.0 * th @ self._gb + th @ self._g @ th)
 
 
 def auto_psi(k1_nominal: float, k2_nominal: float, *, roll_rate_bound: float = 0.5,
@@ -438,19 +518,34 @@ class SlidingModeObserver(FrozenSettings):
         out, _ = self.process(ay, roll_rate, self.initial_state(), dudt=dudt)
         return out
 
+    def covariance_rows(self, n: int) -> CovarianceRows:
+        """An empty :class:`CovarianceRows` for a run of ``n`` samples: feed it every
+        chunk's outputs (:meth:`CovarianceRows.add`) and hand it to
+        :meth:`estimate_covariance` (``rows=``), and no second run is needed."""
+        return CovarianceRows(self, n)
+
+    def _cov_step(self) -> int:
+        """Input samples per sample of the covariance's spectral sums (:data:`COV_FS`)."""
+        q = max(1, int(math.floor(1.0 / (self.dt * COV_FS) + 1e-9)))
+        if q > 1 and 0.2 / (self.dt * q) < COV_BAND * self.lowpass_hz:
+            return 1
+        return q
+
     def estimate_covariance(self, ay: Any, roll_rate: Any, out: dict[str, Any], *,
                             k_var: float = 0.0, smooth_hz: float = SMOOTH_HZ,
-                            k_influence: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+                            k_influence: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                            rows: CovarianceRows | None = None
                             ) -> tuple[np.ndarray, dict[str, Any]]:
         """Covariance of the final (k1, k2, k) of a whole-record :meth:`run` (``out``),
         and diagnostics.  Only for ``solver="rls"`` (the delayed 2×2 solve is no least
         squares); otherwise nan.
 
         ``out`` needs ``k1`` and ``k2`` (their last values are the estimate).  The
-        regression's outputs (:data:`REGRESSION_OUTPUTS`) are read from ``out`` when it
-        holds them over the whole record, else the observer is re-run over ``ay``,
-        ``roll_rate`` in chunks for each pass over them (three passes; the same numbers,
-        and none of the four held whole: 116 MB per hour at 1 kHz).
+        regression's outputs (:data:`REGRESSION_OUTPUTS`) are read from ``rows`` (a
+        :class:`CovarianceRows` fed by the run that made ``out``), else from ``out`` when
+        it holds them over the whole record, else the observer is re-run over ``ay``,
+        ``roll_rate`` once in chunks to gather them (none of the four held whole: 116 MB
+        per hour at 1 kHz).
 
         Two parts.  (1) The injection regression: the final Δ = (Δ1, Δ2·ω̄) is the
         weighted least-squares solution of b_i + Δ1·z1f_i + Δ2·z2f_i = residual over the
@@ -458,6 +553,14 @@ class SlidingModeObserver(FrozenSettings):
         H⁻¹·(Σ_f Φ̂_wᴴ·S_e·Φ̂_w)·H⁻¹ with S_e the smoothed spectrum of that residual
         (:func:`rollid.uncertainty.spectral_meat`: the injection is low-passed, so the
         residual is coloured) — the observer's own covariance scaled by its residual.
+        H is summed over every sample; on a record faster than :data:`COV_FS` the meat's
+        spectral sums run on every q-th sample of the regression decimated
+        (:func:`rollid.signals.decimate`), the filter's response divided out, times q²
+        (pairs of samples; q for the cross term below): the regressors are low-passed at
+        ``lowpass_hz``, so the sum over their band is the sum over all frequencies (on
+        a 1 kHz drive of the linear plant the sd within 1e-6 of the full-rate sums, on
+        1 h at 1 kHz within 3.5e-5: what the regressors carry above 35 Hz times the
+        broadband residual), for a tenth of the transforms.
         (2) The prior k: its variance ``k_var`` (e.g. from Method 1's interval) enters
         k1 and k2 through ∂(k1, k2)/∂k = g, taken by re-running the observer at
         k·(1 ± 10⁻³); k's row is k's own.  (3) Their covariance c: k comes from the same
@@ -481,83 +584,76 @@ class SlidingModeObserver(FrozenSettings):
             return nan3, diag
         om = self._omega
         n = int(np.asarray(ay).size)
-        if all(name in out for name in REGRESSION_OUTPUTS):
-            held = [np.asarray(out[name], float) for name in REGRESSION_OUTPUTS]
-
-            def source(a: int, b: int) -> tuple[np.ndarray, ...]:
-                return tuple(x[a:b] for x in held)
-        else:
-            source = _Replay(self, ay, roll_rate, REGRESSION_OUTPUTS)
+        use_k = k_var > 0 and math.isfinite(k_var)
+        q = self._cov_step()
+        if use_k and k_influence is not None and q > 1:
+            ki = np.asarray(k_influence[0])
+            if ki.size and np.any(ki % q):
+                q = 1       # Method 1's samples off the grid: the full-rate sums
+        if rows is None or rows.q != q or rows.filled != n:
+            rows = CovarianceRows(self, n, q)
+            if all(name in out for name in REGRESSION_OUTPUTS):
+                # by the chunks a chunked run has (the same sums, to the last bit)
+                for a in range(0, n, CHUNK):
+                    rows.add({name: np.asarray(out[name])[a:a + CHUNK]
+                              for name in REGRESSION_OUTPUTS})
+            else:
+                for _, part, _ in iter_chunks(self, np.asarray(ay, float),
+                                              np.asarray(roll_rate, float)):
+                    rows.add(part)
         th = np.array([k1f - self.k1_nominal, (k2f - self.k2_nominal) * om])
-        # weights: forgetting applies once per update, to every earlier update; the
-        # regression is formed piece by piece (a whole-record Φ, its weighted copy and
-        # the residual are ~150 MB per hour at 1 kHz), only which samples entered it is
-        # kept whole (a bool per sample)
-        step = 1 << 16
-        ok = np.empty(n, bool)
-
-        def rows(a: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-            ex, z1, z2, inj = source(a, b)
-            k = (np.asarray(ex, float) > 0.5) & np.isfinite(z1) & np.isfinite(z2) \
-                & np.isfinite(inj)
-            ph = np.empty((b - a, 2))
-            ph[:, 0] = np.where(k, z1, 0.0)
-            ph[:, 1] = np.where(k, z2 / om, 0.0)
-            e = np.where(k, -inj - ph @ th, 0.0)
-            return k, ph, e, np.column_stack([np.where(k, z1, 0.0), np.where(k, z2 / om, 0.0)])
-
-        h = np.zeros((2, 2))
-        ss = 0.0
-        for a in range(0, n, step):      # pass 1: the samples in it, its residual
-            b = min(a + step, n)
-            k, ph, e, raw = rows(a, b)
-            ok[a:b] = k
-            ss += float(e @ e)
-            if self.forgetting == 1.0:
-                h += ph.T @ raw
-        n_ok = int(ok.sum())
-
-        def weighted(a: int, b: int, ph: np.ndarray) -> np.ndarray:
-            if self.forgetting != 1.0:
-                before = np.count_nonzero(ok[:a]) + np.cumsum(ok[a:b], dtype=np.int32)
-                ph *= np.where(ok[a:b], self.forgetting ** (n_ok - before), 0.0)[:, None]
-            return ph
-
-        if self.forgetting != 1.0:
-            for a in range(0, n, step):
-                b = min(a + step, n)
-                _, ph, _, raw = rows(a, b)
-                h += weighted(a, b, ph).T @ raw
-
-        def block(a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
-            _, ph, e, _ = rows(a, b)
-            return weighted(a, b, ph), e
-
+        n_ok = rows.n_ok
+        h = rows.h
+        ss = rows.ss(th)
         diag["n_updates"] = n_ok
-        diag["residual_rms"] = math.sqrt(ss / n_ok) if n_ok else math.nan
+        diag["residual_rms"] = math.sqrt(max(ss, 0.0) / n_ok) if n_ok else math.nan
         if n_ok < 4:
             return nan3, diag
         try:
             hinv = np.linalg.inv(h)
         except np.linalg.LinAlgError:
             return nan3, diag
-        use_k = k_var > 0 and math.isfinite(k_var)
+        # the regression on the q-grid: weighted regressors and residual, zero where left
+        # out (a few MB per hour)
+        ok = rows.ok
+        p0, p1, b = rows.rows()
+        ph = np.zeros((ok.size, 2))
+        ph[:, 0] = p0
+        ph[:, 1] = p1
+        e = -b - ph @ th
+        if self.forgetting != 1.0:
+            # (on a decimated grid the weights at the grid sample: they change by
+            # 1 − λ per update, smooth over the filter's span)
+            ph *= np.where(ok, self.forgetting ** (n_ok - rows.count), 0.0)[:, None] \
+                if q == 1 else self.forgetting ** (n_ok - rows.count)[:, None]
+        m = ok.size
+        n_grid = n_ok / q
+        gain = rows.gain(self.dt)
+
+        def block(a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+            return ph[a:b], e[a:b]
+
         m_k = None
         if use_k and k_influence is not None:
             ki, ky, ke = (np.asarray(v) for v in k_influence)
+            kg = ki // q
 
             def block_k(a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
-                lo, hi = np.searchsorted(ki, [a, b])
+                lo, hi = np.searchsorted(kg, [a, b])
                 x, r = np.zeros((b - a, 1)), np.zeros(b - a)
-                x[ki[lo:hi] - a, 0] = ky[lo:hi]
-                r[ki[lo:hi] - a] = ke[lo:hi]
+                x[kg[lo:hi] - a, 0] = ky[lo:hi]
+                r[kg[lo:hi] - a] = ke[lo:hi]
                 return x, r
 
             # the regression's meat and its cross term with k in one pass
-            meat, m_k = spectral_meat_cross_blocks(block, block_k, n, 2, 1, self.dt, n_ok,
-                                                   int(ok[ki].sum()), smooth_hz=smooth_hz)
+            meat, m_k = spectral_meat_cross_blocks(block, block_k, m, 2, 1, self.dt * q,
+                                                   n_grid, int(ok[kg].sum()),
+                                                   smooth_hz=smooth_hz, gain_a=gain)
+            m_k = m_k * q           # a sum over every sample of the observer's: q per point
         else:
-            meat = spectral_meat_blocks(block, n, 2, self.dt, n_eff=n_ok, smooth_hz=smooth_hz)
+            meat = spectral_meat_blocks(block, m, 2, self.dt * q, n_eff=n_grid,
+                                        smooth_hz=smooth_hz, gain=gain)
+        meat = meat * float(q * q)  # pairs of samples: q² per pair of grid points
         cov_th = hinv @ meat @ hinv
         d = np.diag([1.0, 1.0 / om])
         cov = np.zeros((3, 3))
