@@ -274,3 +274,22 @@ def test_coloured_residual_widens_the_rls_interval_by_its_bias(drive):
     assert np.mean(errs) < -4 * se                                 # a real bias, low, …
     assert abs(np.mean(errs) - np.mean(preds)) < 2.5 * se          # … predicted, …
     assert np.mean(widen) > 1.5 > 3 * np.mean(out[False][2])       # … widening by > 1.5 sd
+
+
+def test_bootstrap_draws_shared_between_methods_give_the_same_bias(drive):
+    # Method 2's bootstrap reuses Method 1's input and noise draws on the same record
+    # (identify._run_rls -> _run_smo): the same numbers as its own draws
+    from rollid.identify import _bootstrap_bias, _rls_fit
+
+    ay, rr = _noisy(drive, 5)
+    rec = Record(drive.t, ay, rr)
+
+    def fit(a, r):
+        return _rls_fit(rec.dt, "default", {}, a, r)
+
+    alone = _bootstrap_bias(rec, TRUE, fit)
+    shared: dict = {}
+    other = _bootstrap_bias(rec, RollModel(k1=110.0, k2=7.0, k=0.9), fit, shared=shared)
+    assert shared["record"] is rec and other is not None
+    again = _bootstrap_bias(rec, TRUE, fit, shared=shared)
+    assert alone is not None and again == alone

@@ -626,7 +626,8 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     if bias and np.all(np.isfinite(cov)):
         # (not when Method 1 only gives another method its k or start)
         b = _bootstrap_bias(record, model, lambda a, r: _rls_fit(record.dt, config,
-                                                                 options, a, r))
+                                                                 options, a, r),
+                            shared=None if keep is None else keep.setdefault("boot", {}))
         cdiag["bias"] = b
     res = res.replace(diagnostics={**res.diagnostics, "covariance": cdiag,
                                    "k_covariance": float(cov[2, 2])})
@@ -743,7 +744,8 @@ def _synthetic_rate(model: RollModel, ay: np.ndarray, dt: float) -> np.ndarray:
 
 def _bootstrap_bias(record: Record, model: RollModel,
                     fit: Callable[[np.ndarray, np.ndarray], np.ndarray | None],
-                    var: tuple[float, float] | None = None) -> list[float] | None:
+                    var: tuple[float, float] | None = None,
+                    shared: dict[str, Any] | None = None) -> list[float] | None:
     """A method's bias E[θ̂] − θ in record-frame (k1, k2, k), by a parametric bootstrap
     with ``BOOT_PAIRS`` antithetic pairs (Efron & Tibshirani 1993, §10.6; Hammersley &
     Morton 1956).
@@ -776,22 +778,36 @@ def _bootstrap_bias(record: Record, model: RollModel,
     twice, −1.25 without, measured −1.23).  ``var``: the noise variances per
     sample (a_y, roll rate) of ``record`` when known better than from its own floor (a
     decimated view, whose anti-alias filter hides the floor); only the a_y one is used.
+    ``shared``: a dict that keeps the input and the noise draws for the next method's
+    bootstrap on the same record (Method 2 after Method 1: 0.1 s less at 1 kHz).
     None when the a_y floor or a refit is missing."""
     import scipy.signal
 
-    from .uncertainty import like_residual, noise_floor
+    from .uncertainty import like_residual, noise_floor, white_spectra
 
     up = max(1, math.ceil(BOOT_FINE_FS * record.dt - 1e-9))
     n = min(record.n, BOOT_FINE_MAX // up)
-    ay = np.ascontiguousarray(record.ay[:n], dtype=float)
-    var_ay = noise_floor(ay, record.dt) if var is None else float(var[0])
-    if not math.isfinite(var_ay):
-        return None
     f_c = min(BOOT_INPUT_HZ, 0.4 / record.dt)
-    sos = scipy.signal.butter(BOOT_INPUT_ORDER, f_c, fs=1.0 / record.dt, output="sos")
-    ay = scipy.signal.sosfiltfilt(sos, ay)
+    if shared is not None and shared.get("record") is record and var is None:
+        # another method's bootstrap on this record: its input and noise draws (the same
+        # seed: the same numbers)
+        ay, var_ay, white, unit = (shared[key] for key in ("ay", "var_ay", "white", "unit"))
+    else:
+        ay = np.ascontiguousarray(record.ay[:n], dtype=float)
+        var_ay = noise_floor(ay, record.dt) if var is None else float(var[0])
+        if not math.isfinite(var_ay):
+            return None
+        sos = scipy.signal.butter(BOOT_INPUT_ORDER, f_c, fs=1.0 / record.dt, output="sos")
+        ay = scipy.signal.sosfiltfilt(sos, ay)
+        rng = np.random.default_rng(BOOT_SEED)
+        # the draws in the order they always had: the residual-like noises' white series,
+        # then one a_y noise per pair
+        white = white_spectra(rng, n, BOOT_PAIRS)
+        unit = [rng.standard_normal(n) for _ in range(BOOT_PAIRS)]
+        if shared is not None and var is None:
+            shared.clear()
+            shared.update(record=record, ay=ay, var_ay=var_ay, white=white, unit=unit)
     rr0 = _synthetic_rate(model, ay, record.dt)
-    rng = np.random.default_rng(BOOT_SEED)
 
     def ay_response(f: np.ndarray) -> np.ndarray:
         # the a_y noise's share of the residual: σ²·|G(j2πf)|² through the model and the
@@ -803,8 +819,8 @@ def _bootstrap_bias(record: Record, model: RollModel,
                     ** (2 * BOOT_INPUT_ORDER))
         return var_ay * np.abs(g) ** 2 * h2 * h2
 
-    nr = like_residual(np.asarray(record.roll_rate[:n], float) - rr0, record.dt, rng,
-                       known=ay_response, count=BOOT_PAIRS)
+    nr = like_residual(np.asarray(record.roll_rate[:n], float) - rr0, record.dt, None,
+                       known=ay_response, count=BOOT_PAIRS, white=white)
 
     def refit(a: np.ndarray, r: np.ndarray) -> np.ndarray | None:
         try:
@@ -821,8 +837,8 @@ def _bootstrap_bias(record: Record, model: RollModel,
     if th0 is None:
         return None
     pairs = []
-    for nr_j in nr:
-        na = math.sqrt(var_ay) * rng.standard_normal(n)
+    for nr_j, unit_j in zip(nr, unit, strict=True):
+        na = math.sqrt(var_ay) * unit_j
         tp, tm = refit(ay + na, rr0 + nr_j), refit(ay - na, rr0 - nr_j)
         if tp is None or tm is None:
             return None
@@ -849,11 +865,13 @@ def _k_variance(rls_result: MethodResult | None, record: Record) -> float:
 def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
              k_source: str, check: _Check | None = None, policy: Policy = DEFAULT_POLICY,
              rls_options: dict[str, Any] | None = None, k_var: float = 0.0,
-             k_bias: float | None = None, k_influence: Any = None) -> MethodResult:
+             k_bias: float | None = None, k_influence: Any = None,
+             boot: dict[str, Any] | None = None) -> MethodResult:
     """Method 2 with a fixed prior k; ``k_var`` its variance, ``k_bias`` its bootstrap
     bias and ``k_influence`` its first-order influence (Method 1's, for the covariance
     of k with the observer's own error; a k the user gives is taken as exact) for the
-    intervals."""
+    intervals; ``boot`` Method 1's bootstrap draws on this record (:func:`_bootstrap_bias`'s
+    ``shared``)."""
     from .estimators.observer import SlidingModeObserver
 
     if config == "paper":
@@ -893,6 +911,8 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
                   kh, phi, phid, diag, check, held, policy,
                   {"k1": k1f, "k2": k2f, "k": float(k)})
     if not res.valid:
+        if boot is not None:
+            boot.clear()
         return res
     # of k1, k2 the covariance reads the final values only; its regression the rows the
     # run gathered
@@ -907,11 +927,13 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
     if np.all(np.isfinite(cov)):
         bias = _bootstrap_bias(record, model, lambda a, r: _smo_fit(
             record.dt, config, options, None if k_source == "rls" else float(k),
-            dict(rls_options or {}), a, r))
+            dict(rls_options or {}), a, r), shared=boot)
         if bias is not None and k_source == "rls":
             # k is Method 1's number: its bias (and so its interval) is Method 1's too
             bias = None if k_bias is None else [bias[0], bias[1], k_bias]
         cdiag["bias"] = bias
+    if boot is not None:
+        boot.clear()            # (the last method on the full-rate record)
     return _with_uncertainty(res, record, cov, basis, bias)
 
 
@@ -1442,7 +1464,8 @@ def _run_methods(record: Record, methods: tuple[str, ...], config: str,
                 results["smo"] = _run_smo(record, config, cand.k, smo, "rls", chk, policy,
                                           rls, k_var=_k_variance(rls_result, record),
                                           k_bias=_k_bias(rls_result),
-                                          k_influence=keep.get("k_influence"))
+                                          k_influence=keep.get("k_influence"),
+                                          boot=keep.get("boot"))
         else:
             results["smo"] = _run_smo(record, config, k_user, smo, "user", chk, policy, rls)
     if "oe" in methods:

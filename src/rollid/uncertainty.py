@@ -37,7 +37,8 @@ from .model import G, RollModel
 
 __all__ = ["CI_KEYS", "SMOOTH_HZ", "Z95", "Columns", "figure_values", "intervals",
            "road_to_body_covariance", "input_correlation", "like_residual", "noise_floor",
-           "sandwich", "spectral_meat", "spectral_meat_blocks", "spectral_meat_cross_blocks"]
+           "sandwich", "spectral_meat", "spectral_meat_blocks", "spectral_meat_cross_blocks",
+           "white_spectra"]
 
 #: Two-sided 95 % quantile of the standard normal distribution.
 Z95 = 1.959963984540054
@@ -471,9 +472,20 @@ def noise_floor(x: np.ndarray, dt: float, band: tuple[float, float] = FLOOR_BAND
     return float(np.median(p[sel]) / (1.0 - 2.0 / (9.0 * k)) ** 3)
 
 
-def like_residual(r: np.ndarray, dt: float, rng: np.random.Generator, *,
+def white_spectra(rng: np.random.Generator, n: int, count: int) -> np.ndarray:
+    """The transforms (count, nf//2 + 1) of ``count`` white unit-variance series of the
+    fast FFT length nf ≥ n that :func:`like_residual` shapes (drawn from ``rng`` in its
+    order: its ``white``, shared by callers that draw the same noise)."""
+    import scipy.fft
+
+    nf = scipy.fft.next_fast_len(max(int(n), 1), real=True)
+    return np.array([scipy.fft.rfft(rng.standard_normal(nf)) for _ in range(int(count))])
+
+
+def like_residual(r: np.ndarray, dt: float, rng: np.random.Generator | None, *,
                   known: Callable[[np.ndarray], np.ndarray] | None = None,
-                  smooth_hz: float = SMOOTH_HZ, count: int | None = None) -> np.ndarray:
+                  smooth_hz: float = SMOOTH_HZ, count: int | None = None,
+                  white: np.ndarray | None = None) -> np.ndarray:
     """A Gaussian series of ``r``'s length whose spectrum is ``r``'s periodogram (mean
     removed) smoothed over ±``smooth_hz`` (Daniell, as :func:`spectral_meat`): white
     noise shaped in the frequency domain, n_k = IDFT(W_f·√Ŝ(f)) — the frequency-domain
@@ -487,7 +499,8 @@ def like_residual(r: np.ndarray, dt: float, rng: np.random.Generator, *,
     |R̂(f)|²/n: σ² for white noise of variance σ²) that is accounted for elsewhere and
     is taken out, Ŝ ← max(Ŝ − known, 0) — e.g. the response to an input's noise that
     the caller adds to that input itself.  ``count``: that many independent series,
-    (count, n), from one spectrum estimate.
+    (count, n), from one spectrum estimate.  ``white``: their white noise's transforms
+    (:func:`white_spectra` of ``rng``, n, count: the same numbers), else drawn here.
     """
     import scipy.fft
 
@@ -507,8 +520,11 @@ def like_residual(r: np.ndarray, dt: float, rng: np.random.Generator, *,
         per = np.maximum(per - known(scipy.fft.rfftfreq(nf, dt)), 0.0)
     per[0] = 0.0        # no offset: the mean was removed from r
     amp = np.sqrt(per)
-    out = np.array([scipy.fft.irfft(scipy.fft.rfft(rng.standard_normal(nf)) * amp, nf)[:n]
-                    for _ in range(1 if count is None else count)])
+    if white is None:
+        if rng is None:
+            raise ValueError("like_residual: give rng or white")
+        white = white_spectra(rng, n, 1 if count is None else count)
+    out = np.array([scipy.fft.irfft(wf * amp, nf)[:n] for wf in white])
     return out[0] if count is None else out
 
 
