@@ -30,7 +30,8 @@ from .streams import FusionStream, HorizonStream, RLSStream, RollAngleStream, SM
 __all__ = ["CHECKPOINT_VERSION", "LiveEstimator", "LiveSettings"]
 
 # 2: the observer state gained its layout tag (SlidingModeObserver.check_state)
-CHECKPOINT_VERSION = 2
+# 3: the observer state gained v at i − 3 (its default alignment became "smooth")
+CHECKPOINT_VERSION = 3
 SLOW = ("speed", "yaw_rate", "roll_angle")
 
 
