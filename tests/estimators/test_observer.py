@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from rollid.estimators.observer import SlidingModeObserver, auto_psi
 from rollid.model import RollModel
-from rollid.testing import ramp_steps_sweep, truth_drive
+from rollid.testing import linear_drive, ramp_steps_sweep, truth_drive
 
 LIGHT = (200.0, 12.0, 1.4)  # f_n 2.25 Hz, ζ 0.42
 REAL_POLES = (40.0, 20.0, 0.5)  # poles −2.25 and −17.75 1/s
@@ -137,6 +137,21 @@ def test_ingredients_matter_at_100hz():
     # the central rule's terms carry different O(T²) errors; the smooth rule's all the
     # same operator (1 + T²D²/12), so its error is O(T⁴)
     assert 0.0005 < worst(align="central") < 0.0022
+
+
+def test_no_discretisation_bias_on_the_coverage_plant():
+    # issue 11: on benchmarks/interval_coverage.py's linear plant (60 s at 100 Hz, simulated
+    # 10x finer) the observer's k1 with align="central" was −0.024 % off with no noise at
+    # all, 0.7 of its noise sd there (k1's 95 % half-width 0.065 %), and its interval covered
+    # k1 and f_n in 89 % of runs. The smooth rule: +0.0001 % (measured 9.7e-7; k2 2.7e-5
+    # for both rules). Bounds: 3x the measured.
+    plant = RollModel(120.0, 7.5, 0.95)
+    d = linear_drive(plant, fs=100.0, duration=60.0)
+    out = SlidingModeObserver(0.01, plant.k).run(d.ay, d.roll_rate)
+    assert rel_err(out["k1"][-1], plant.k1) < 2.9e-6
+    assert rel_err(out["k2"][-1], plant.k2) < 8.1e-5
+    central = SlidingModeObserver(0.01, plant.k, align="central").run(d.ay, d.roll_rate)
+    assert rel_err(central["k1"][-1], plant.k1) > 1.2e-4
 
 
 def test_paper_configuration_runs_and_is_reported():
