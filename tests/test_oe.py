@@ -121,6 +121,25 @@ def test_start_profile_matches_the_linear_least_squares(drive):
     assert cost == pytest.approx(0.5 * float(res[0]), rel=1e-6)
 
 
+@pytest.mark.parametrize("initial_state", [True, False])
+def test_grid_profiles_in_one_pass_are_each_models_own(drive, initial_state):
+    # the start grid's models side by side in one pass: each gets the numbers of a pass
+    # of its own (bit for bit), whatever the other models (fast-decaying free responses
+    # that reach exact zeros early next to slow ones that never do, a weighted mask)
+    est = OutputError(initial_state=initial_state)
+    mask = np.ones(drive.ay.size, bool)
+    mask[800:1500] = False
+    prob = est.problem([(drive.ay, drive.roll_rate + 0.002, 0.01, mask)])
+    pairs = [((2 * math.pi * f) ** 2, 2 * z * 2 * math.pi * f)
+             for f in (0.4, 1.7, 5.0) for z in (0.1, 0.45, 1.1)]
+    together = prob.profiles(pairs)
+    for (k1, k2), (cost, p) in zip(pairs, together, strict=True):
+        alone, p1 = prob.profile(k1, k2)
+        assert cost == alone
+        np.testing.assert_array_equal(p, p1)
+    assert len({c for c, _ in together}) == len(pairs)
+
+
 def test_noise_free_fit_recovers_the_plant(drive):
     fit = OutputError().fit(drive.ay, drive.roll_rate, 0.01)
     assert fit.success

@@ -51,7 +51,7 @@ projected rows J·(JᵀJ)⁻¹ from another such pass (:meth:`OEProblem.rows`).
 
 Start.  Given (k1, k2), the model is linear in k, b and x0 (variable projection): a
 grid over f_n and ζ with those solved by linear least squares (normal equations summed
-in one pass, :func:`._kernels.oe.ff_moments`) picks the start, which
+in one pass for all grid points, :func:`._kernels.oe.ff_moments`) picks the start, which
 ``scipy.optimize.least_squares`` (Levenberg–Marquardt, ``jac=`` the sensitivities)
 refines; a start model (e.g. Method 1's) joins the grid.
 
@@ -523,20 +523,30 @@ class OEProblem:
     def profile(self, k1: float, k2: float) -> tuple[float, np.ndarray]:
         """(cost, p) with k, biases and initial states solved by linear least squares
         for fixed k1, k2 (skew 0): the model is linear in them (variable projection)."""
+        return self.profiles([(k1, k2)])[0]
+
+    def profiles(self, pairs: Sequence[tuple[float, float]]
+                 ) -> list[tuple[float, np.ndarray]]:
+        """:meth:`profile` of every (k1, k2) in ``pairs``, their normal equations summed
+        in one compiled pass per segment for all of them (:func:`._kernels.oe.ff_moments`;
+        each pair's numbers are those of its own pass)."""
         n_lin = 1 + self.n_seg_params * len(self.segments)
-        # normal equations summed in one compiled pass per segment (no n-row matrix)
-        ata = np.zeros((n_lin, n_lin))
-        aty = np.zeros(n_lin)
-        yty = 0.0
+        n_p = len(pairs)
+        ata = np.zeros((n_p, n_lin, n_lin))
+        aty = np.zeros((n_p, n_lin))
+        yty = np.zeros(n_p)
         for s, seg in enumerate(self.segments):
-            c = np.empty(8)
-            foh_coefficients(k1, k2, 1.0, seg.dt, c)
+            cs = np.empty((n_p, 8))
+            for j, (k1, k2) in enumerate(pairs):
+                foh_coefficients(k1, k2, 1.0, seg.dt, cs[j])
             if self.skew:
                 u = _correct(seg.u) if self.input_correction else np.ascontiguousarray(seg.u)
             else:
                 u = self._input(seg, 0.0)[0]
-            x0 = np.zeros(2) if self.initial_state else np.array([u[0] / k1, 0.0])
-            g4, h4, yy = ff_moments(c, np.ascontiguousarray(u), x0, seg.w, seg.y,
+            x0s = np.zeros((n_p, 2))
+            if not self.initial_state:
+                x0s[:, 0] = [u[0] / k1 for k1, _ in pairs]
+            g4, h4, yy = ff_moments(cs, np.ascontiguousarray(u), x0s, seg.w, seg.y,
                                     self.initial_state)
             col = 1 + s * self.n_seg_params
             idx, which = [0], [0]
@@ -548,9 +558,15 @@ class OEProblem:
                 idx += [col, col + 1]
                 which += [2, 3]
             sc2 = float(self.scale[s]) ** 2
-            ata[np.ix_(idx, idx)] += sc2 * g4[np.ix_(which, which)]
-            aty[idx] += sc2 * h4[which]
-            yty += sc2 * yy
+            for j in range(n_p):
+                ata[j][np.ix_(idx, idx)] += sc2 * g4[j][np.ix_(which, which)]
+                aty[j][idx] += sc2 * h4[j][which]
+                yty[j] += sc2 * yy
+        return [self._profile_solve(k1, k2, ata[j], aty[j], float(yty[j]))
+                for j, (k1, k2) in enumerate(pairs)]
+
+    def _profile_solve(self, k1: float, k2: float, ata: np.ndarray, aty: np.ndarray,
+                       yty: float) -> tuple[float, np.ndarray]:
         d = np.sqrt(np.where(np.diag(ata) > 0, np.diag(ata), 1.0))
         try:
             coef = np.linalg.solve(ata / np.outer(d, d), aty / d) / d
@@ -803,8 +819,8 @@ class OutputError:
         # the grid on a coarse view (a start needs no accuracy), the winner on the fit's view
         if len(pairs) == 1:
             return prob.profile(*pairs[0])[1]
-        grid = prob.coarse(START_FS)
-        best = min(pairs, key=lambda kk: grid.profile(*kk)[0])
+        costs = [c for c, _ in prob.coarse(START_FS).profiles(pairs)]
+        best = pairs[min(range(len(pairs)), key=costs.__getitem__)]
         return prob.profile(*best)[1]
 
     def _solve(self, prob: OEProblem, p0: np.ndarray) -> scipy.optimize.OptimizeResult:

@@ -305,58 +305,96 @@ def oe_moments(c, dc, u, x0, s0, du, w, y, bias, act, proj, e_out, xs_out
 
 
 @nb.njit(cache=True)
-def ff_moments(c, u, x0, w, y, free):  # pragma: no cover - compiled
-    """Normal equations of the linear sub-problem of :func:`free_forced`, in one pass:
+def ff_moments(cs, u, x0s, w, y, free):  # pragma: no cover - compiled
+    """Normal equations of the linear sub-problem of :func:`free_forced` for P models
+    (``cs`` (P, 8) their FOH steps, ``x0s`` (P, 2) their initial states), in one pass:
     with v = (forced φ̇ from x0, 1, free e_0, free e_1) (the free responses only when
-    ``free``), G = Σ w²·v·vᵀ (4, 4), h = Σ w²·v·y (4,) and Σ w²·y² (scalar sums)."""
+    ``free``), G = Σ w²·v·vᵀ (P, 4, 4), h = Σ w²·v·y (P, 4) and Σ w²·y² (scalar sums per
+    model, in sample order: a model's numbers do not depend on the others).  The models'
+    recursions are independent, so the pass runs them side by side (the start grid's 60:
+    one read of the input, loops over the models without branches, 3-5x faster than one
+    pass per model).  A model's free responses, once decayed below
+    :data:`rollid.lti.FREE_TINY`, are exact zeros (:func:`rollid.lti.free_advance`) and
+    add nothing."""
     n = u.shape[0]
+    P = cs.shape[0]
+    c0, c1, c2, c3 = (cs[:, 0].copy(), cs[:, 1].copy(), cs[:, 2].copy(),
+                      cs[:, 3].copy())
+    c4, c5, c6, c7 = (cs[:, 4].copy(), cs[:, 5].copy(), cs[:, 6].copy(),
+                      cs[:, 7].copy())
+    a = x0s[:, 0].copy()
+    b = x0s[:, 1].copy()
+    f00 = np.ones(P) if free else np.zeros(P)
+    f10 = np.zeros(P)
+    f01 = np.zeros(P)
+    f11 = np.ones(P) if free else np.zeros(P)
+    h0 = np.zeros(P)
+    h2 = np.zeros(P)
+    h3 = np.zeros(P)
+    g00 = np.zeros(P)
+    g01 = np.zeros(P)
+    g02 = np.zeros(P)
+    g03 = np.zeros(P)
+    g12 = np.zeros(P)
+    g13 = np.zeros(P)
+    g22 = np.zeros(P)
+    g23 = np.zeros(P)
+    g33 = np.zeros(P)
     yy = 0.0
-    h0 = h1 = h2 = h3 = 0.0
-    g00 = g01 = g02 = g03 = g11 = g12 = g13 = g22 = g23 = g33 = 0.0
-    a = x0[0]
-    b = x0[1]
-    c0, c1, c2, c3, c4, c5, c6, c7 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
-    f00 = 1.0
-    f10 = 0.0
-    f01 = 0.0
-    f11 = 1.0 if free else 0.0
-    live = free
+    h1 = 0.0
+    g11 = 0.0
+    n_live = P if free else 0
     for i in range(n):
         wi = w[i]
         if wi != 0.0:
             w2 = wi * wi
             wy = w2 * y[i]
-            wb = w2 * b
             yy += wy * y[i]
-            h0 += wy * b
             h1 += wy
-            g00 += wb * b
-            g01 += wb
             g11 += w2
-            if live:
-                h2 += wy * f10
-                h3 += wy * f11
-                g02 += wb * f10
-                g03 += wb * f11
-                g12 += w2 * f10
-                g13 += w2 * f11
-                g22 += w2 * f10 * f10
-                g23 += w2 * f10 * f11
-                g33 += w2 * f11 * f11
+            for j in range(P):
+                bj = b[j]
+                wb = w2 * bj
+                h0[j] += wy * bj
+                g00[j] += wb * bj
+                g01[j] += wb
+            if n_live:
+                for j in range(P):
+                    e0 = f10[j]
+                    e1 = f11[j]
+                    wb = w2 * b[j]
+                    h2[j] += wy * e0
+                    h3[j] += wy * e1
+                    g02[j] += wb * e0
+                    g03[j] += wb * e1
+                    g12[j] += w2 * e0
+                    g13[j] += w2 * e1
+                    g22[j] += w2 * e0 * e0
+                    g23[j] += w2 * e0 * e1
+                    g33[j] += w2 * e1 * e1
         if i == n - 1:
             break
         ui = u[i]
-        a, b = foh_advance(c0, c1, c2, c3, c4, c5, c6, c7, a, b, ui, u[i + 1] - ui)
-        if live:
-            f00, f10, f01, f11, live = free_advance(c0, c1, c2, c3, f00, f10, f01, f11)
-    g = np.empty((4, 4))
-    g[0, 0], g[0, 1], g[0, 2], g[0, 3] = g00, g01, g02, g03
-    g[1, 1], g[1, 2], g[1, 3] = g11, g12, g13
-    g[2, 2], g[2, 3] = g22, g23
-    g[3, 3] = g33
-    for j in range(4):
-        for k in range(j):
-            g[j, k] = g[k, j]
-    h = np.empty(4)
-    h[0], h[1], h[2], h[3] = h0, h1, h2, h3
+        dui = u[i + 1] - ui
+        for j in range(P):
+            a[j], b[j] = foh_advance(c0[j], c1[j], c2[j], c3[j], c4[j], c5[j], c6[j],
+                                     c7[j], a[j], b[j], ui, dui)
+        if n_live:
+            n_live = 0
+            for j in range(P):
+                # a decayed model's zeros stay zeros: stepping them changes nothing
+                f00[j], f10[j], f01[j], f11[j], lv = free_advance(
+                    c0[j], c1[j], c2[j], c3[j], f00[j], f10[j], f01[j], f11[j])
+                n_live += 1 if lv else 0
+    g = np.empty((P, 4, 4))
+    h = np.empty((P, 4))
+    for j in range(P):
+        h[j, 0], h[j, 1], h[j, 2], h[j, 3] = h0[j], h1, h2[j], h3[j]
+        g[j, 0, 0], g[j, 0, 1], g[j, 0, 2], g[j, 0, 3] = g00[j], g01[j], g02[j], g03[j]
+        g[j, 1, 1], g[j, 1, 2], g[j, 1, 3] = g11, g12[j], g13[j]
+        g[j, 2, 2], g[j, 2, 3] = g22[j], g23[j]
+        g[j, 3, 3] = g33[j]
+        for r in range(4):
+            for k in range(r):
+                g[j, r, k] = g[j, k, r]
     return g, h, yy
