@@ -140,6 +140,23 @@ def test_grid_profiles_in_one_pass_are_each_models_own(drive, initial_state):
     assert len({c for c, _ in together}) == len(pairs)
 
 
+@pytest.mark.parametrize("skew, initial_state", [(False, True), (True, True), (False, False)])
+def test_residual_alone_is_the_rows_residual(drive, skew, initial_state):
+    # a fit whose covariance is not wanted takes its residual from one simulation: the
+    # same numbers as the pass with the sensitivities gives
+    est = OutputError(skew=skew, initial_state=initial_state)
+    mask = np.ones(drive.ay.size, bool)
+    mask[500:900] = False
+    prob = est.problem([(drive.ay, drive.roll_rate + 0.001, 0.01, mask),
+                        (drive.ay[::-1].copy(), drive.roll_rate[::-1].copy(), 0.01, None)])
+    prob.scale = np.array([2.0, 0.5])
+    p = est._start(prob, TRUE, search=False)
+    p[3] += 0.01
+    for s in (0, 1):
+        np.testing.assert_array_equal(prob.residual(p, s),
+                                      prob.rows(p, s, np.zeros((p.size, 0)))[0])
+
+
 def test_noise_free_fit_recovers_the_plant(drive):
     fit = OutputError().fit(drive.ay, drive.roll_rate, 0.01)
     assert fit.success

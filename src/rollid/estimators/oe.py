@@ -88,7 +88,7 @@ import scipy.signal
 from ..lti import compress_normal_equations, foh_coefficients, foh_prefilter, foh_simulate
 from ..model import RollModel
 from ..record import check_signal
-from ..signals import decimate
+from ..signals import butter, decimate
 from ..uncertainty import SMOOTH_HZ, spectral_meat
 from ._kernels.oe import ff_moments, free_forced, oe_moments, oe_simulate
 from ._kernels.oe import foh_derivatives as _foh_derivatives
@@ -489,6 +489,15 @@ class OEProblem:
         xs *= wr[:, None]
         return e, xs
 
+    def residual(self, p: np.ndarray, s: int) -> np.ndarray:
+        """The weighted residual of segment s at p, as :meth:`rows` gives it (the same
+        recursion, to the bit), from one simulation without the sensitivities."""
+        c, _, b, x0, _, u, _ = self._start(p, s, {})
+        seg = self.segments[s]
+        e = foh_simulate(c, u, np.asarray(x0, float))[:, 1] + b - seg.y
+        e *= seg.w * float(self.scale[s])
+        return e
+
     def reset(self) -> None:
         """Forget the cached evaluations (after a change of :attr:`scale`)."""
         self._cache = self._ne = self._fj = None
@@ -749,7 +758,7 @@ class OutputError:
             fc = lowpass_cutoff(u, h, self.lowpass_hz)
             if fc is not None and fc < 0.4 / h:
                 # one zero-phase filter on both: the input-output relation is unchanged
-                sos = scipy.signal.butter(2, fc, fs=1.0 / h, output="sos")
+                sos = butter(2, fc, "lowpass", fs=1.0 / h)     # designed once per process
                 pad = min(u.size - 1, 3 * int(round(1.0 / (fc * h))))
                 u = np.ascontiguousarray(scipy.signal.sosfiltfilt(sos, u, padlen=pad))
                 y = np.ascontiguousarray(scipy.signal.sosfiltfilt(sos, y, padlen=pad))
@@ -875,9 +884,11 @@ class OutputError:
         meat = np.zeros((3, 3)) if covariance else np.full((3, 3), np.nan)
         resid = []
         for s, seg in enumerate(prob.segments):
-            r, xs = prob.rows(p, s, proj)
             if covariance:
+                r, xs = prob.rows(p, s, proj)
                 meat += spectral_meat(xs, r, seg.dt, weights=seg.w, smooth_hz=self.smooth_hz)
+            else:
+                r = prob.residual(p, s)
             resid.append(r)
         n_fit = int(sum((seg.w > 0).sum() for seg in prob.segments))
         sigma2 = 2.0 * float(res.cost) / max(n_fit - n_p, 1)
