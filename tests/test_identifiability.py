@@ -5,6 +5,7 @@ import math
 import pickle
 
 import numpy as np
+import pytest
 import scipy.signal
 
 from rollid.identifiability import (
@@ -164,3 +165,22 @@ def test_phone_highway_not_dynamic(shared_data):
     r = assess(t, c["ay"], c["rr"], ay_frame="body")
     assert r.verdict in ("none", "gradient")
     assert r.verdict != "dynamic" and r.reasons
+
+
+def test_dominant_tone_and_mean_frequency_of_a_sine_through_the_model():
+    # one a_y tone through the roll model: the tone's bin, all its power near it, and the
+    # roll rate's transfer there s·G(s) = s·k/(s² + k2·s + k1); the mean frequency of a
+    # sine is its frequency (both transforms now from scipy, one complex one for the tone)
+    from rollid.signals import dominant_tone, mean_frequency
+
+    f0 = 0.8
+    t = np.arange(0, 300, 1 / FS)
+    ay = 3.0 * np.sin(2 * np.pi * f0 * t)
+    _, rr = MODEL.simulate(ay, 1 / FS, x0=(0.0, 0.0))
+    f, share, h = dominant_tone(ay, rr, FS, (0.1, 5.0))
+    assert f == pytest.approx(f0, abs=1.0 / 300)
+    assert share > 0.99
+    s = 2j * np.pi * f
+    want = s * MODEL.k / (s * s + MODEL.k2 * s + MODEL.k1)
+    assert abs(h - want) / abs(want) < 0.01
+    assert mean_frequency(ay, FS) == pytest.approx(f0, rel=0.01)
