@@ -489,8 +489,9 @@ class SlidingModeObserver(FrozenSettings):
 
         Outputs (per sample, float64): ``k1``, ``k2`` (nan until defined), ``z1_hat``,
         ``z2_hat`` (φ̈ estimate), ``e1``, ``injection_raw`` (κ2·s), ``injection``
-        (filtered, aligned b that the solver uses; with ``align`` it refers to the
-        previous sample), ``z1_reg``, ``z2_reg`` (its regressors), ``excited`` (gate
+        (filtered, aligned b that the solver uses; it refers to the previous sample
+        with ``align="central"``, to two samples back with "smooth" and "quartic"),
+        ``z1_reg``, ``z2_reg`` (its regressors), ``excited`` (gate
         open) and ``sliding`` (1 when e1 = 0 exactly).  ``dudt`` [m/s³] is used only with
         ``drive="dudt"``, e.g. a robust exact differentiator's output; without it v is
         the backward difference of a_y,m.
