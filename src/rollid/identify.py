@@ -791,7 +791,9 @@ def _bootstrap_bias(record: Record, model: RollModel,
     if shared is not None and shared.get("record") is record and var is None:
         # another method's bootstrap on this record: its input and noise draws (the same
         # seed: the same numbers)
-        ay, var_ay, white, unit = (shared[key] for key in ("ay", "var_ay", "white", "unit"))
+        ay, var_ay, white = (shared[key] for key in ("ay", "var_ay", "white"))
+        rng = np.random.default_rng(BOOT_SEED)
+        rng.bit_generator.state = shared["rng"]
     else:
         ay = np.ascontiguousarray(record.ay[:n], dtype=float)
         var_ay = noise_floor(ay, record.dt) if var is None else float(var[0])
@@ -801,12 +803,13 @@ def _bootstrap_bias(record: Record, model: RollModel,
         ay = scipy.signal.sosfiltfilt(sos, ay)
         rng = np.random.default_rng(BOOT_SEED)
         # the draws in the order they always had: the residual-like noises' white series,
-        # then one a_y noise per pair
+        # then one a_y noise per pair (shared: the first, and the generator's state after
+        # them for the second; 17 MB at 1 kHz each)
         white = white_spectra(rng, n, BOOT_PAIRS)
-        unit = [rng.standard_normal(n) for _ in range(BOOT_PAIRS)]
         if shared is not None and var is None:
             shared.clear()
-            shared.update(record=record, ay=ay, var_ay=var_ay, white=white, unit=unit)
+            shared.update(record=record, ay=ay, var_ay=var_ay, white=white,
+                          rng=rng.bit_generator.state)
     rr0 = _synthetic_rate(model, ay, record.dt)
 
     def ay_response(f: np.ndarray) -> np.ndarray:
@@ -837,8 +840,8 @@ def _bootstrap_bias(record: Record, model: RollModel,
     if th0 is None:
         return None
     pairs = []
-    for nr_j, unit_j in zip(nr, unit, strict=True):
-        na = math.sqrt(var_ay) * unit_j
+    for nr_j in nr:
+        na = math.sqrt(var_ay) * rng.standard_normal(n)
         tp, tm = refit(ay + na, rr0 + nr_j), refit(ay - na, rr0 - nr_j)
         if tp is None or tm is None:
             return None
