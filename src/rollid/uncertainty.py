@@ -633,6 +633,10 @@ def _lagged_meat(uc: np.ndarray, keep: np.ndarray, rr: np.ndarray, lags: np.ndar
     starts = range(-hop, n, hop) if windowed else [0]
     theta = np.pi / (2 * hop) if windowed else 0.0
     cl, sl = np.cos(theta * lags), np.sin(theta * lags)
+    if windowed:
+        # the window's two parts over a whole segment (a segment is a slice of them)
+        ph = theta * (np.arange(2 * hop) + 0.5)
+        base_s, base_c = np.sin(ph), np.cos(ph)
     for s0 in starts:
         a0, b0 = max(s0, 0), min(s0 + 2 * hop, n) if windowed else n
         if b0 <= a0:
@@ -646,9 +650,8 @@ def _lagged_meat(uc: np.ndarray, keep: np.ndarray, rr: np.ndarray, lags: np.ndar
             kc[max(m - lg, 0):] = False
         ucs = uc[a0:b0]
         if windowed:
-            ph = theta * (np.arange(a0, b0) - s0 + 0.5)
-            wa = np.sin(ph)
-            pp, qq = ucs * wa * kc, ucs * np.cos(ph) * kc
+            wa = base_s[a0 - s0:b0 - s0]
+            pp, qq = ucs * wa * kc, ucs * base_c[a0 - s0:b0 - s0] * kc
         else:
             wa = None
             pp, qq = ucs * kc, None
@@ -690,16 +693,19 @@ def _lagged_meat(uc: np.ndarray, keep: np.ndarray, rr: np.ndarray, lags: np.ndar
                   + np.outer(sl, cl) * t_pq[(-d) % nf] + np.outer(sl, sl) * t_qq[d % nf])
         else:
             dd = t_pp[d % nf]
-        # dense column i with the rest of column j: Σ_b s_j[b]·(x_i^dense ∗ Γ)(b)
+        # dense column i with the rest of column j: Σ_b s_j[b]·(x_i^dense ∗ Γ)(b), all
+        # columns' rests at once (their entries in column order)
         e = np.zeros((p, p))
-        for j in range(p):
-            if not idx_s[j].size:
-                continue
-            pos = (idx_s[j][None, :] - lags[:, None]) % nf          # b − l_i − A
+        sizes = np.array([ix.size for ix in idx_s])
+        if sizes.sum():
+            t_all = np.concatenate(idx_s)
+            pos = (t_all[None, :] - lags[:, None]) % nf              # b − l_i − A
             conv = cl[:, None] * h_p[pos]
             if qq is not None:
                 conv += sl[:, None] * h_q[pos]
-            e[:, j] = conv @ val_s[j]
+            conv *= np.concatenate(val_s)[None, :]
+            has = np.flatnonzero(sizes)
+            e[:, has] = np.add.reduceat(conv, np.cumsum(sizes)[has] - sizes[has], axis=1)
         ss = np.zeros((p, p))
         if union.size:
             rm = np.zeros((p, union.size))
