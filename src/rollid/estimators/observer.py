@@ -558,10 +558,11 @@ class SlidingModeObserver(FrozenSettings):
         spectral sums run on every q-th sample of the regression decimated
         (:func:`rollid.signals.decimate`), the filter's response divided out, times q²
         (pairs of samples; q for the cross term below): the regressors are low-passed at
-        ``lowpass_hz``, so the sum over their band is the sum over all frequencies (on
-        a 1 kHz drive of the linear plant the sd within 1e-6 of the full-rate sums, on
-        1 h at 1 kHz within 3.5e-5: what the regressors carry above 35 Hz times the
-        broadband residual), for a tenth of the transforms.
+        ``lowpass_hz``, so the sum over their band is the sum over all frequencies (the
+        regression's sd against the full-rate sums: within 1e-6 on a 1 kHz drive of the
+        linear plant, 2e-6 on 1 h at 1 kHz, 6e-4 on the simulated paper drive at 1 kHz
+        with MEMS noise — shrinking as 1/grid rate, so the decimator's aliasing of the
+        broadband residual; coverage at 1 kHz unchanged), for a tenth of the transforms.
         (2) The prior k: its variance ``k_var`` (e.g. from Method 1's interval) enters
         k1 and k2 through ∂(k1, k2)/∂k = g, taken by re-running the observer at
         k·(1 ± 10⁻³); k's row is k's own.  (3) Their covariance c: k comes from the same
