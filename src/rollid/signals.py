@@ -13,7 +13,6 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-import scipy.fft
 import scipy.interpolate
 import scipy.signal
 
@@ -252,9 +251,7 @@ def integrate(rate: np.ndarray, dt: float) -> np.ndarray:
 
 def mean_frequency(x: np.ndarray, fs: float) -> float:
     """Power-weighted mean frequency [Hz] of x."""
-    # scipy's pocketfft: the same transform as numpy's at half its cost on a long record
-    # of an awkward length (1 h at 100 Hz: 360 001 = 157·2293 samples, Bluestein)
-    X = np.abs(scipy.fft.rfft(x)) ** 2
+    X = np.abs(np.fft.rfft(x)) ** 2
     f = np.fft.rfftfreq(x.size, 1.0 / fs)
     tot = float(X.sum())
     return float((f * X).sum() / tot) if tot > 0 else math.nan
@@ -363,20 +360,16 @@ def dominant_tone(u: np.ndarray, y: np.ndarray, fs: float, band: tuple[float, fl
     (cross spectrum over auto spectrum of the whole record, Hann window)."""
     u = np.asarray(u, float) - np.mean(u)
     y = np.asarray(y, float) - np.mean(y)
-    n = u.size
-    w = np.hanning(n)
-    # both real transforms from one complex one, Z = F(u·w + i·y·w): U_k = (Z_k + Z*_{n−k})/2,
-    # Y_k = (Z_k − Z*_{n−k})/2i (half the cost of two; equal to rounding), in the band only
-    z = scipy.fft.fft(u * w + 1j * (y * w))
-    f = np.fft.rfftfreq(n, 1.0 / fs)
-    k = np.flatnonzero((f >= band[0]) & (f <= band[1]))
-    zk, zc = z[k], np.conj(z[(n - k) % n])
-    U, Y = 0.5 * (zk + zc), -0.5j * (zk - zc)
+    w = np.hanning(u.size)
+    U, Y = np.fft.rfft(u * w), np.fft.rfft(y * w)
+    f = np.fft.rfftfreq(u.size, 1.0 / fs)
     p = np.abs(U) ** 2
-    if not k.size or not float(p.sum()) > 0:
+    inb = (f >= band[0]) & (f <= band[1])
+    if not inb.any() or not float(p[inb].sum()) > 0:
         return math.nan, 0.0, complex(math.nan)
-    f0 = float(f[k[int(np.argmax(p))]])
-    near = np.abs(f[k] - f0) <= width * f0
-    share = float(p[near].sum() / p.sum())
+    i = int(np.flatnonzero(inb)[np.argmax(p[inb])])
+    f0 = float(f[i])
+    near = inb & (np.abs(f - f0) <= width * f0)
+    share = float(p[near].sum() / p[inb].sum())
     h = complex(np.sum(Y[near] * np.conj(U[near])) / np.sum(p[near]))
     return f0, share, h

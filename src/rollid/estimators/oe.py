@@ -494,8 +494,10 @@ class OEProblem:
         recursion, to the bit), from one simulation without the sensitivities."""
         c, _, b, x0, _, u, _ = self._start(p, s, {})
         seg = self.segments[s]
-        e = foh_simulate(c, u, np.asarray(x0, float))[:, 1] + b - seg.y
-        e *= seg.w * float(self.scale[s])
+        e = foh_simulate(c, u, np.asarray(x0, float))[:, 1] + b
+        e -= seg.y
+        e *= seg.w
+        e *= float(self.scale[s])
         return e
 
     def reset(self) -> None:
