@@ -239,19 +239,21 @@ def _print_error(text: str) -> None:
 
 
 #: glibc malloc settings of the ``rollid`` process (``mallopt``), fixed (which also stops
-#: glibc raising its mmap threshold by itself): blocks up to 8 MiB — the chunk temporaries
-#: of the streamed stages (rollid.stream, result.series_blocks, 0.5 MB; the 1 Mi-sample
-#: blocks of the out-of-core readers, 8 MB) — come from the heap and are reused, and up
-#: to 64 MiB of free heap top is kept; full-length arrays (29 MB per channel per hour at
-#: 1 kHz) are mapped and given back when freed, so that they do not stay resident in a
-#: fragmenting heap (a glibc that has raised its threshold keeps them).  The earlier
-#: 1 MiB / 32 MiB mapped (and the kernel zeroed) every 1-8 MB block afresh: measured
-#: on `rollid identify` 1 h at 1 kHz Parquet (user + sys CPU, max RSS, /usr/bin/time,
-#: three runs each, alternating, load 1.8-2.8): 1 MiB / 32 MiB 12.5, 11.2, 10.8 s,
-#: 421-458 MB, 1.23 M minor faults; 8 MiB / 64 MiB 10.1, 9.7, 10.4 s, 468-479 MB,
-#: 0.22 M; 4 MiB / 64 MiB 9.9, 10.3, 10.5 s, 466-469 MB; 16 MiB / 128 MiB 10.0, 9.6 s,
-#: 496-506 MB (docs/benchmarks-memory.md has the peaks per format).
-_MALLOC = ((-3, 8 << 20), (-1, 64 << 20))      # (M_MMAP_THRESHOLD, M_TRIM_THRESHOLD)
+#: glibc raising its mmap threshold by itself): blocks up to 4 MiB — the chunk temporaries
+#: of the streamed stages (rollid.stream, result.series_blocks, 0.5 MB) and the 100 Hz
+#: view's arrays of a 1 h record (2.9 MB) — come from the heap and are reused, and up to
+#: 64 MiB of free heap top is kept; full-length arrays (29 MB per channel per hour at
+#: 1 kHz) and the out-of-core readers' 8 MB blocks are mapped and given back when freed,
+#: so that they do not stay resident in a fragmenting heap (a glibc that has raised its
+#: threshold keeps them).  The earlier 1 MiB / 32 MiB mapped (and the kernel zeroed)
+#: every 1-4 MB block afresh.  Measured, `rollid identify` 1 h at 1 kHz: Parquet (user +
+#: sys CPU, /usr/bin/time, three runs each, load 1.8-2.8) 1 MiB / 32 MiB 12.5, 11.2,
+#: 10.8 s, 1.23 M minor faults; 4 MiB / 64 MiB 9.9, 10.3, 10.5 s; 8 MiB / 64 MiB 10.1,
+#: 9.7, 10.4 s, 0.22 M faults.  Peak RSS of the 1 h MF4 file (benchmarks/memory.py
+#: --formats mf4, the format closest to the 600 MB target; it varies by ~30 MB from run to
+#: run): 1 MiB / 32 MiB 586, 615, 586 MB (identify CPU 10.7, 10.3, 11.2 s); 4 MiB / 64 MiB
+#: 593, 596, 612 MB (9.2, 8.2, 8.0 s); 2 MiB / 32 MiB 615 MB; 8 MiB / 64 MiB 656 MB.
+_MALLOC = ((-3, 4 << 20), (-1, 64 << 20))      # (M_MMAP_THRESHOLD, M_TRIM_THRESHOLD)
 
 
 def _tune_malloc() -> None:
