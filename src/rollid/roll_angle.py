@@ -211,7 +211,7 @@ def choose_model(
 
     1. it is stable and physically plausible (:func:`~rollid.fits.plausible`);
     2. in two-fold interleaved cross-validation the dynamic structure, re-fitted on each
-       fold (by ``fit_dynamic(t, ay, roll_rate, train_mask)``, default the output-error
+       fold (by ``fit_dynamic(t, ay, roll_rate, train_mask, start)``, default the output-error
        fit), predicts the other fold's band-passed roll rate with at most
        ``policy.max_cv_ratio`` times the error of the static gradient model re-fitted on
        the same fold; and

@@ -360,16 +360,21 @@ def dominant_tone(u: np.ndarray, y: np.ndarray, fs: float, band: tuple[float, fl
     (cross spectrum over auto spectrum of the whole record, Hann window)."""
     u = np.asarray(u, float) - np.mean(u)
     y = np.asarray(y, float) - np.mean(y)
-    w = np.hanning(u.size)
-    U, Y = np.fft.rfft(u * w), np.fft.rfft(y * w)
-    f = np.fft.rfftfreq(u.size, 1.0 / fs)
+    n = u.size
+    w = np.hanning(n)
+    # both real transforms from one complex one, Z = F(u·w + i·y·w): U_k = (Z_k + Z*_{n−k})/2,
+    # Y_k = (Z_k − Z*_{n−k})/2i, in the band only (equal to rounding; numpy's complex
+    # transform costs what one real one does at 360 001 samples, and keeps no plan)
+    z = np.fft.fft(u * w + 1j * (y * w))
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    k = np.flatnonzero((f >= band[0]) & (f <= band[1]))
+    zk, zc = z[k], np.conj(z[(n - k) % n])
+    U, Y = 0.5 * (zk + zc), -0.5j * (zk - zc)
     p = np.abs(U) ** 2
-    inb = (f >= band[0]) & (f <= band[1])
-    if not inb.any() or not float(p[inb].sum()) > 0:
+    if not k.size or not float(p.sum()) > 0:
         return math.nan, 0.0, complex(math.nan)
-    i = int(np.flatnonzero(inb)[np.argmax(p[inb])])
-    f0 = float(f[i])
-    near = inb & (np.abs(f - f0) <= width * f0)
-    share = float(p[near].sum() / p[inb].sum())
+    f0 = float(f[k[int(np.argmax(p))]])
+    near = np.abs(f[k] - f0) <= width * f0
+    share = float(p[near].sum() / p.sum())
     h = complex(np.sum(Y[near] * np.conj(U[near])) / np.sum(p[near]))
     return f0, share, h
