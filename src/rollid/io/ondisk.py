@@ -36,8 +36,12 @@ __all__ = ["DEFAULT_BUDGET", "ColumnSink", "is_mapped", "release", "scratch"]
 #: 1 kHz Parquet (``rollid identify``, in-process): in memory 639 MB peak RSS, 13.2 s CPU;
 #: out of core 501 MB, 15.5 s CPU, the same results.
 DEFAULT_BUDGET = 64 * 2**20
-#: Seconds between two releases of the mapped pages.
-RELEASE_S = 0.1
+#: Seconds between two releases of the mapped pages.  A stage that reads a mapped channel
+#: faults in up to a whole channel's pages between two releases, so the interval sets how
+#: many stay resident at a time: `rollid identify` on 1 h at 1 kHz MF4, three runs each
+#: (load ~1): 0.1 s peaked at 551-575 MB, 0.02 s at 536-539 MB, the same CPU (7.1-7.7 s
+#: user).  A release of pages that are not resident costs the kernel next to nothing.
+RELEASE_S = 0.02
 #: Samples per block where the readers work through a mapped channel.
 BLOCK = 1 << 20
 
