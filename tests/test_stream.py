@@ -55,6 +55,18 @@ def test_chunked_observer_equals_one_call(drive):
         run_chunked(obs, drive.ay, drive.roll_rate, chunk=0)
 
 
+def test_visit_sees_every_chunk_once_in_order(drive):
+    # what a caller gathers beside the kept outputs (the covariance's sums in identify)
+    est = RecursiveLeastSquares(1.0 / 200.0)
+    whole, _ = est.run(drive.ay, drive.roll_rate)
+    seen = []
+    last, _ = run_chunked(est, drive.ay, drive.roll_rate, ("k1",), last=True, chunk=777,
+                          visit=lambda i, out: seen.append((i, np.array(out.forgetting))))
+    assert [i for i, _ in seen] == list(range(0, drive.ay.size, 777))
+    np.testing.assert_array_equal(np.concatenate([f for _, f in seen]), whole.forgetting)
+    assert last["k1"] == whole.k1[-1] or (np.isnan(last["k1"]) and np.isnan(whole.k1[-1]))
+
+
 def test_final_roll_angle_is_computed_when_read_not_kept(ident):
     r = ident["rls"]
     assert r.valid

@@ -595,13 +595,8 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     # over the histories to find them)
     # ... and the same run gathers what the covariance reads of it (no second run)
     flags = _RLSFlags(est, record.n)
-    last = {"k1": math.nan, "k2": math.nan, "k": math.nan}
-    state = est.initial_state()
-    for i, out, after in iter_chunks(est, record.ay, record.roll_rate):
-        flags.add(i, out)
-        state = after
-        if out.k1.size:
-            last = {"k1": float(out.k1[-1]), "k2": float(out.k2[-1]), "k": float(out.k[-1])}
+    last, state = run_chunked(est, record.ay, record.roll_rate, ("k1", "k2", "k"), last=True,
+                              visit=flags.add)
     series = Lazy(_rls_rows, est, record)
     model, why = est.model(state)
     reasons = [] if model is not None else [why]
@@ -658,8 +653,7 @@ def _rls_flags(est: RecursiveLeastSquares, record: Record) -> _RLSFlags:
     """:class:`_RLSFlags` of a whole-record run, from a run of its own in chunks (the same
     numbers as the flags gathered by the run that made the estimate)."""
     flags = _RLSFlags(est, record.n)
-    for i, out, _ in iter_chunks(est, record.ay, record.roll_rate):
-        flags.add(i, out)
+    run_chunked(est, record.ay, record.roll_rate, visit=flags.add)
     return flags
 
 
@@ -885,11 +879,8 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
     # (settle times, error figures) and computed whole only for an output that reads them;
     # the same run gathers what the covariance reads of it (no second run)
     rows = obs.covariance_rows(record.n)
-    last = {"k1": math.nan, "k2": math.nan}
-    for _, out, _ in iter_chunks(obs, record.ay, record.roll_rate):
-        rows.add(out)
-        if out["k1"].size:
-            last = {"k1": float(out["k1"][-1]), "k2": float(out["k2"][-1])}
+    last, _ = run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2"), last=True,
+                          visit=lambda _start, out, add=rows.add: add(out))
     k1f, k2f = last["k1"], last["k2"]
     series = Lazy(_smo_rows, obs, record)
     kh = constant_series(float(k), record.n)

@@ -12,7 +12,7 @@ Pure: arrays in, arrays out; no I/O.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -43,13 +43,16 @@ def iter_chunks(est: Any, ay: np.ndarray, roll_rate: np.ndarray, *, chunk: int =
 
 
 def run_chunked(est: Any, ay: np.ndarray, roll_rate: np.ndarray, keep: Sequence[str] = (),
-                *, last: bool = False, chunk: int = CHUNK, state: np.ndarray | None = None
+                *, last: bool = False, chunk: int = CHUNK, state: np.ndarray | None = None,
+                visit: Callable[[int, Any], None] | None = None
                 ) -> tuple[dict[str, Any], np.ndarray]:
     """``est.process`` over ``ay``, ``roll_rate`` chunk by chunk from ``state`` (default
     ``est.initial_state()``); returns the outputs named in ``keep`` (each a contiguous
     float64 array over the whole input, or with ``last=True`` its final value as a float)
     and the final state.  The arrays are the rows of one C-contiguous 2-D array
-    (``kept[keep[0]].base``), in the order of ``keep``."""
+    (``kept[keep[0]].base``), in the order of ``keep``.  ``visit(start, outputs)``, if
+    given, sees every chunk's outputs as they come (what else a caller gathers from the
+    same run, e.g. a covariance's sums), before they are dropped."""
     n = int(np.asarray(ay).size)
     # the kept outputs are the rows of one 2-D array (``kept[name].base``)
     rows = None if last else np.empty((len(keep), n))
@@ -58,6 +61,8 @@ def run_chunked(est: Any, ay: np.ndarray, roll_rate: np.ndarray, keep: Sequence[
     st = state
     for i, out, after in iter_chunks(est, ay, roll_rate, chunk=chunk, state=state):
         st = after
+        if visit is not None:
+            visit(i, out)
         for name in keep:
             vals = output(out, name)
             if last:
