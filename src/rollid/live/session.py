@@ -362,6 +362,112 @@ class StopFlag:
         self.checkpoint = True
 
 
+class _Checkpoints:
+    """When the estimator's state is written: on request (SIGUSR1) and every
+    ``every`` seconds of bus time after the first look."""
+
+    def __init__(self, path: str | Path, every: float | None, flag: StopFlag) -> None:
+        self.path, self.every, self.flag = path, every, flag
+        self.last = math.nan
+
+    def due(self, session: LiveSession) -> None:
+        now = session.now
+        if self.flag.checkpoint:                      # asked for (SIGUSR1)
+            write_checkpoint(self.path, session.est)
+            self.flag.checkpoint = False
+            self.last = now
+        elif self.every:
+            if self.last != self.last:
+                self.last = now
+            elif now - self.last >= self.every:
+                write_checkpoint(self.path, session.est)
+                self.last = now
+
+
+class _Run:
+    """One :func:`run_session`: the per-frame step (pacing, processing, checkpoints, stop
+    conditions) and the two sources that feed it, a log or a live bus."""
+
+    def __init__(self, session: LiveSession, *, realtime: bool, duration: float | None,
+                 max_frames: int | None, ckpt: _Checkpoints | None, flag: StopFlag,
+                 on_output: Callable[[], None] | None) -> None:
+        self.session, self.realtime, self.duration = session, realtime, duration
+        self.max_frames, self.ckpt, self.flag, self.on_output = max_frames, ckpt, flag, \
+            on_output
+        self.wall0 = time.perf_counter()
+        self.t_log0 = math.nan
+        self.last_frame_t = math.nan
+        self.last_frame_wall = time.monotonic()
+
+    def _output(self) -> None:
+        if self.on_output is not None:
+            self.on_output()
+
+    def _pace(self, t: float) -> None:
+        """Recorded-time replay: wait until the frame's time has come (or a stop)."""
+        wait = (t - self.t_log0) - (time.perf_counter() - self.wall0)
+        while wait > 0 and not self.flag.stop:
+            time.sleep(min(wait, 0.05))
+            wait = (t - self.t_log0) - (time.perf_counter() - self.wall0)
+
+    def handle(self, msg: Any) -> bool:
+        """One frame; False when a stop condition is reached."""
+        t = float(msg.timestamp)
+        if self.t_log0 != self.t_log0:
+            self.t_log0 = t
+        if self.realtime:
+            self._pace(t)
+        self.session.process(msg)
+        self.last_frame_t = t
+        self._output()
+        if self.ckpt is not None:
+            self.ckpt.due(self.session)
+        if self.max_frames is not None and self.session.count.frames >= self.max_frames:
+            return False
+        return not (self.duration is not None
+                    and self.session.now - self.t_log0 >= self.duration)
+
+    def from_log(self, frames: Iterable[Any]) -> str:
+        it = iter(frames)
+        while not self.flag.stop:       # (checked before a frame is taken from the log)
+            msg = next(it, None)
+            if msg is None:
+                return "end of log"
+            if not self.handle(msg):
+                return "stop condition reached"
+        return f"stopped ({self.flag.reason})"
+
+    def _idle(self, idle_exit: float | None) -> bool:
+        """No frame within the poll: the clock advances by the idle time (stale
+        signals age); True when the bus has been idle for ``idle_exit``."""
+        idle = time.monotonic() - self.last_frame_wall
+        if self.last_frame_t == self.last_frame_t:
+            self.session.advance(self.last_frame_t + idle)
+            self._output()
+        if self.ckpt is not None:
+            self.ckpt.due(self.session)
+        return idle_exit is not None and idle >= idle_exit
+
+    def from_bus(self, bus: Any, idle_exit: float | None) -> str:
+        import can
+
+        while not self.flag.stop:
+            try:
+                msg = bus.recv(timeout=0.05)
+            except can.CanError:
+                self.session.count.bus_errors += 1
+                time.sleep(0.01)
+                continue
+            if msg is None:
+                if self._idle(idle_exit):
+                    return f"no frame for {idle_exit:g} s"
+                continue
+            self.last_frame_wall = time.monotonic()
+            if not self.handle(msg):
+                return "stop condition reached"
+        return f"stopped ({self.flag.reason})"
+
+
 def run_session(session: LiveSession, frames: Iterable[Any] | None = None, *,
                 bus: Any = None, realtime: bool = False, duration: float | None = None,
                 max_frames: int | None = None, idle_exit: float | None = None,
@@ -375,101 +481,30 @@ def run_session(session: LiveSession, frames: Iterable[Any] | None = None, *,
     duration : stop after this much bus time [s] from the first frame.
     idle_exit : on a bus, stop after this long [s] without any frame.
     """
-    import can
-
     flag = flag or StopFlag()
-    wall0 = time.perf_counter()
     cpu0 = time.process_time()
-    t_log0 = math.nan
-    last_ckpt = math.nan
-    reason = "end of log"
-    last_frame_wall = time.monotonic()
-    last_frame_t = math.nan
-
-    def check_ckpt(now: float) -> None:
-        nonlocal last_ckpt
-        if flag.checkpoint:                      # asked for (SIGUSR1)
-            write_checkpoint(checkpoint, session.est)
-            flag.checkpoint = False
-            last_ckpt = now
-        elif checkpoint_every:
-            if last_ckpt != last_ckpt:
-                last_ckpt = now
-            elif now - last_ckpt >= checkpoint_every:
-                write_checkpoint(checkpoint, session.est)
-                last_ckpt = now
-
-    def handle(msg: Any) -> bool:
-        nonlocal t_log0, last_frame_t
-        if t_log0 != t_log0:
-            t_log0 = float(msg.timestamp)
-        if realtime:
-            wait = (float(msg.timestamp) - t_log0) - (time.perf_counter() - wall0)
-            while wait > 0 and not flag.stop:
-                time.sleep(min(wait, 0.05))
-                wait = (float(msg.timestamp) - t_log0) - (time.perf_counter() - wall0)
-        session.process(msg)
-        last_frame_t = float(msg.timestamp)
-        if on_output is not None:
-            on_output()
-        if checkpoint is not None:
-            check_ckpt(session.now)
-        if max_frames is not None and session.count.frames >= max_frames:
-            return False
-        return not (duration is not None and session.now - t_log0 >= duration)
-
+    ckpt = None if checkpoint is None else _Checkpoints(checkpoint, checkpoint_every, flag)
+    run = _Run(session, realtime=realtime, duration=duration, max_frames=max_frames,
+               ckpt=ckpt, flag=flag, on_output=on_output)
     try:
         if frames is not None:
-            it = iter(frames)
-            while True:
-                if flag.stop:
-                    reason = f"stopped ({flag.reason})"
-                    break
-                try:
-                    msg = next(it)
-                except StopIteration:
-                    break
-                if not handle(msg):
-                    reason = "stop condition reached"
-                    break
+            reason = run.from_log(frames)
         else:
             assert bus is not None
-            reason = "stopped"
-            while True:
-                if flag.stop:
-                    reason = f"stopped ({flag.reason})"
-                    break
-                try:
-                    msg = bus.recv(timeout=0.05)
-                except can.CanError:
-                    session.count.bus_errors += 1
-                    time.sleep(0.01)
-                    continue
-                if msg is None:
-                    idle = time.monotonic() - last_frame_wall
-                    if last_frame_t == last_frame_t:
-                        session.advance(last_frame_t + idle)
-                        if on_output is not None:
-                            on_output()
-                    if checkpoint is not None:
-                        check_ckpt(session.now)
-                    if idle_exit is not None and idle >= idle_exit:
-                        reason = f"no frame for {idle_exit:g} s"
-                        break
-                    continue
-                last_frame_wall = time.monotonic()
-                if not handle(msg):
-                    reason = "stop condition reached"
-                    break
+            reason = run.from_bus(bus, idle_exit)
     except KeyboardInterrupt:  # signal handler not installed (not the main thread)
         reason = "stopped (SIGINT)"
-    wall = time.perf_counter() - wall0
+    wall = time.perf_counter() - run.wall0
     cpu = time.process_time() - cpu0
     final = session.finish()
-    if on_output is not None:
-        on_output()
+    run._output()
     if checkpoint is not None:
         write_checkpoint(checkpoint, session.est)
+    return _summary(session, reason, wall, cpu, final)
+
+
+def _summary(session: LiveSession, reason: str, wall: float, cpu: float,
+             final: Any) -> dict[str, Any]:
     est = session.est
     return {"reason": reason, "wall_s": wall, "cpu_s": cpu,
             "frames_per_s": session.count.frames / wall if wall > 0 else math.nan,
