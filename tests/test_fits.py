@@ -146,3 +146,46 @@ def test_fold_refit_from_the_whole_fit_finds_the_cold_starts_optimum(monkeypatch
     a = fit_output_error(d.t, ay, rr, mask=fold == 0, start=bad, search=False).model
     b = fit_output_error(d.t, ay, rr, mask=fold == 0).model
     assert (a.k1, a.k2, a.k) == (b.k1, b.k2, b.k)
+
+
+@pytest.mark.parametrize("n", [6001, 6000, 1237])
+def test_mean_frequencies_of_a_pair_are_each_signals_own(n):
+    # one complex transform for two real signals: each mean frequency as from its own
+    from rollid.signals import mean_frequencies, mean_frequency
+
+    rng = np.random.default_rng(n)
+    a = np.convolve(rng.standard_normal(n), np.ones(7) / 7, "same")
+    b = np.cumsum(rng.standard_normal(n)) - 3.0
+    fa, fb = mean_frequencies(a, b, 100.0)
+    assert fa == pytest.approx(mean_frequency(a, 100.0), rel=1e-12)
+    assert fb == pytest.approx(mean_frequency(b, 100.0), rel=1e-12)
+    assert abs(fa - fb) > 1.0          # distinct signals, distinct answers (not swapped)
+    assert mean_frequencies(b, a, 100.0) == pytest.approx((fb, fa), rel=1e-12)
+
+
+@pytest.mark.parametrize("reference", [False, True])
+def test_gradient_fits_are_the_two_gradient_fits(reference):
+    # best_gradient's pair: the same two fits as alone, f_eff equal to rounding
+    import dataclasses
+
+    from rollid.fits import gradient_fit, gradient_fits, static_gradient_fit
+    from rollid.record import Record
+
+    rng = np.random.default_rng(5)
+    fs, n = 100.0, 24001
+    t = np.arange(n) / fs
+    # slow enough for the quasi-static fit, with some a_y in the gradient band
+    ay = 3.0 * np.sin(2 * np.pi * 0.02 * t) + 0.5 * np.sin(2 * np.pi * 0.3 * t)
+    m = RollModel(120.0, 9.0, 1.2)
+    phi, rr = m.simulate(ay, 1.0 / fs)
+    rec = Record(t=t, ay=ay + 0.01 * rng.standard_normal(n),
+                 roll_rate=rr + 1e-4 * rng.standard_normal(n),
+                 roll_angle=phi if reference else None)
+    band, qs = gradient_fits(rec)
+    for pair, alone in ((band, gradient_fit(rec)), (qs, static_gradient_fit(rec))):
+        assert math.isfinite(pair.value) and pair.f_eff > 0.01
+        assert pair.f_eff == pytest.approx(alone.f_eff, rel=1e-12)
+        same = dataclasses.astuple(dataclasses.replace(pair, f_eff=alone.f_eff))
+        for x, y in zip(same, dataclasses.astuple(alone), strict=True):
+            assert x == y or (x != x and y != y)
+    assert band.f_eff != qs.f_eff

@@ -154,3 +154,21 @@ def test_a_method_without_a_model_never_reports_a_dynamic_one():
     assert res.identifiability["identifiable"] == "dynamic"
     for r in res:
         assert r.model is None and r.model_used != "dynamic"
+
+
+def test_the_model_choice_scores_the_verdicts_cross_validation_and_nothing_else():
+    # _Check keeps assess's cross-validation for the model choice: it must be what the
+    # choice would compute itself on the check's view and fold fits
+    from rollid import identifiability as idf
+    from rollid.identify import _Check
+    from rollid.record import Record
+
+    d = linear_drive(LIGHT, fs=100.0)
+    chk = _Check(Record(t=d.t, ay=d.ay, roll_rate=d.roll_rate))
+    assert chk.verdict.verdict == "dynamic"
+    assert chk._cv is not None and chk._cv["n_scored"] == 2
+    fresh = idf.cross_validate(chk.view, fit_dynamic=chk._fit_fold, policy=chk.policy)
+    assert fresh["cv_ratio"] == chk._cv["cv_ratio"] == chk.verdict.figures["cv_ratio"]
+    assert fresh["fold_models"] == chk._cv["fold_models"]
+    assert fresh["fold_energy"] == chk._cv["fold_energy"]
+    assert fresh["cv_r2_static"] == chk._cv["cv_r2_static"]

@@ -9,6 +9,7 @@ verdict) use them and never each other.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import weakref
@@ -26,10 +27,11 @@ from .lti import foh_prefilter as _correct
 from .model import G, RollModel
 from .policy import DEFAULT_POLICY, Policy
 from .record import InputError, Record, _frozen
-from .signals import bandpass, integrate, interleaved_folds, mean_frequency
+from .signals import bandpass, integrate, interleaved_folds, mean_frequencies, mean_frequency
 
 __all__ = ["GradientFit", "OutputErrorFit", "as_record", "fit_output_error", "gradient_fit",
-           "gradient_regression", "plausible", "static_gradient_fit", "static_rate"]
+           "gradient_fits", "gradient_regression", "plausible", "static_gradient_fit",
+           "static_rate"]
 
 
 def as_record(record: Record | None = None, t: np.ndarray | None = None,
@@ -177,6 +179,27 @@ def gradient_fit(
     a_y it is converted to the body frame, K0 = K'/(1 + g·K').
     """
     rec = _gate(record, ay, roll_rate, ay_frame)
+    gf, xf = _gradient_fit(rec, band, block, policy)
+    return dataclasses.replace(gf, f_eff=mean_frequency(xf, rec.fs))
+
+
+def gradient_fits(record: Record, policy: Policy = DEFAULT_POLICY
+                  ) -> tuple[GradientFit, GradientFit]:
+    """(:func:`gradient_fit`, :func:`static_gradient_fit`) of a record with the policy's
+    bands: the same fits, their two f_eff from one transform
+    (:func:`rollid.signals.mean_frequencies`; equal to rounding)."""
+    band, xb = _gradient_fit(record, None, None, policy)
+    qs, xq = _static_gradient_fit(record, policy)
+    if xq is None:
+        return dataclasses.replace(band, f_eff=mean_frequency(xb, record.fs)), qs
+    fb, fq = mean_frequencies(xb, xq, record.fs)
+    return dataclasses.replace(band, f_eff=fb), dataclasses.replace(qs, f_eff=fq)
+
+
+def _gradient_fit(rec: Record, band: tuple[float, float] | None, block: float | None,
+                  policy: Policy) -> tuple[GradientFit, np.ndarray]:
+    """:func:`gradient_fit` without its f_eff, and the signal f_eff is the mean
+    frequency of."""
     t, ay, rr, ay_frame, fs = rec.t, rec.ay, rec.roll_rate, rec.ay_frame, rec.fs
     band = policy.gradient_band if band is None else band
     block = policy.block_s if block is None else block
@@ -211,10 +234,10 @@ def gradient_fit(
         value=conv(k), value_in_frame=k, ay_frame=ay_frame,
         ci95=(conv(k - half), conv(k + half)), r2=r2,
         folds=(conv(ks[0]), conv(ks[1])), spread=spread,
-        ay_rms=float(np.std(x)), band=tuple(band), rate_bias=b,
-        # where the lateral excitation lies overall, not only inside the gradient band,
-        # whose upper edge would hide a sine just above it
-        f_eff=mean_frequency(bandpass(ay, fs, band[0], min(5.0, 0.4 * fs), order=4), fs))
+        ay_rms=float(np.std(x)), band=tuple(band), rate_bias=b), \
+        bandpass(ay, fs, band[0], min(5.0, 0.4 * fs), order=4)
+    # f_eff: where the lateral excitation lies overall, not only inside the gradient
+    # band, whose upper edge would hide a sine just above it
 
 
 def static_gradient_fit(record: Record, *, policy: Policy = DEFAULT_POLICY) -> GradientFit:
@@ -237,6 +260,14 @@ def static_gradient_fit(record: Record, *, policy: Policy = DEFAULT_POLICY) -> G
     ``ci95`` from the regression covariance with ~2·f_hi·T independent samples, widened to
     the disagreement of the two contiguous halves (``folds``).
     """
+    gf, xf = _static_gradient_fit(record, policy)
+    return gf if xf is None else dataclasses.replace(gf, f_eff=mean_frequency(xf, record.fs))
+
+
+def _static_gradient_fit(record: Record, policy: Policy
+                         ) -> tuple[GradientFit, np.ndarray | None]:
+    """:func:`static_gradient_fit` without its f_eff, and the signal f_eff is the mean
+    frequency of (None: no fit, f_eff 0)."""
     t, ay, fs, frame = record.t, record.ay, record.fs, record.ay_frame
     hi = policy.gradient_band[1]
     x = bandpass(ay, fs, None, hi, order=4)
@@ -293,7 +324,7 @@ def static_gradient_fit(record: Record, *, policy: Policy = DEFAULT_POLICY) -> G
     coef, k = solve(allm) if enough else (np.full(X.shape[1], nan), nan)
     if not math.isfinite(k):
         return GradientFit(nan, nan, frame, (nan, nan), nan, (nan, nan), math.inf,
-                           float(np.std(x)), (0.0, hi), source=source)
+                           float(np.std(x)), (0.0, hi), source=source), None
     e = (y - X @ coef)[allm]
     yc = y[allm] - y[allm].mean()
     r2 = 1.0 - float(e @ e) / float(yc @ yc) if float(yc @ yc) > 0 else nan
@@ -329,7 +360,7 @@ def static_gradient_fit(record: Record, *, policy: Policy = DEFAULT_POLICY) -> G
         r2=r2, folds=(conv(ks[0]), conv(ks[1])), spread=spread, ay_rms=float(np.std(x)),
         band=(0.0, hi), rate_bias=float(coef[2]) if X.shape[1] == 3 else (
             0.0 if record.roll_angle is not None else bias),
-        f_eff=mean_frequency(x - x.mean(), fs), source=source)
+        source=source), x - x.mean()
 
 
 # -- the dynamic model by output error ----------------------------------------------

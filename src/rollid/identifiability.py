@@ -43,6 +43,7 @@ from .fits import (
     banded,
     fit_output_error,
     gradient_fit,
+    gradient_fits,
     plausible,
     static_gradient_fit,
     static_rate,
@@ -327,8 +328,7 @@ def best_gradient(record: Record, policy: Policy = DEFAULT_POLICY
     slow ramp steer: narrow interval, but almost no a_y in 0.05–1 Hz) made the verdict
     "none" where the quasi-static fit was within 2 %.
     """
-    band = gradient_fit(record, policy=policy)
-    qs = static_gradient_fit(record, policy=policy)
+    band, qs = gradient_fits(record, policy)
     band_bad = (gradient_ok(band, policy) or not band.f_eff <= policy.max_static_frequency
                 or not band.ay_rms >= policy.min_ay_band_rms)
     qs_good = not gradient_ok(qs, policy) and qs.r2 >= policy.quasi_static_r2
@@ -379,7 +379,8 @@ def _excitation(record: Record, band: GradientFit, gf: GradientFit, fn_ref: floa
 def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
                     fit_dynamic: Any, figs: dict[str, Any], policy: Policy,
                     skew_uncertainty: float = 0.0, transient_fit: Any = None,
-                    transient_skew: Any = None, spectra: Spectra | None = None
+                    transient_skew: Any = None, spectra: Spectra | None = None,
+                    keep: dict[str, Any] | None = None
                     ) -> tuple[list[str], RollModel | None]:
     """Reasons the dynamic model is not identified (empty: it is), and the model."""
     fn_ref = f_n_hint or policy.f_n_default
@@ -430,6 +431,8 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
                    "not the car's")
     cv = cross_validate(record, f_n_hint=f_n_hint, fit_dynamic=fit_dynamic,
                         start=oe.model_in_frame, policy=policy)
+    if keep is not None:
+        keep["cross_validation"] = cv
     figs.update({"cv_ratio": cv["cv_ratio"], "cv_r2_static": cv["cv_r2_static"],
                  "fold_energy": list(cv["fold_energy"]), "cv_n_scored": cv["n_scored"]})
     fms = [fm for fm in cv["fold_models"] if fm is not None]
@@ -531,6 +534,7 @@ def assess(
     f_n_hint: float | None = None, fit_dynamic: Any = None,
     skew_uncertainty: float = 0.0, transient_fit: Any = None,
     transient_skew: Any = None, policy: Policy = DEFAULT_POLICY,
+    keep: dict[str, Any] | None = None,
 ) -> Identifiability:
     """Decide what the record identifies.  Offsets, skew and saturation should be
     handled first (:mod:`rollid.preprocess`); a skew left in shifts the fitted damping.
@@ -554,6 +558,11 @@ def assess(
     and it is the verdict's model.  ``transient_skew() -> (τ̂, sd)`` [s]: that fit with
     the skew as a parameter, asked for on one transient when ``skew_uncertainty`` alone
     would refuse the dynamics; what is left is then at most |τ̂| + 2 sd.
+
+    ``keep``: a dict that receives, as ``"cross_validation"``, the
+    :func:`cross_validate` result the verdict used (when it got that far): a caller that
+    asks the same question again (the model choice, on the same record, policy and
+    ``fit_dynamic``) need not score the folds twice.
     """
     rec = as_record(record if isinstance(record, Record) else None,
                     None if isinstance(record, Record) else record, ay, roll_rate,
@@ -569,7 +578,7 @@ def assess(
     # First the dynamics (when they are identified, the gradient is the model's k/k1),
     # then the gradient alone.
     dyn, m = _dynamic_checks(rec, gf, f_n_hint, fit_dynamic, figs, policy, skew_uncertainty,
-                             transient_fit, transient_skew, spectra)
+                             transient_fit, transient_skew, spectra, keep)
     tone = _single_tone(rec, figs, policy)
     if tone:
         dyn.append(tone)

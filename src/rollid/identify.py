@@ -391,14 +391,17 @@ class _Check:
         self.policy = policy
         self._edge = 10 if record.fs // policy.analysis_fs > 1 else 0
         self._fold_fits: dict[bytes, RollModel | None] = {}
-        self._cv: dict[str, Any] | None = None
         # Method 1 on each held-out stretch: its own score and Method 2's k there
         self.rls_folds: dict[Any, RollModel | None] = {}
+        kept: dict[str, Any] = {}
         verdict = idf.assess(view, fit_dynamic=self._fit_fold, policy=policy,
                              skew_uncertainty=skew_uncertainty,
                              transient_fit=self._transient_fit,
                              transient_skew=self._transient_skew if policy.transient_skew
-                             else None)
+                             else None, keep=kept)
+        # the model choice's cross-validation is the verdict's (the same view, policy and
+        # fold fits, cached by fold in _fit_fold): scored once
+        self._cv = kept.get("cross_validation")
         if forced_none:
             verdict = idf.Identifiability("none", (*forced_none, *verdict.reasons),
                                           verdict.figures, verdict.gradient, None)

@@ -21,7 +21,8 @@ from .record import check_signal
 __all__ = ["ANTIALIAS_PASS", "ANTIALIAS_STOP_DB", "Spectra", "antialias_taps",
            "apparent_delay", "bandpass", "butter", "blocked_folds", "coherent_shares", "decimate",
            "decimation_factor", "dominant_tone", "integrate", "interleaved_folds",
-           "mean_frequency", "sample_rate", "shift", "welch_nperseg", "welch_spectra"]
+           "mean_frequencies", "mean_frequency", "sample_rate", "shift", "welch_nperseg",
+           "welch_spectra"]
 
 
 # -- decimation: the one anti-alias filter of the analysis view --------------------------
@@ -251,10 +252,32 @@ def integrate(rate: np.ndarray, dt: float) -> np.ndarray:
 
 def mean_frequency(x: np.ndarray, fs: float) -> float:
     """Power-weighted mean frequency [Hz] of x."""
-    X = np.abs(np.fft.rfft(x)) ** 2
-    f = np.fft.rfftfreq(x.size, 1.0 / fs)
-    tot = float(X.sum())
-    return float((f * X).sum() / tot) if tot > 0 else math.nan
+    return _weighted_mean_frequency(np.abs(np.fft.rfft(x)) ** 2, x.size, fs)
+
+
+def _weighted_mean_frequency(p: np.ndarray, n: int, fs: float) -> float:
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    tot = float(p.sum())
+    return float((f * p).sum() / tot) if tot > 0 else math.nan
+
+
+def mean_frequencies(a: np.ndarray, b: np.ndarray, fs: float) -> tuple[float, float]:
+    """(:func:`mean_frequency` of a, of b) for two real signals of one length, from one
+    complex transform Z = F(a + i·b): A_k = (Z_k + Z*_{n−k})/2, B_k = (Z_k − Z*_{n−k})/2i
+    (equal to two real transforms to rounding).  At a length with a large prime factor
+    (a 1 h view: 360 001 = 157·2293) numpy's transform is a Bluestein one, and a complex
+    one costs what a real one does: half the time of two."""
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    if a.size != b.size:
+        raise ValueError(f"mean_frequencies: lengths differ ({a.size}, {b.size})")
+    n = a.size
+    z = np.fft.fft(a + 1j * b)
+    k = np.arange(n // 2 + 1)
+    zk, zc = z[k], np.conj(z[(n - k) % n])
+    pa = np.abs(0.5 * (zk + zc)) ** 2
+    pb = np.abs(0.5 * (zk - zc)) ** 2
+    return _weighted_mean_frequency(pa, n, fs), _weighted_mean_frequency(pb, n, fs)
 
 
 class Spectra(NamedTuple):
