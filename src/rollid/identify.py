@@ -554,15 +554,44 @@ def _rls_model(record: Record, config: str, options: dict[str, Any],
                cache: dict[Any, RollModel | None] | None = None) -> RollModel | None:
     """Method 1's final model on a stretch; ``cache`` (the record's check keeps one) runs
     it once per stretch when Method 2's held-out score needs Method 1's k there too."""
-    key = (float(record.t[0]), record.n, config, repr(sorted(options.items())))
+    key = _rls_key(record, config, options)
     if cache is not None and key in cache:
         return cache[key]
     est = _rls_estimator(record, config, options)
     _, state = run_chunked(est, record.ay, record.roll_rate)   # the final state only
-    model, _ = est.model(state)
-    out = model if model is not None and not _plausibility(model) else None
+    out = _rls_model_from(est, state)
     if cache is not None:
         cache[key] = out
+    return out
+
+
+def _rls_key(record: Record, config: str, options: dict[str, Any], n: int | None = None
+             ) -> tuple[Any, ...]:
+    """:func:`_rls_model`'s cache key of ``record`` (of its first ``n`` samples)."""
+    return (float(record.t[0]), record.n if n is None else int(n), config,
+            repr(sorted(options.items())))
+
+
+def _rls_model_from(est: RecursiveLeastSquares, state: np.ndarray) -> RollModel | None:
+    """:func:`_rls_model` from the final state of ``est``'s run over the stretch."""
+    model, _ = est.model(state)
+    return model if model is not None and not _plausibility(model) else None
+
+
+def _prefix_folds(record: Record, policy: Policy) -> list[int]:
+    """The lengths m of the held-out training stretches that are the record's first m
+    samples (:func:`_held_out` runs a streaming method on ``record.slice(i0, i1 + 1)``)
+    and whose sample interval (``Record.dt``, from the end points) is the record's to
+    the last bit: the method's settings on them are the record's, so the record's run
+    passes through the state a run over them ends in."""
+    out = []
+    t = record.t
+    for *_, ta, tb in _fold_stretches(record, policy):
+        i0, i1 = (int(i) for i in np.searchsorted(t, [ta, tb]))
+        m = i1 + 1
+        if i0 == 0 and i1 - i0 >= 50 and m < record.n and \
+                float((t[m - 1] - t[0]) / (m - 1)) == record.dt:
+            out.append(m)
     return out
 
 
@@ -598,8 +627,12 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     # over the histories to find them)
     # ... and the same run gathers what the covariance reads of it (no second run)
     flags = _RLSFlags(est, record.n)
+    # ... and the state at the end of each held-out fold that is a prefix of the record
+    # (the fold's own run from the same initial state: the same numbers, bit for bit)
+    snaps = {} if check is None or check.verdict.verdict != "dynamic" else \
+        {m: None for m in _prefix_folds(record, policy)}
     last, state = run_chunked(est, record.ay, record.roll_rate, ("k1", "k2", "k"), last=True,
-                              visit=flags.add)
+                              visit=flags.add, snapshots=snaps)
     series = Lazy(_rls_rows, est, record)
     model, why = est.model(state)
     reasons = [] if model is not None else [why]
@@ -608,6 +641,9 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
             "trace_P": float(np.trace(est.covariance(state)))}
     held = None
     if check is not None and check.verdict.verdict == "dynamic" and model is not None:
+        for m, st in snaps.items():
+            check.rls_folds[_rls_key(record, config, options, m)] = \
+                _rls_model_from(est, st)
         held = _held_out(record, check, lambda r: _rls_model(r, config, options,
                                                              check.rls_folds), policy)
     res = _finish("rls", config, record, model, reasons,

@@ -99,15 +99,30 @@ def check_time(t: Any, *, source: str | None = None, name: str = "time") -> np.n
         raise InputError(f"time is not strictly increasing at sample {i + 1} "
                          f"({t[i]!r} -> {t[i + 1]!r})", source=source, channel=name)
     lo, hi = float(dt.min()), float(dt.max())
-    ts = float(np.median(dt, overwrite_input=True))
+    if not _surely_uniform(lo, hi):
+        _check_uniform(dt, lo, hi, source, name)
     del dt
+    _CHECKED_TIME[id(t)] = t
+    return t
+
+
+def _surely_uniform(lo: float, hi: float) -> bool:
+    """True when steps in [lo, hi] pass the uniformity test whatever their median ts:
+    ts lies in [lo, hi], so max |dt − ts| / ts <= (hi − lo) / lo (also as rounded: each
+    operation is monotone).  The median (a partition of every step: ~10 ms per million)
+    is needed only when this fails."""
+    return (hi - lo) / lo <= UNIFORM_TOLERANCE
+
+
+def _check_uniform(dt: np.ndarray, lo: float, hi: float, source: str | None, name: str
+                   ) -> None:
+    """The uniformity test on the steps ``dt`` (reordered in place), min ``lo``, max ``hi``."""
+    ts = float(np.median(dt, overwrite_input=True))
     dev = max(hi - ts, ts - lo) / ts      # max |dt - ts| / ts, without |dt - ts| arrays
     if dev > UNIFORM_TOLERANCE:
         raise InputError(f"time base is not uniform (sample interval varies by {dev:.1%}); "
                          "resample it first (the file readers do this)", source=source,
                          channel=name)
-    _CHECKED_TIME[id(t)] = t
-    return t
 
 
 @dataclass(frozen=True, eq=False)
@@ -193,10 +208,33 @@ class Record:
         return dataclasses.replace(self, **changes)
 
     def slice(self, start: int, stop: int) -> Record:
-        """The samples ``start:stop`` as a new Record (same source and metadata)."""
-        return self.replace(**{r: (None if getattr(self, r) is None
-                                   else getattr(self, r)[start:stop])
-                               for r in ("t", *SIGNAL_ROLES)})
+        """The samples ``start:stop`` as a new Record (same source and metadata).
+
+        A contiguous stretch of a validated record is finite and strictly increasing
+        already: only what a stretch can fail on its own is checked (its length, and its
+        steps' uniformity, whose median is taken only when their range does not settle
+        it: :func:`_surely_uniform`); anything else is validated like any new Record
+        (the same verdicts and messages).  A held-out fold of a 1 h record at 1 kHz:
+        ~4 ms instead of ~20 ms."""
+        parts = {r: (None if getattr(self, r) is None else getattr(self, r)[start:stop])
+                 for r in ("t", *SIGNAL_ROLES)}
+        t = parts["t"]
+        if t.size >= MIN_SAMPLES and t.base is not None and _frozen(t):
+            dt = np.diff(t)
+            if _surely_uniform(float(dt.min()), float(dt.max())):
+                return self._trusted(parts)
+        return self.replace(**parts)
+
+    def _trusted(self, parts: dict[str, Any]) -> Record:
+        """A copy with the arrays in ``parts`` (read-only views of this record's own,
+        which passed the gate) not validated again."""
+        new = object.__new__(type(self))
+        for f in dataclasses.fields(self):
+            object.__setattr__(new, f.name, parts.get(f.name, getattr(self, f.name)))
+        for name in ("channels", "units", "meta"):
+            object.__setattr__(new, name, dict(getattr(self, name)))
+        _CHECKED_TIME[id(new.t)] = new.t
+        return new
 
 
 #: Samples per block of the whole-record reductions below (0.5 MB per temporary).

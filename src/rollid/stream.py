@@ -29,22 +29,33 @@ def output(out: Any, name: str) -> np.ndarray:
     return out[name] if isinstance(out, dict) else getattr(out, name)
 
 
-def iter_chunks(est: Any, ay: np.ndarray, roll_rate: np.ndarray, *, chunk: int = CHUNK,
-                state: np.ndarray | None = None) -> Iterator[tuple[int, Any, np.ndarray]]:
-    """``(start, outputs, state)`` of ``est.process`` chunk by chunk from ``state``
-    (default ``est.initial_state()``): at least one call, so that even an empty input
-    gives a state back."""
+def _bounds(n: int, chunk: int, cuts: Sequence[int]) -> list[int]:
+    """Chunk starts and the end: every ``chunk`` samples, plus the ``cuts`` inside."""
     if chunk < 1:
         raise ValueError(f"chunk must be at least 1 sample, got {chunk}")
+    edges = set(range(0, max(n, 1), chunk)) | {c for c in cuts if 0 < c < n}
+    return [*sorted(edges), max(n, 1)]
+
+
+def iter_chunks(est: Any, ay: np.ndarray, roll_rate: np.ndarray, *, chunk: int = CHUNK,
+                state: np.ndarray | None = None, cuts: Sequence[int] = ()
+                ) -> Iterator[tuple[int, Any, np.ndarray]]:
+    """``(start, outputs, state)`` of ``est.process`` chunk by chunk from ``state``
+    (default ``est.initial_state()``): at least one call, so that even an empty input
+    gives a state back.  ``cuts``: sample counts where a chunk also ends (the state
+    after exactly that many samples is one of the states yielded; any chunking gives
+    the same numbers)."""
     st = est.initial_state() if state is None else state
-    for i in range(0, max(int(np.asarray(ay).size), 1), chunk):
-        out, st = est.process(ay[i:i + chunk], roll_rate[i:i + chunk], st)
+    edges = _bounds(int(np.asarray(ay).size), chunk, cuts)
+    for i, j in zip(edges[:-1], edges[1:], strict=True):
+        out, st = est.process(ay[i:j], roll_rate[i:j], st)
         yield i, out, st
 
 
 def run_chunked(est: Any, ay: np.ndarray, roll_rate: np.ndarray, keep: Sequence[str] = (),
                 *, last: bool = False, chunk: int = CHUNK, state: np.ndarray | None = None,
-                visit: Callable[[int, Any], None] | None = None
+                visit: Callable[[int, Any], None] | None = None,
+                snapshots: dict[int, Any] | None = None
                 ) -> tuple[dict[str, Any], np.ndarray]:
     """``est.process`` over ``ay``, ``roll_rate`` chunk by chunk from ``state`` (default
     ``est.initial_state()``); returns the outputs named in ``keep`` (each a contiguous
@@ -52,14 +63,21 @@ def run_chunked(est: Any, ay: np.ndarray, roll_rate: np.ndarray, keep: Sequence[
     and the final state.  The arrays are the rows of one C-contiguous 2-D array
     (``kept[keep[0]].base``), in the order of ``keep``.  ``visit(start, outputs)``, if
     given, sees every chunk's outputs as they come (what else a caller gathers from the
-    same run, e.g. a covariance's sums), before they are dropped."""
+    same run, e.g. a covariance's sums), before they are dropped.  ``snapshots``: a
+    dict whose keys are sample counts 0 < m <= n; each value is set to (a copy of) the
+    state after the first m samples — what a run over ``ay[:m]`` ends in, bit for bit
+    (a prefix of the record needs no run of its own)."""
     n = int(np.asarray(ay).size)
+    cuts = () if snapshots is None else tuple(snapshots)
+    edges = _bounds(n, chunk, cuts)
+    ends = dict(zip(edges[:-1], edges[1:], strict=True))   # chunk start -> its end
     # the kept outputs are the rows of one 2-D array (``kept[name].base``)
     rows = None if last else np.empty((len(keep), n))
     kept: dict[str, Any] = {name: (np.nan if rows is None else rows[j])
                             for j, name in enumerate(keep)}
     st = state
-    for i, out, after in iter_chunks(est, ay, roll_rate, chunk=chunk, state=state):
+    for i, out, after in iter_chunks(est, ay, roll_rate, chunk=chunk, state=state,
+                                     cuts=cuts):
         st = after
         if visit is not None:
             visit(i, out)
@@ -70,4 +88,6 @@ def run_chunked(est: Any, ay: np.ndarray, roll_rate: np.ndarray, keep: Sequence[
                     kept[name] = float(vals[-1])
             else:
                 kept[name][i:i + vals.size] = vals
+        if snapshots is not None and ends[i] in snapshots:
+            snapshots[ends[i]] = np.array(after, copy=True)
     return kept, st

@@ -1,0 +1,64 @@
+"""Shortcuts of the online methods' stages give the numbers of the long way, bit for bit:
+a prefix of the record is read off the main pass (no run of its own), and a stretch
+of a validated record is not validated again (tests/test_record.py)."""
+
+import numpy as np
+import pytest
+
+from rollid import RollModel
+from rollid import identify as ident_mod
+from rollid.estimators.observer import SlidingModeObserver
+from rollid.estimators.rls import RecursiveLeastSquares
+from rollid.identify import identify
+from rollid.policy import DEFAULT_POLICY
+from rollid.record import Record
+from rollid.stream import run_chunked
+from rollid.testing import linear_drive
+
+TRUTH = RollModel(200.0, 12.0, 1.4)
+
+
+@pytest.fixture(scope="module")
+def drive():
+    return linear_drive(TRUTH, fs=100.0, duration=40.0)
+
+
+@pytest.mark.parametrize("make", [lambda dt: RecursiveLeastSquares(dt),
+                                  lambda dt: RecursiveLeastSquares.paper(dt),
+                                  lambda dt: SlidingModeObserver(dt, TRUTH.k)])
+def test_snapshot_is_the_state_of_a_run_over_the_prefix(drive, make):
+    est = make(0.01)
+    n = drive.ay.size
+    cuts = [1, 777, 1000, 2001, n]          # inside a chunk, on a boundary, the end
+    snaps = {m: None for m in cuts}
+    kept, st = run_chunked(est, drive.ay, drive.roll_rate, ("k1",), chunk=1000,
+                           snapshots=snaps)
+    plain, st_plain = run_chunked(est, drive.ay, drive.roll_rate, ("k1",), chunk=1000)
+    np.testing.assert_array_equal(kept["k1"], plain["k1"])     # the run is unchanged
+    np.testing.assert_array_equal(st, st_plain)
+    for m in cuts:
+        _, want = run_chunked(est, drive.ay[:m], drive.roll_rate[:m])
+        np.testing.assert_array_equal(snaps[m], want)
+
+
+def test_prefix_fold_from_the_main_pass_equals_its_own_run(drive, monkeypatch):
+    rec = Record(t=drive.t, ay=drive.ay, roll_rate=drive.roll_rate)
+    prefix = ident_mod._prefix_folds(rec, DEFAULT_POLICY)
+    assert len(prefix) == 1                 # the first of two folds trains on [t0, mid]
+    fast = identify(drive.t, drive.ay, drive.roll_rate, methods=["rls", "smo"])
+    runs = []
+    real = ident_mod._rls_model
+
+    def counted(r, *a, **k):
+        runs.append(r.n)
+        return real(r, *a, **k)
+
+    monkeypatch.setattr(ident_mod, "_prefix_folds", lambda record, policy: [])
+    monkeypatch.setattr(ident_mod, "_rls_model", counted)
+    slow = identify(drive.t, drive.ay, drive.roll_rate, methods=["rls", "smo"])
+    assert prefix[0] in runs                # the long way did run the prefix fold
+    for name in ("rls", "smo"):
+        a, b = fast[name].diagnostics["held_out"], slow[name].diagnostics["held_out"]
+        assert a["fold_models"] == b["fold_models"] and a["fold_models"][0] is not None
+        assert a == b
+        assert fast[name].model == slow[name].model
