@@ -62,3 +62,28 @@ def test_prefix_fold_from_the_main_pass_equals_its_own_run(drive, monkeypatch):
         assert a["fold_models"] == b["fold_models"] and a["fold_models"][0] is not None
         assert a == b
         assert fast[name].model == slow[name].model
+
+
+@pytest.mark.parametrize("paper", [False, True])
+def test_model_only_rls_gives_the_same_model_without_the_roll_angle(drive, paper):
+    est = RecursiveLeastSquares.paper(0.01) if paper else RecursiveLeastSquares(0.01)
+    fast = est.model_only()
+    names = ("k1", "k2", "k", "status", "updated", "forgetting")
+    full, st_full = run_chunked(est, drive.ay, drive.roll_rate, names + ("roll_angle",),
+                                chunk=999)
+    part, st = run_chunked(fast, drive.ay, drive.roll_rate, names + ("roll_angle",),
+                           chunk=999)
+    for name in names:
+        np.testing.assert_array_equal(part[name], full[name])
+    assert np.isnan(part["roll_angle"]).all() and np.isfinite(full["roll_angle"]).all()
+    assert est.model(st)[0] == est.model(st_full)[0] and est.model(st)[0] is not None
+    np.testing.assert_array_equal(est.theta(st), est.theta(st_full))
+    np.testing.assert_array_equal(est.covariance(st), est.covariance(st_full))
+    assert est.n_updates(st) == est.n_updates(st_full)
+    # the states differ only where the roll angle lives, and there they are nan: a run
+    # continued from one with the roll angle on cannot give a wrong one
+    differ = ~((st == st_full) | (np.isnan(st) & np.isnan(st_full)))
+    assert differ.any() and np.isnan(st[differ]).any()
+    more, _ = est.process(drive.ay[:50], drive.roll_rate[:50], st)
+    assert np.isnan(more.roll_angle).all()
+    assert not np.isnan(est.run(drive.ay, drive.roll_rate)[0].roll_angle).any()  # unchanged

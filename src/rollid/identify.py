@@ -557,7 +557,7 @@ def _rls_model(record: Record, config: str, options: dict[str, Any],
     key = _rls_key(record, config, options)
     if cache is not None and key in cache:
         return cache[key]
-    est = _rls_estimator(record, config, options)
+    est = _rls_estimator(record, config, options).model_only()
     _, state = run_chunked(est, record.ay, record.roll_rate)   # the final state only
     out = _rls_model_from(est, state)
     if cache is not None:
@@ -631,8 +631,8 @@ def _run_rls(record: Record, config: str, options: dict[str, Any],
     # (the fold's own run from the same initial state: the same numbers, bit for bit)
     snaps = {} if check is None or check.verdict.verdict != "dynamic" else \
         {m: None for m in _prefix_folds(record, policy)}
-    last, state = run_chunked(est, record.ay, record.roll_rate, ("k1", "k2", "k"), last=True,
-                              visit=flags.add, snapshots=snaps)
+    last, state = run_chunked(est.model_only(), record.ay, record.roll_rate,
+                              ("k1", "k2", "k"), last=True, visit=flags.add, snapshots=snaps)
     series = Lazy(_rls_rows, est, record)
     model, why = est.model(state)
     reasons = [] if model is not None else [why]
@@ -692,7 +692,7 @@ def _rls_flags(est: RecursiveLeastSquares, record: Record) -> _RLSFlags:
     """:class:`_RLSFlags` of a whole-record run, from a run of its own in chunks (the same
     numbers as the flags gathered by the run that made the estimate)."""
     flags = _RLSFlags(est, record.n)
-    run_chunked(est, record.ay, record.roll_rate, visit=flags.add)
+    run_chunked(est.model_only(), record.ay, record.roll_rate, visit=flags.add)
     return flags
 
 
@@ -974,7 +974,7 @@ def _rls_fit(dt: float, config: str, options: dict[str, Any], ay: np.ndarray,
              rr: np.ndarray) -> np.ndarray | None:
     """Method 1's final (k1, k2, k) on signals (for the bootstrap bias)."""
     est = (RecursiveLeastSquares.paper(dt, **options) if config == "paper"
-           else RecursiveLeastSquares(dt, **options))
+           else RecursiveLeastSquares(dt, **options)).model_only()
     _, state = run_chunked(est, ay, rr)
     m, _ = est.model(state)
     return None if m is None else np.array([m.k1, m.k2, m.k])

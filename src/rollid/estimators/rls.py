@@ -39,6 +39,7 @@ What the default adds to the paper (measured in ``docs/method.md``):
 
 from __future__ import annotations
 
+import copy
 import math
 import warnings
 from dataclasses import dataclass
@@ -289,7 +290,20 @@ class RecursiveLeastSquares(FrozenSettings):
         cfg[K.C_PK1], cfg[K.C_PK2], cfg[K.C_PK] = self.prior.k1, self.prior.k2, self.prior.k
         cfg[K.C_NB] = self.input_taps
         cfg[K.C_JOSEPH] = 1.0 if self.covariance_update == "joseph" else 0.0
+        cfg[K.C_NOPHI] = 0.0
         return cfg
+
+    def model_only(self) -> RecursiveLeastSquares:
+        """This estimator without the online roll angle: the same θ, P, gate, forgetting
+        and (k1, k2, k) outputs bit for bit, ``roll_angle`` and ``roll_rate`` nan (and nan
+        in its states, so that a run continued from one has none either).  For runs whose
+        final model is all that is read (the held-out folds, the bootstrap's refits, the
+        estimate's own pass): ~40 % less CPU at 1 kHz."""
+        new = copy.copy(self)
+        cfg = self._cfg_array.copy()
+        cfg[K.C_NOPHI] = 1.0
+        object.__setattr__(new, "_cfg_array", cfg)
+        return new
 
     def _cfg(self) -> np.ndarray:
         return self._cfg_array

@@ -31,7 +31,8 @@ C_VEXT = 18          # 1: v supplied by the caller (paper mode), 0: forward diff
 C_PK1, C_PK2, C_PK = 19, 20, 21  # prior model for the online roll angle before the first estimate
 C_NB = 22            # taps on v: 2 (the paper's model) or 3 (one more, see rls.py)
 C_JOSEPH = 23        # 1: covariance by the Joseph form, 0: the standard update (symmetrised)
-N_CFG = 24
+C_NOPHI = 24         # 1: no online roll angle (nan in the outputs and the state)
+N_CFG = 25
 
 # -- state layout -------------------------------------------------------------
 S_FU = 0             # 2 values: pre-filter state of u
@@ -234,6 +235,7 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
     ga = cfg[C_GATE_A]
     joseph = cfg[C_JOSEPH] == 1.0
     fb0, fb1, fb2, fa1, fa2 = cfg[C_FB0], cfg[C_FB1], cfg[C_FB2], cfg[C_FA1], cfg[C_FA2]
+    track = cfg[C_NOPHI] != 1.0
     # --- unpack ---
     fu0, fu1, fy0, fy1 = st[S_FU], st[S_FU + 1], st[S_FY], st[S_FY + 1]
     cnt, nreg = st[S_CNT], st[S_NREG]
@@ -262,23 +264,29 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
         ok1, ok2, okk, ostat = _dc_gain_model(th, ys, vs, npar, T)
     else:
         ok1, ok2, okk, ostat = nan, nan, nan, ST_NODATA
+    if not track:
+        # the final model only (~40 % of the work at 1 kHz is the roll angle's FOH step
+        # and its coefficients at every new model): a state without a roll angle has nan
+        # there, so a run continued from it cannot give a silently wrong one
+        phi, phid = nan, nan
     for i in range(n):
         ui = u[i]
         yi = y[i]
         # --- online roll angle (raw a_y, last valid model or the prior) ---
         if init == 0.0:
             init = 1.0
-            mk1, mk2, mkk = cfg[C_PK1], cfg[C_PK2], cfg[C_PK]
-            foh_coefficients(mk1, mk2, mkk, h, fo)
-            phi = mkk / mk1 * ui
-            phid = 0.0
-            uprev = ui
+            if track:
+                mk1, mk2, mkk = cfg[C_PK1], cfg[C_PK2], cfg[C_PK]
+                foh_coefficients(mk1, mk2, mkk, h, fo)
+                phi = mkk / mk1 * ui
+                phid = 0.0
+                uprev = ui
             # start the pre-filters at rest on the first sample so no step enters the fit
             fu0 = ui * (1.0 - fb0)
             fu1 = ui * (fb2 - fa2)
             fy0 = yi * (1.0 - fb0)
             fy1 = yi * (fb2 - fa2)
-        else:
+        elif track:
             if hasv == 1.0 and (vk1 != mk1 or vk2 != mk2 or vkk != mkk):
                 mk1, mk2, mkk = vk1, vk2, vkk
                 foh_coefficients(mk1, mk2, mkk, h, fo)
