@@ -27,8 +27,10 @@ def drive():
 
 @pytest.fixture
 def tiny(monkeypatch):
-    """Blocks and chunks of a few samples, so that every boundary is crossed often."""
+    """Blocks and chunks of a few samples, so that every boundary is crossed often (and the
+    reader's temporaries are mapped files from 98 samples on)."""
     monkeypatch.setattr(ondisk, "BLOCK", 97)
+    monkeypatch.setattr(ondisk, "SCRATCH_IN_MEMORY", 97)
     monkeypatch.setattr(formats, "PARQUET_BATCH", 53)
     monkeypatch.setattr(formats, "CSV_CHUNK", 101)
     monkeypatch.setattr(formats, "MDF_RECORDS", 997)
@@ -134,6 +136,7 @@ def test_budget_decides(tmp_path, drive):
 def test_identify_out_of_core_equals_in_memory(tmp_path, drive, monkeypatch):
     """The same identification from a mapped record: the same bytes in, the same code."""
     monkeypatch.setattr(ondisk, "BLOCK", 1000)
+    monkeypatch.setattr(ondisk, "SCRATCH_IN_MEMORY", 1000)
     path = tmp_path / "d.parquet"
     _parquet(path, _columns(drive))
     rec_mem = read_records(path, memory_budget=None)[0]

@@ -99,10 +99,20 @@ def _map(fh, nbytes: int, write: bool) -> np.ndarray:
     return np.frombuffer(memoryview(mm), dtype=np.float64)
 
 
+#: Samples up to which :func:`scratch` gives an array in memory (the budget's worth).  A
+#: mapped temporary costs ~4x the CPU of an in-memory one to fill (its pages are allocated
+#: to a file: np.diff of 1 h at 1 kHz 17 ms against 3-4 ms); the reader's temporaries live
+#: only during the read, whose peak RSS stays far below the identification's (1 h at
+#: 1 kHz: 274 MB against 444 MB, docs/benchmarks-memory.md), so only records beyond the
+#: budget per temporary (~2.3 h at 1 kHz) get mapped ones.
+SCRATCH_IN_MEMORY = DEFAULT_BUDGET // 8
+
+
 def scratch(n: int) -> np.ndarray:
-    """A writable float64 temporary of ``n`` samples: in memory up to :data:`BLOCK`
-    samples, else a mapped nameless temporary file (its pages released like a channel's)."""
-    if n <= BLOCK:
+    """A writable float64 temporary of ``n`` samples: in memory up to
+    :data:`SCRATCH_IN_MEMORY` samples, else a mapped nameless temporary file (its pages
+    released like a channel's)."""
+    if n <= SCRATCH_IN_MEMORY:
         return np.empty(n)
     fh = tempfile.TemporaryFile(prefix="rollid-")
     fh.truncate(8 * n)
