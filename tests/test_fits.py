@@ -181,7 +181,8 @@ def test_gradient_fits_are_the_two_gradient_fits(reference):
     rec = Record(t=t, ay=ay + 0.01 * rng.standard_normal(n),
                  roll_rate=rr + 1e-4 * rng.standard_normal(n),
                  roll_angle=phi if reference else None)
-    band, qs = gradient_fits(rec)
+    band, qs, none = gradient_fits(rec)
+    assert none is None
     for pair, alone in ((band, gradient_fit(rec)), (qs, static_gradient_fit(rec))):
         assert math.isfinite(pair.value) and pair.f_eff > 0.01
         assert pair.f_eff == pytest.approx(alone.f_eff, rel=1e-12)
@@ -189,3 +190,15 @@ def test_gradient_fits_are_the_two_gradient_fits(reference):
         for x, y in zip(same, dataclasses.astuple(alone), strict=True):
             assert x == y or (x != x and y != y)
     assert band.f_eff != qs.f_eff
+    # a second signal transformed in the same call: the single-tone test's, as alone
+    from rollid.signals import dominant_tone, tone_of, tone_signal
+
+    band2, qs2, z = gradient_fits(rec, extra=tone_signal(rec.ay, rec.roll_rate))
+    assert (band2.f_eff, qs2.f_eff) == (band.f_eff, qs.f_eff)
+    np.testing.assert_allclose(z, np.fft.fft(tone_signal(rec.ay, rec.roll_rate)),
+                               rtol=0, atol=1e-9 * np.abs(z).max())
+    f0, share, h = tone_of(z, fs, (0.1, 5.0))
+    g0, gshare, gh = dominant_tone(rec.ay, rec.roll_rate, fs, (0.1, 5.0))
+    assert f0 == g0 == pytest.approx(0.3, abs=0.01)
+    assert share == pytest.approx(gshare, rel=1e-12)
+    assert h == pytest.approx(gh, rel=1e-12)

@@ -27,7 +27,14 @@ from .lti import foh_prefilter as _correct
 from .model import G, RollModel
 from .policy import DEFAULT_POLICY, Policy
 from .record import InputError, Record, _frozen
-from .signals import bandpass, integrate, interleaved_folds, mean_frequencies, mean_frequency
+from .signals import (
+    bandpass,
+    integrate,
+    interleaved_folds,
+    mean_frequency,
+    pair_mean_frequencies,
+    transforms,
+)
 
 __all__ = ["GradientFit", "OutputErrorFit", "as_record", "fit_output_error", "gradient_fit",
            "gradient_fits", "gradient_regression", "plausible", "static_gradient_fit",
@@ -183,17 +190,24 @@ def gradient_fit(
     return dataclasses.replace(gf, f_eff=mean_frequency(xf, rec.fs))
 
 
-def gradient_fits(record: Record, policy: Policy = DEFAULT_POLICY
-                  ) -> tuple[GradientFit, GradientFit]:
+def gradient_fits(record: Record, policy: Policy = DEFAULT_POLICY,
+                  extra: np.ndarray | None = None
+                  ) -> tuple[GradientFit, GradientFit, np.ndarray | None]:
     """(:func:`gradient_fit`, :func:`static_gradient_fit`) of a record with the policy's
-    bands: the same fits, their two f_eff from one transform
-    (:func:`rollid.signals.mean_frequencies`; equal to rounding)."""
+    bands — the same fits, their two f_eff from one complex transform
+    (:func:`rollid.signals.pair_mean_frequencies`; equal to rounding) — and the
+    transform of ``extra`` (a complex signal of the record's length, or None), made in
+    the same call (:func:`rollid.signals.transforms`: one plan for both)."""
     band, xb = _gradient_fit(record, None, None, policy)
     qs, xq = _static_gradient_fit(record, policy)
-    if xq is None:
-        return dataclasses.replace(band, f_eff=mean_frequency(xb, record.fs)), qs
-    fb, fq = mean_frequencies(xb, xq, record.fs)
-    return dataclasses.replace(band, f_eff=fb), dataclasses.replace(qs, f_eff=fq)
+    rows = [xb + 1j * (np.zeros_like(xb) if xq is None else xq)]
+    if extra is not None:
+        rows.append(np.asarray(extra, complex))
+    z = transforms(rows)
+    fb, fq = pair_mean_frequencies(z[0], record.fs)
+    band = dataclasses.replace(band, f_eff=fb)
+    qs = qs if xq is None else dataclasses.replace(qs, f_eff=fq)
+    return band, qs, None if extra is None else z[1]
 
 
 def _gradient_fit(rec: Record, band: tuple[float, float] | None, block: float | None,

@@ -59,6 +59,8 @@ from .signals import (
     dominant_tone,
     integrate,
     interleaved_folds,
+    tone_of,
+    tone_signal,
     welch_spectra,
 )
 
@@ -328,12 +330,19 @@ def best_gradient(record: Record, policy: Policy = DEFAULT_POLICY
     slow ramp steer: narrow interval, but almost no a_y in 0.05–1 Hz) made the verdict
     "none" where the quasi-static fit was within 2 %.
     """
-    band, qs = gradient_fits(record, policy)
+    return _best_gradient(record, policy)[:3]
+
+
+def _best_gradient(record: Record, policy: Policy, extra: np.ndarray | None = None
+                   ) -> tuple[GradientFit, GradientFit, GradientFit, np.ndarray | None]:
+    """:func:`best_gradient`, and the transform of ``extra`` made with its own
+    (:func:`rollid.fits.gradient_fits`)."""
+    band, qs, z = gradient_fits(record, policy, extra)
     band_bad = (gradient_ok(band, policy) or not band.f_eff <= policy.max_static_frequency
                 or not band.ay_rms >= policy.min_ay_band_rms)
     qs_good = not gradient_ok(qs, policy) and qs.r2 >= policy.quasi_static_r2
     use = qs if qs_good and (band_bad or _rel_ci(qs) <= _rel_ci(band)) else band
-    return use, band, qs
+    return use, band, qs, z
 
 
 def _rel_ci(gf: GradientFit) -> float:
@@ -513,10 +522,13 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
     return dyn, m
 
 
-def _single_tone(record: Record, figs: dict[str, Any], policy: Policy) -> str:
+def _single_tone(record: Record, figs: dict[str, Any], policy: Policy,
+                 z: np.ndarray | None = None) -> str:
     """What a single-frequency record can honestly say: the roll's gain and phase at that
-    one frequency (two numbers, three unknowns).  Empty when a_y is not one tone."""
-    f0, share, h = dominant_tone(record.ay, record.roll_rate, record.fs, policy.dynamic_band)
+    one frequency (two numbers, three unknowns).  Empty when a_y is not one tone.
+    ``z``: the transform of :func:`rollid.signals.tone_signal` of the record, if made."""
+    f0, share, h = dominant_tone(record.ay, record.roll_rate, record.fs, policy.dynamic_band) \
+        if z is None else tone_of(z, record.fs, policy.dynamic_band)
     if not (math.isfinite(f0) and share >= policy.single_tone_share):
         return ""
     g = h / (2j * math.pi * f0)          # roll angle per a_y: φ = φ̇/(jω)
@@ -567,7 +579,8 @@ def assess(
     rec = as_record(record if isinstance(record, Record) else None,
                     None if isinstance(record, Record) else record, ay, roll_rate,
                     ay_frame=ay_frame)
-    gf, band, qs = best_gradient(rec, policy)
+    # the single-tone test's transform made with the gradient fits' (one plan for both)
+    gf, band, qs, tone_z = _best_gradient(rec, policy, tone_signal(rec.ay, rec.roll_rate))
     figs = _gradient_figures(gf, band, qs, rec)
     fn_ref = f_n_hint or policy.f_n_default
     # the Welch spectra of (a_y, roll rate), once for both coherence questions
@@ -579,7 +592,7 @@ def assess(
     # then the gradient alone.
     dyn, m = _dynamic_checks(rec, gf, f_n_hint, fit_dynamic, figs, policy, skew_uncertainty,
                              transient_fit, transient_skew, spectra, keep)
-    tone = _single_tone(rec, figs, policy)
+    tone = _single_tone(rec, figs, policy, tone_z)
     if tone:
         dyn.append(tone)
     if not dyn:

@@ -21,8 +21,8 @@ from .record import check_signal
 __all__ = ["ANTIALIAS_PASS", "ANTIALIAS_STOP_DB", "Spectra", "antialias_taps",
            "apparent_delay", "bandpass", "butter", "blocked_folds", "coherent_shares", "decimate",
            "decimation_factor", "dominant_tone", "integrate", "interleaved_folds",
-           "mean_frequencies", "mean_frequency", "sample_rate", "shift", "welch_nperseg",
-           "welch_spectra"]
+           "mean_frequencies", "mean_frequency", "pair_mean_frequencies", "sample_rate",
+           "shift", "tone_of", "tone_signal", "transforms", "welch_nperseg", "welch_spectra"]
 
 
 # -- decimation: the one anti-alias filter of the analysis view --------------------------
@@ -263,21 +263,32 @@ def _weighted_mean_frequency(p: np.ndarray, n: int, fs: float) -> float:
 
 def mean_frequencies(a: np.ndarray, b: np.ndarray, fs: float) -> tuple[float, float]:
     """(:func:`mean_frequency` of a, of b) for two real signals of one length, from one
-    complex transform Z = F(a + i·b): A_k = (Z_k + Z*_{n−k})/2, B_k = (Z_k − Z*_{n−k})/2i
-    (equal to two real transforms to rounding).  At a length with a large prime factor
-    (a 1 h view: 360 001 = 157·2293) numpy's transform is a Bluestein one, and a complex
-    one costs what a real one does: half the time of two."""
+    complex transform Z = F(a + i·b) (:func:`pair_mean_frequencies`)."""
     a = np.asarray(a, float)
     b = np.asarray(b, float)
     if a.size != b.size:
         raise ValueError(f"mean_frequencies: lengths differ ({a.size}, {b.size})")
-    n = a.size
-    z = np.fft.fft(a + 1j * b)
+    return pair_mean_frequencies(np.fft.fft(a + 1j * b), fs)
+
+
+def pair_mean_frequencies(z: np.ndarray, fs: float) -> tuple[float, float]:
+    """(:func:`mean_frequency` of a, of b) from Z = F(a + i·b) of two real signals:
+    A_k = (Z_k + Z*_{n−k})/2, B_k = (Z_k − Z*_{n−k})/2i (equal to two real transforms to
+    rounding).  At a length with a large prime factor (a 1 h view: 360 001 = 157·2293)
+    numpy's transform is a Bluestein one and a complex one costs what a real one does."""
+    n = z.size
     k = np.arange(n // 2 + 1)
     zk, zc = z[k], np.conj(z[(n - k) % n])
     pa = np.abs(0.5 * (zk + zc)) ** 2
     pb = np.abs(0.5 * (zk - zc)) ** 2
     return _weighted_mean_frequency(pa, n, fs), _weighted_mean_frequency(pb, n, fs)
+
+
+def transforms(rows: list[np.ndarray]) -> np.ndarray:
+    """``numpy.fft.fft`` of equal-length complex signals in one call (a row each): numpy
+    plans a transform once per call, and at a Bluestein length (a large prime factor)
+    the plan costs about half a transform (1 h view: two rows 85 ms, one 65 ms)."""
+    return np.fft.fft(np.stack(rows), axis=1)
 
 
 class Spectra(NamedTuple):
@@ -381,14 +392,24 @@ def dominant_tone(u: np.ndarray, y: np.ndarray, fs: float, band: tuple[float, fl
     """(f0, share, H): the frequency [Hz] where ``u`` has most of its power in ``band``,
     the share of its in-band power within ±``width``·f0 of it, and the transfer y/u there
     (cross spectrum over auto spectrum of the whole record, Hann window)."""
+    return tone_of(np.fft.fft(tone_signal(u, y)), fs, band, width)
+
+
+def tone_signal(u: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """What :func:`dominant_tone` transforms: u·w + i·y·w (means removed, Hann window w)."""
     u = np.asarray(u, float) - np.mean(u)
     y = np.asarray(y, float) - np.mean(y)
-    n = u.size
-    w = np.hanning(n)
+    w = np.hanning(u.size)
+    return u * w + 1j * (y * w)
+
+
+def tone_of(z: np.ndarray, fs: float, band: tuple[float, float], width: float = 0.2
+            ) -> tuple[float, float, complex]:
+    """:func:`dominant_tone` from the transform ``z`` of :func:`tone_signal`."""
+    n = z.size
     # both real transforms from one complex one, Z = F(u·w + i·y·w): U_k = (Z_k + Z*_{n−k})/2,
     # Y_k = (Z_k − Z*_{n−k})/2i, in the band only (equal to rounding; numpy's complex
     # transform costs what one real one does at 360 001 samples, and keeps no plan)
-    z = np.fft.fft(u * w + 1j * (y * w))
     f = np.fft.rfftfreq(n, 1.0 / fs)
     k = np.flatnonzero((f >= band[0]) & (f <= band[1]))
     zk, zc = z[k], np.conj(z[(n - k) % n])
