@@ -88,6 +88,27 @@ def test_streaming_chunks_equal_one_call(q):
         np.testing.assert_array_equal(got, whole)
 
 
+@pytest.mark.parametrize("q", [3, 10])
+def test_chunks_read_in_two_parts_equal_one_call(q):
+    # a chunk after the first is read as (buffered tail, chunk) without joining them:
+    # chunks shorter and longer than the filter, cuts at every phase of q, the last
+    # chunk final itself (as the analysis view feeds them)
+    rng = np.random.default_rng(10 + q)
+    x = np.cumsum(rng.standard_normal(700))
+    half = antialias_taps(q).size // 2
+    whole, _ = decimate(x, q)
+    for first in (0, 1, q - 1, q, q + 1, 2 * q):
+        for size in (1, q - 1, q + 1, 2 * half + q - 1, 2 * half + q + 1, 397):
+            cuts = list(range(first, x.size, size)) if first else list(range(size, x.size,
+                                                                             size))
+            edges = [0, *cuts, x.size]
+            zi, out = None, []
+            for a, b in zip(edges[:-1], edges[1:], strict=True):
+                y, zi = decimate(x[a:b], q, zi, final=b == x.size)
+                out.append(y)
+            np.testing.assert_array_equal(np.concatenate(out), whole)
+
+
 def test_state_of_another_factor_is_refused():
     _, zf = decimate(np.ones(100), 5, final=False)
     with pytest.raises(ValueError, match="not a state"):

@@ -136,17 +136,34 @@ def decimate(x: np.ndarray | None, q: int, zi: np.ndarray | None = None, *,
     # the filter reads b = [L × first sample (record start)] + buf + x [+ L × last sample
     # (record end)]; the held ends are not copied in (a 1 h record at 1 kHz is 29 MB)
     left = 0
+    tail = None
     if x.size:
-        if started:
-            buf = np.concatenate([buf, x])
+        if started and buf.size:
+            # b = buffered tail + x, read in two parts (no copy of the chunk): the outputs
+            # whose window starts in the tail (a few) from the tail and x's first samples,
+            # the others from x itself
+            tail, buf = buf, np.ascontiguousarray(x)
+        elif not started:
+            buf, left = np.ascontiguousarray(x), half
         else:
-            buf, left = x, half
+            buf = np.ascontiguousarray(x)
         started = True
-    size = left + buf.size + (half if final and started else 0)
+    t_n = 0 if tail is None else tail.size
+    size = left + t_n + buf.size + (half if final and started else 0)
     m = (size - h.size) // q + 1 if size >= h.size else 0
-    y = _fir_down(np.ascontiguousarray(buf), left, h, q, m) if m else np.zeros(0)
+    if not m:
+        y = np.zeros(0)
+    elif tail is None:
+        y = _fir_down(np.ascontiguousarray(buf), left, h, q, m)
+    else:
+        j1 = min(m, -(-t_n // q))                   # outputs starting in the tail
+        head = np.concatenate([tail, buf[:2 * half + q]])
+        y = np.concatenate([_fir_down(head, 0, h, q, j1),
+                            _fir_down(buf, t_n - j1 * q, h, q, m - j1)])
     if final:
         rest = np.zeros(0)
+    elif tail is not None:
+        rest = buf[m * q - t_n:] if m * q >= t_n else np.concatenate([tail[m * q:], buf])
     elif m * q >= left:
         rest = buf[m * q - left:]
     else:
