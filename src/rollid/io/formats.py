@@ -562,6 +562,10 @@ def _read_parquet(path: Path) -> RawData:
                 buf = np.empty(k)
             for n, arr in zip(todo, part.columns, strict=True):
                 col = pa.chunked_array([arr]) if isinstance(arr, pa.Array) else arr
+                vals = None if n in time_fields else _float64_values(col)
+                if vals is not None:   # written (or copied) straight from Arrow's buffer
+                    sinks[n].append(vals)
+                    continue
                 if not (n not in time_fields and _fill_float64(col, buf[:k])):
                     buf[:k] = _arrow_column(col, n in time_fields)
                 sinks[n].append(buf[:k])
@@ -582,6 +586,18 @@ def _read_parquet(path: Path) -> RawData:
 
     return RawData(src, "parquet", names, units, load, fetch=fetch, notes=notes,
                    warnings=warnings_, close=close)
+
+
+def _float64_values(col) -> np.ndarray | None:
+    """The values of a float64 column of one chunk without nulls, as a read-only view of
+    Arrow's buffer (no copy); ``None`` for any other column."""
+    import pyarrow as pa
+
+    if not pa.types.is_float64(col.type) or col.num_chunks != 1 or col.null_count:
+        return None
+    chunk = col.chunk(0)
+    return np.frombuffer(chunk.buffers()[1], dtype=np.float64, count=len(chunk),
+                         offset=8 * chunk.offset)
 
 
 def _fill_float64(col, out: np.ndarray) -> bool:

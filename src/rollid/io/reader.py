@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -490,16 +491,6 @@ def _take(a: np.ndarray, keep: np.ndarray, *, temporary: bool) -> np.ndarray:
     return sink.finish()
 
 
-def _std(x: np.ndarray) -> float:
-    """``np.std(x)``; for a mapped ``x`` by blocks (two passes, sums of blocks: the same
-    value to rounding) instead of with its full-length deviations."""
-    if not is_mapped(x):
-        return float(np.std(x))
-    mean = sum(float(np.sum(x[a:b])) for a, b in blocks(x.size)) / x.size
-    ss = sum(float(np.sum(np.square(x[a:b] - mean))) for a, b in blocks(x.size))
-    return math.sqrt(ss / x.size)
-
-
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
     """``np.array_equal(a, b)`` without a full-length comparison for mapped arrays."""
     if a is b:
@@ -542,10 +533,13 @@ class _TimeBases:
         if hit is not None and hit[0] is t:
             return hit[1]
         got = None
-        if t.size >= 2 and bool(np.isfinite(t).all()):
-            step = _diff(t)
+        if t.size >= 2:
+            with np.errstate(invalid="ignore", over="ignore"):   # inf - inf: judged below
+                step = _diff(t)
             lo = float(step.min())
-            if lo > 0:   # no NaN in the steps of finite stamps: increasing throughout
+            # steps all > 0 (min propagates a NaN step): t increases, so its ends bound it,
+            # and finite ends mean finite stamps (an inf inside would make a step -inf/NaN)
+            if lo > 0 and math.isfinite(float(t[0])) and math.isfinite(float(t[-1])):
                 got = _Steps(float(np.median(step, overwrite_input=True)), lo,
                              float(step.max()))
             del step
@@ -629,21 +623,30 @@ def _clean_channel(ch: _Channel, raw: RawData, grouped: dict[str, list[str]],
     # a time base known finite and strictly increasing (and so is any subset of it) needs
     # no order or duplicate checks
     increasing = (bases or _TimeBases()).of(t) is not None
-    ok = np.isfinite(x)
-    if not increasing:
-        ok &= np.isfinite(t)
-    nok = int(np.count_nonzero(ok))
-    if nok == 0:
-        raise InputError("no finite samples (all empty or NaN)", source=src, channel=ch.name)
-    if nok < ok.size:   # copies only where something is dropped (long records: memory)
-        _say(grouped, ch, f"{ok.size - nok} NaN/empty sample(s) skipped (treated as gaps)")
-        t, x = _take(t, ok, temporary=False), _take(x, ok, temporary=False)
-    del ok
-    if not increasing:
-        t, x = _ordered(ch, t, x, src, word, grouped, warnings)
+    # max and min propagate NaN and show ±inf: both finite means every sample is, and
+    # the isfinite pass (and its mask) is not needed
+    top = bottom = math.nan
+    if increasing and x.size:
+        top, bottom = float(np.max(x)), float(np.min(x))
+    if not (math.isfinite(top) and math.isfinite(bottom)):
+        ok = np.isfinite(x)
+        if not increasing:
+            ok &= np.isfinite(t)
+        nok = int(np.count_nonzero(ok))
+        if nok == 0:
+            raise InputError("no finite samples (all empty or NaN)", source=src,
+                             channel=ch.name)
+        if nok < ok.size:   # copies only where something is dropped (long records: memory)
+            _say(grouped, ch, f"{ok.size - nok} NaN/empty sample(s) skipped (treated as "
+                 "gaps)")
+            t, x = _take(t, ok, temporary=False), _take(x, ok, temporary=False)
+        del ok
+        if not increasing:
+            t, x = _ordered(ch, t, x, src, word, grouped, warnings)
+        if t.size >= 2:
+            top, bottom = float(np.max(x)), float(np.min(x))
     if t.size < 2:
         raise InputError(f"too short: {t.size} usable sample(s)", source=src, channel=ch.name)
-    top, bottom = float(np.max(x)), float(np.min(x))
     _check_magnitude(ch, x, src, top, bottom)
     # Held steering angles and speeds are how manoeuvres are driven, not clipping; only
     # the channels the identification reads are checked.
@@ -782,18 +785,56 @@ def _plausibility(chans: dict[str, _Channel], warnings: list[str]) -> None:
                 f"{fix} pass --unit {role}={fix}")
     rr, ra = chans.get("roll_rate"), chans.get("roll_angle")
     if rr is not None and ra is not None and ra.x.size > 10 and rr.x.size > 10:
-        d = _diff(ra.x)
-        step = _diff(ra.t)
-        np.divide(d, step, out=d)
-        del step
-        s_rr = _std(rr.x)
-        if s_rr > 0 and np.all(np.isfinite(d)):
-            ratio = _std(d) / s_rr
+        ratio = _rate_ratio(ra.t, ra.x, rr.x)
+        if ratio is not None:
             if ratio > 20 or ratio < 0.05:
                 warnings.append(
                     f"the roll angle '{ra.spec}' changes {ratio:.3g} times as fast as the roll "
                     f"rate '{rr.spec}' says (read as {ra.unit_text} and {rr.unit_text}): one "
                     "of the units is probably wrong (deg vs rad = 57.3)")
+
+
+#: Samples per block of :func:`_rate_ratio` (its temporaries stay in the CPU's cache).
+RATIO_BLOCK = 1 << 16
+
+
+def _rate_ratio(t: np.ndarray, phi: np.ndarray, rate: np.ndarray) -> float | None:
+    """std(dφ/dt) / std(rate): how fast the roll angle changes against what the roll rate
+    says (``None`` when the rate is constant or a step rate is not finite).
+
+    Block by block, with no full-length temporary: sums of (x − c) and (x − c)² about
+    the first value c (one pass; the variance loses ~(mean − c)²/var·1e-16 of its
+    digits, nothing next to the factor-20 thresholds this feeds)."""
+    s_rr = _shifted_std(rate[i:j] for i, j in blocks(rate.size, RATIO_BLOCK))
+    if not s_rr > 0:
+        return None
+    s_d = _shifted_std(_step_rates(t, phi))   # NaN if a step rate is not finite
+    return s_d / s_rr if math.isfinite(s_d) else None
+
+
+def _step_rates(t: np.ndarray, phi: np.ndarray) -> Iterator[np.ndarray]:
+    """dφ/dt of each step, a block at a time."""
+    for i, j in blocks(phi.size - 1, RATIO_BLOCK):
+        d = np.diff(phi[i:j + 1])
+        d /= np.diff(t[i:j + 1])
+        yield d
+
+
+def _shifted_std(parts) -> float:
+    """Population standard deviation of the concatenated ``parts`` in one pass (NaN if
+    one is not finite)."""
+    n, s1, s2, c = 0, 0.0, 0.0, None
+    for x in parts:
+        if c is None:
+            c = float(x[0])
+        y = x - c
+        s1 += float(np.sum(y))
+        s2 += float(np.dot(y, y))
+        n += x.size
+    if not n or not (math.isfinite(s1) and math.isfinite(s2)):
+        return math.nan
+    m = s1 / n
+    return math.sqrt(max(s2 / n - m * m, 0.0))
 
 
 # -- segments and the uniform grid ---------------------------------------------------------
