@@ -15,7 +15,8 @@
    samples per second of wall time and of the process's own CPU time (user + sys, from
    os.wait4). Target 2 M samples/s on one core. Then the same steps (imports, read, each
    stage of identify_record, scores, JSON) timed one by one in a second process: where
-   the CPU time goes. `--identify-only` runs this part alone.
+   the CPU time goes. `--identify-only` runs this part alone. rollid is byte-compiled
+   first (as `pip install` does), so that no process pays for compiling its sources.
 
 The machine is shared: the load average before each part is printed with it.
 
@@ -97,6 +98,7 @@ def identify_end_to_end(folder: Path) -> dict:
     out = folder / "hour.json"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")
            + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    compile_package(env)
     before = load()
     t0 = time.perf_counter()
     with tempfile.TemporaryFile() as err:
@@ -150,9 +152,25 @@ print(json.dumps(out))
 """
 
 
+def compile_package(env: dict) -> None:
+    """Byte-compile the rollid that ``env`` imports, in place (``__pycache__``), as
+    ``pip install`` does.  A source tree run with PYTHONDONTWRITEBYTECODE set (this
+    machine's environment) would compile its ~40 modules afresh in every process: 0.06 s
+    CPU of the imports (measured on 1 h at 1 kHz) that an installed rollid never pays."""
+    import compileall
+
+    where = subprocess.run(
+        [sys.executable, "-c", "import importlib.util as u; "
+         "print(u.find_spec('rollid').submodule_search_locations[0])"],
+        env=env, capture_output=True, text=True, check=True).stdout.strip()
+    compileall.compile_dir(where, quiet=1)
+
+
 def identify_stages(path: Path, out: Path, env: dict) -> dict[str, float]:
     """CPU seconds per step of `rollid identify` (imports, read, each stage of
-    identify_record, the results' scores, the JSON) in a fresh process."""
+    identify_record, the results' scores, the JSON) in a fresh process (rollid
+    byte-compiled first: :func:`compile_package`)."""
+    compile_package(env)
     res = subprocess.run([sys.executable, "-c", _STAGES, str(path), str(out)], env=env,
                          capture_output=True, text=True, check=False)
     if res.returncode != 0:
