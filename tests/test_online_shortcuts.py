@@ -87,3 +87,46 @@ def test_model_only_rls_gives_the_same_model_without_the_roll_angle(drive, paper
     more, _ = est.process(drive.ay[:50], drive.roll_rate[:50], st)
     assert np.isnan(more.roll_angle).all()
     assert not np.isnan(est.run(drive.ay, drive.roll_rate)[0].roll_angle).any()  # unchanged
+
+
+def _rows_long_way(obs, outs, q):
+    """CovarianceRows' sums, flags and counts by numpy over the whole run (what its add()
+    computed per chunk before the compiled pass)."""
+    from rollid.estimators.observer import REGRESSION_OUTPUTS
+
+    ex, z1, z2, inj = (np.concatenate([np.asarray(o[k], float) for o in outs])
+                       for k in REGRESSION_OUTPUTS)
+    k = (ex > 0.5) & np.isfinite(z1) & np.isfinite(z2) & np.isfinite(inj)
+    p0, p1, b = np.where(k, z1, 0.0), np.where(k, z2 / obs._omega, 0.0), np.where(k, inj, 0.0)
+    cnt = np.cumsum(k)
+    w = np.where(k, obs.forgetting ** (cnt[-1] - cnt), 0.0)
+    h = np.array([[w * p0 @ p0, w * p0 @ p1], [w * p0 @ p1, w * p1 @ p1]])
+    g = np.array([[p0 @ p0, p0 @ p1], [p0 @ p1, p1 @ p1]])
+    return k[::q], cnt[::q], h, g, np.array([b @ p0, b @ p1]), float(b @ b), int(cnt[-1])
+
+
+@pytest.mark.parametrize("forgetting", [1.0, 0.999])
+def test_compiled_covariance_rows_equal_the_numpy_sums(forgetting):
+    d = linear_drive(TRUTH, fs=1000.0, duration=20.0)
+    rng = np.random.default_rng(5)
+    rr = d.roll_rate + 1e-3 * rng.standard_normal(d.t.size)
+    obs = SlidingModeObserver(1e-3, TRUTH.k, forgetting=forgetting)
+    rows = obs.covariance_rows(d.t.size)
+    assert rows.q == 10
+    outs = []
+    st = obs.initial_state()
+    for a in range(0, d.t.size, 3333):      # chunks not a multiple of q: the grid moves
+        out, st = obs.process(d.ay[a:a + 3333], rr[a:a + 3333], st)
+        if a == 0:
+            out = dict(out, injection=out["injection"].copy())
+            out["injection"][100:200] = np.nan     # left out like a gate closed
+        outs.append(out)
+        rows.add(out)
+    ok, count, h, g, gb, bb, n_ok = _rows_long_way(obs, outs, 10)
+    np.testing.assert_array_equal(rows.ok, ok)
+    np.testing.assert_array_equal(rows.count, count)
+    assert rows.n_ok == n_ok and 0 < n_ok < d.t.size - 100
+    np.testing.assert_allclose(rows.h, h, rtol=1e-11)
+    np.testing.assert_allclose(rows._g, g, rtol=1e-11)
+    np.testing.assert_allclose(rows._gb, gb, rtol=1e-11)
+    assert rows._bb == pytest.approx(bb, rel=1e-11)

@@ -157,48 +157,55 @@ class CovarianceRows:
         self._parts: list[tuple[np.ndarray, ...]] = []
         self._zi: list[np.ndarray | None] = [None, None, None]
         self._rows: tuple[np.ndarray, ...] | None = None
-        self.h = np.zeros((2, 2))
-        self._g = np.zeros((2, 2))
-        self._gb = np.zeros(2)
-        self._bb = 0.0
+        # Σp0², Σp0·p1, Σp1², Σb·p0, Σb·p1, Σb², H00, H01, H11 (_k.covariance_rows)
+        self._sums = np.zeros(9)
         self.n_ok = 0
         self.filled = 0
 
     def add(self, out: dict[str, Any]) -> None:
         """The outputs of the next chunk of the run."""
-        ex, z1, z2, inj = (np.asarray(out[name], float) for name in REGRESSION_OUTPUTS)
+        ex, z1, z2, inj = (np.ascontiguousarray(out[name], dtype=float)
+                           for name in REGRESSION_OUTPUTS)
         a = self.filled
-        k = (ex > 0.5) & np.isfinite(z1) & np.isfinite(z2) & np.isfinite(inj)
-        p0 = np.where(k, z1, 0.0)
-        p1 = np.where(k, z2 / self._om, 0.0)
-        b = np.where(k, inj, 0.0)
-        # sums as dot products of columns (no tall BLAS product: see spectral_meat_blocks)
-        g = np.array([[p0 @ p0, p0 @ p1], [0.0, p1 @ p1]])
-        g[1, 0] = g[0, 1]
-        self._g += g
-        self._gb += np.array([b @ p0, b @ p1])
-        self._bb += float(b @ b)
-        cnt = np.cumsum(k, dtype=np.int64) + self.n_ok
-        nk = int(cnt[-1] - self.n_ok) if cnt.size else 0
-        if self._lam == 1.0:
-            self.h += g
-        else:
-            # H ← λ^(updates in the chunk)·H + the chunk's rows weighted to its end
-            w = np.where(k, self._lam ** (self.n_ok + nk - cnt), 0.0)
-            wp0, wp1 = w * p0, w * p1
-            self.h = self._lam ** nk * self.h + np.array([[wp0 @ p0, wp0 @ p1],
-                                                          [wp1 @ p0, wp1 @ p1]])
+        m = ex.size
         j0 = -(-a // self.q)                 # the first grid sample in this chunk
-        sel = slice(j0 * self.q - a, None, self.q)
-        kk = k[sel]
-        self.ok[j0:j0 + kk.size] = kk
-        self.count[j0:j0 + kk.size] = cnt[sel]
+        first = j0 * self.q - a
+        ng = max(0, -(-(m - first) // self.q))
+        p0, p1, b = np.empty(m), np.empty(m), np.empty(m)
+        ok = np.empty(ng, np.bool_)
+        count = np.empty(ng, np.int64)
+        # one compiled pass (rows, flags, counts and sums): numpy's masks, products and
+        # λ powers per chunk cost 3× this on a 1 kHz record
+        nk = _k.covariance_rows(ex, z1, z2, inj, float(self._om), float(self._lam),
+                                int(self.n_ok), int(first), int(self.q), p0, p1, b, ok,
+                                count, self._sums)
+        self.ok[j0:j0 + ng] = ok
+        self.count[j0:j0 + ng] = count
         if self.q == 1:
             self._parts.append((p0, p1, b))
         else:
             self._parts.append(self._decimate((p0, p1, b), final=False))
-        self.n_ok += nk
-        self.filled = a + ex.size
+        self.n_ok += int(nk)
+        self.filled = a + m
+
+    @property
+    def h(self) -> np.ndarray:
+        """H = Σ w·φ·φᵀ so far (w the forgetting weights)."""
+        s = self._sums
+        return np.array([[s[6], s[7]], [s[7], s[8]]])
+
+    @property
+    def _g(self) -> np.ndarray:
+        s = self._sums
+        return np.array([[s[0], s[1]], [s[1], s[2]]])
+
+    @property
+    def _gb(self) -> np.ndarray:
+        return self._sums[3:5].copy()
+
+    @property
+    def _bb(self) -> float:
+        return float(self._sums[5])
 
     def _decimate(self, xs: tuple[np.ndarray | None, ...], final: bool) -> tuple[np.ndarray, ...]:
         from ..signals import decimate

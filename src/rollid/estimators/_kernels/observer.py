@@ -556,3 +556,61 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
     _store_filter(st, fb, nsec, sb)
     _store_filter(st, f1, nsec, s1f)
     _store_filter(st, f2, nsec, s2f)
+
+
+@nb.njit(cache=True)
+def covariance_rows(ex, z1, z2, inj, om, lam, n_ok, first, q, p0, p1, b, ok, count,
+                    sums):  # pragma: no cover - compiled
+    """One chunk of :class:`rollid.estimators.observer.CovarianceRows` in one pass: the
+    injection regression's rows (p0, p1, b: zero where the sample did not enter), the
+    entered flag and the running count of updates at every ``q``-th sample from the
+    chunk's sample ``first`` (into ``ok``, ``count``), and the sums into ``sums`` =
+    [Σp0², Σp0·p1, Σp1², Σb·p0, Σb·p1, Σb², H00, H01, H11] with H = λ·H + φ·φᵀ at each
+    update.  Returns the updates in the chunk.  (The same sums as numpy's products over
+    the chunk, in another order: rounding only.)"""
+    n = ex.shape[0]
+    g00 = g01 = g11 = gb0 = gb1 = bb = 0.0
+    h00, h01, h11 = sums[6], sums[7], sums[8]
+    lam_one = lam == 1.0
+    cnt = n_ok
+    j = 0
+    for i in range(n):
+        x0 = z1[i]
+        x1 = z2[i]
+        bi = inj[i]
+        if ex[i] > 0.5 and math.isfinite(x0) and math.isfinite(x1) and math.isfinite(bi):
+            x1 = x1 / om
+            cnt += 1
+            g00 += x0 * x0
+            g01 += x0 * x1
+            g11 += x1 * x1
+            gb0 += bi * x0
+            gb1 += bi * x1
+            bb += bi * bi
+            if lam_one:
+                h00 += x0 * x0
+                h01 += x0 * x1
+                h11 += x1 * x1
+            else:
+                h00 = lam * h00 + x0 * x0
+                h01 = lam * h01 + x0 * x1
+                h11 = lam * h11 + x1 * x1
+            kk = True
+        else:
+            x0 = x1 = bi = 0.0
+            kk = False
+        p0[i] = x0
+        p1[i] = x1
+        b[i] = bi
+        if i == first + j * q:
+            ok[j] = kk
+            count[j] = cnt
+            j += 1
+    sums[0] += g00
+    sums[1] += g01
+    sums[2] += g11
+    sums[3] += gb0
+    sums[4] += gb1
+    sums[5] += bb
+    sums[6], sums[7], sums[8] = h00, h01, h11
+    return cnt - n_ok
