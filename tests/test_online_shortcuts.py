@@ -130,3 +130,20 @@ def test_compiled_covariance_rows_equal_the_numpy_sums(forgetting):
     np.testing.assert_allclose(rows._g, g, rtol=1e-11)
     np.testing.assert_allclose(rows._gb, gb, rtol=1e-11)
     assert rows._bb == pytest.approx(bb, rel=1e-11)
+
+
+def test_final_only_observer_gives_the_same_final_estimate_and_states(drive):
+    obs = SlidingModeObserver(0.01, TRUTH.k)
+    fast = obs.final_only()
+    for chunk in (1, 999, 10**6):
+        full, st = run_chunked(obs, drive.ay, drive.roll_rate, ("k1", "k2"), chunk=chunk)
+        last, st_fast = run_chunked(fast, drive.ay, drive.roll_rate, ("k1", "k2"),
+                                    last=True, chunk=chunk)
+        np.testing.assert_array_equal(st_fast, st)
+        assert last["k1"] == full["k1"][-1] and last["k2"] == full["k2"][-1]
+        assert np.isfinite(last["k1"])
+    out, _ = fast.process(drive.ay[:100], drive.roll_rate[:100], fast.initial_state())
+    assert all(v.size == 1 for v in out.values())
+    # kept per sample it cannot be: refused, not filled with one sample per chunk
+    with pytest.raises(ValueError, match="last=True"):
+        run_chunked(fast, drive.ay, drive.roll_rate, ("k1",))

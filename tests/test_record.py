@@ -52,12 +52,13 @@ def _validated_slice(rec, a, b):
                                     "yaw_rate", "ax")})
 
 
-@pytest.mark.parametrize("jitter", [0.0, 4e-4])
+@pytest.mark.parametrize("jitter", [0.0, 4e-4, 6e-4])
 def test_trusted_slice_equals_a_validated_one(jitter):
     rng = np.random.default_rng(3)
     n = 500
-    # jitter 4e-4: steps spread by up to 8e-4 of dt: the range bound does not settle
-    # uniformity, the median does (the validated path)
+    # jitter 4e-4: steps spread by up to 8e-4 of dt, which settles uniformity for every
+    # stretch; 6e-4: up to 1.2e-3, which does not: the median does (a stretch's own
+    # steps are looked at, and the validated path taken where they do not settle it)
     t = np.cumsum(0.01 * (1.0 + jitter * rng.uniform(-1, 1, n)))
     rec = Record(t=t, ay=np.sin(t), roll_rate=np.cos(t), speed=np.full(n, 20.0),
                  ay_frame="road", source="drive.csv", channels={"ay": "Car.ay"},

@@ -606,8 +606,8 @@ def _smo_model(record: Record, config: str, options: dict[str, Any], k: float | 
             return None
         k = m.k
     cls = SlidingModeObserver.paper if config == "paper" else SlidingModeObserver
-    out, _ = run_chunked(cls(record.dt, k, **options), record.ay, record.roll_rate,
-                         ("k1", "k2"), last=True)
+    out, _ = run_chunked(cls(record.dt, k, **options).final_only(), record.ay,
+                         record.roll_rate, ("k1", "k2"), last=True)
     k1, k2 = out["k1"], out["k2"]
     if not (math.isfinite(k1) and math.isfinite(k2)):
         return None
@@ -992,7 +992,8 @@ def _smo_fit(dt: float, config: str, options: dict[str, Any], k: float | None,
             return None
         k = float(th[2])
     cls = SlidingModeObserver.paper if config == "paper" else SlidingModeObserver
-    out, _ = run_chunked(cls(dt, k, **options), ay, rr, ("k1", "k2"), last=True)
+    out, _ = run_chunked(cls(dt, k, **options).final_only(), ay, rr, ("k1", "k2"),
+                         last=True)
     return np.array([out["k1"], out["k2"], k], float)
 
 

@@ -81,6 +81,25 @@ def check_signal(
 #: change): ``Record.replace`` keeps the time base, and is called for every preprocessing
 #: step, so the same 3.6 M stamps of a 1 h record are not checked again each time.
 _CHECKED_TIME: weakref.WeakValueDictionary[int, np.ndarray] = weakref.WeakValueDictionary()
+#: (min, max) of the steps of each time base in ``_CHECKED_TIME`` (or bounds of them: a
+#: stretch inherits its record's), by id while the array lives: a stretch of a time base
+#: whose steps' range settles uniformity (:func:`_surely_uniform`) needs no look at its
+#: own steps.
+_STEP_RANGE: dict[int, tuple[float, float]] = {}
+
+
+def _checked(t: np.ndarray, lo: float, hi: float) -> None:
+    """Register ``t`` as checked, its steps within [lo, hi]."""
+    _CHECKED_TIME[id(t)] = t
+    _STEP_RANGE[id(t)] = (lo, hi)
+    weakref.finalize(t, _STEP_RANGE.pop, id(t), None)
+
+
+def _step_range(t: np.ndarray) -> tuple[float, float] | None:
+    """The registered step bounds of a checked time base, else None."""
+    if _CHECKED_TIME.get(id(t)) is t:
+        return _STEP_RANGE.get(id(t))
+    return None
 
 
 def check_time(t: Any, *, source: str | None = None, name: str = "time") -> np.ndarray:
@@ -102,7 +121,7 @@ def check_time(t: Any, *, source: str | None = None, name: str = "time") -> np.n
     if not _surely_uniform(lo, hi):
         _check_uniform(dt, lo, hi, source, name)
     del dt
-    _CHECKED_TIME[id(t)] = t
+    _checked(t, lo, hi)
     return t
 
 
@@ -215,25 +234,31 @@ class Record:
         steps' uniformity, whose median is taken only when their range does not settle
         it: :func:`_surely_uniform`); anything else is validated like any new Record
         (the same verdicts and messages).  A held-out fold of a 1 h record at 1 kHz:
-        ~4 ms instead of ~20 ms."""
+        well under 1 ms instead of ~20 ms."""
         parts = {r: (None if getattr(self, r) is None else getattr(self, r)[start:stop])
                  for r in ("t", *SIGNAL_ROLES)}
         t = parts["t"]
         if t.size >= MIN_SAMPLES and t.base is not None and _frozen(t):
-            dt = np.diff(t)
-            if _surely_uniform(float(dt.min()), float(dt.max())):
-                return self._trusted(parts)
+            # the record's steps bound the stretch's: when they settle it, no look at them
+            bounds = _step_range(self.t)
+            if bounds is None or not _surely_uniform(*bounds):
+                dt = np.diff(t)
+                bounds = (float(dt.min()), float(dt.max()))
+                del dt
+            if _surely_uniform(*bounds):
+                return self._trusted(parts, bounds)
         return self.replace(**parts)
 
-    def _trusted(self, parts: dict[str, Any]) -> Record:
+    def _trusted(self, parts: dict[str, Any], bounds: tuple[float, float]) -> Record:
         """A copy with the arrays in ``parts`` (read-only views of this record's own,
-        which passed the gate) not validated again."""
+        which passed the gate; the new time base's steps within ``bounds``) not
+        validated again."""
         new = object.__new__(type(self))
         for f in dataclasses.fields(self):
             object.__setattr__(new, f.name, parts.get(f.name, getattr(self, f.name)))
         for name in ("channels", "units", "meta"):
             object.__setattr__(new, name, dict(getattr(self, name)))
-        _CHECKED_TIME[id(new.t)] = new.t
+        _checked(new.t, *bounds)
         return new
 
 

@@ -86,6 +86,10 @@ def run_chunked(est: Any, ay: np.ndarray, roll_rate: np.ndarray, keep: Sequence[
             if last:
                 if vals.size:
                     kept[name] = float(vals[-1])
+            elif vals.size != ends[i] - i:
+                raise ValueError(f"run_chunked: output {name!r} has {vals.size} samples "
+                                 f"for a chunk of {ends[i] - i} (an estimator that gives "
+                                 "final values only needs last=True)")
             else:
                 kept[name][i:i + vals.size] = vals
         if snapshots is not None and ends[i] in snapshots:

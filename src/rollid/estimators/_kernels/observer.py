@@ -465,6 +465,9 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
     ok2 = k2n + th1 / om
 
     n = u.shape[0]
+    # outputs of one sample (SlidingModeObserver.final_only): each sample overwrites the
+    # last (11 stores into one line instead of 11 streams: ~10 % of the loop at 1 kHz)
+    full = out[0].shape[0] == n
     start = 0
     if n > 0 and cnt == 0.0:
         # Start on the measurement (e1 = 0) with ẑ2 = 0: the observer then slides from
@@ -540,8 +543,8 @@ def _run(u, z1, vext, par, sos, st, out, implicit, ext_v, v_lag, use_rls, align,
         else:
             k1_out = nan
             k2_out = nan
-        _emit(out, i, k1_out, k2_out, zh1_new, zh2_new, e1, inj, bf, r1f, r2f, excited,
-              sliding)
+        _emit(out, i if full else 0, k1_out, k2_out, zh1_new, zh2_new, e1, inj, bf, r1f,
+              r2f, excited, sliding)
 
         h4s, h3s, h2s, h1s = h3s, h2s, h1s, zh2_new
         z1c, z1b, z1a = z1b, z1a, zi
