@@ -772,6 +772,7 @@ def _synthetic_rate(model: RollModel, ay: np.ndarray, dt: float) -> np.ndarray:
         phi, rate = model.simulate(ayu[i:i + step + 1], dt / up, x)
         out[i // up:(i + step) // up] = rate[:step:up][:out.size - i // up]
         x = (float(phi[-1]), float(rate[-1]))
+    out.setflags(write=False)       # (read-only: see _bootstrap_bias's refit)
     return out[pre:]
 
 
@@ -859,6 +860,10 @@ def _bootstrap_bias(record: Record, model: RollModel,
                        known=ay_response, count=BOOT_PAIRS, white=white)
 
     def refit(a: np.ndarray, r: np.ndarray) -> np.ndarray | None:
+        # read-only: the estimators' per-chunk check shares a frozen array's chunks
+        # instead of copying each (rollid.record.check_signal)
+        a.setflags(write=False)
+        r.setflags(write=False)
         try:
             th = fit(a, r)
         except (InputError, ValueError, ArithmeticError, np.linalg.LinAlgError):
@@ -873,9 +878,21 @@ def _bootstrap_bias(record: Record, model: RollModel,
     if th0 is None:
         return None
     pairs = []
+    # the noisy records in five buffers reused by every pair (the same numbers as
+    # ay ± na, rr0 ± nr): at 1 kHz each is 4 MiB, which glibc maps afresh (and the
+    # kernel zeroes) at every allocation above the CLI's mmap threshold
+    na, *bufs = (np.empty(n) for _ in range(5))
     for nr_j in nr:
-        na = math.sqrt(var_ay) * rng.standard_normal(n)
-        tp, tm = refit(ay + na, rr0 + nr_j), refit(ay - na, rr0 - nr_j)
+        rng.standard_normal(out=na)
+        na *= math.sqrt(var_ay)
+        for b in bufs:
+            b.setflags(write=True)      # (frozen by the previous pair's refits)
+        ap, am, rp, rm = bufs
+        np.add(ay, na, out=ap)
+        np.subtract(ay, na, out=am)
+        np.add(rr0, nr_j, out=rp)
+        np.subtract(rr0, nr_j, out=rm)
+        tp, tm = refit(ap, rp), refit(am, rm)
         if tp is None or tm is None:
             return None
         pairs.append(0.5 * (tp + tm) - th0)
