@@ -22,9 +22,10 @@ from __future__ import annotations
 
 import difflib
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -507,14 +508,37 @@ def _median_step(t: np.ndarray) -> float:
     return float(np.median(_diff(t), overwrite_input=True))
 
 
-@dataclass(frozen=True)
 class _Steps:
-    """The steps of a time base whose stamps are all finite and strictly increasing:
-    their median, smallest and largest (``np.median``, ``min``, ``max`` of ``np.diff(t)``)."""
+    """The steps of a time base ``t`` whose stamps are all finite and strictly increasing:
+    their smallest and largest (``min``, ``max`` of ``np.diff(t)``) and, when a caller
+    needs it, their median.  The median (a partition of every step: 14 ms at 1 h and
+    1 kHz) lies in [lo, hi]; a decision that is the same at both ends is the median's
+    too (:meth:`settled`), so a uniform time base rarely needs it."""
 
-    median: float
-    lo: float
-    hi: float
+    def __init__(self, t: np.ndarray, lo: float, hi: float) -> None:
+        self._t = t
+        self.lo = lo
+        self.hi = hi
+        self._median: float | None = None
+
+    @property
+    def median(self) -> float:
+        """``np.median(np.diff(t))``."""
+        if self._median is None:
+            self._median = _median_step(self._t)
+        return self._median
+
+    def settled(self, f: Callable[[float], Any]) -> Any:
+        """``f(median)`` for an ``f`` monotone in the step: ``f(lo)`` when ``f(hi)`` is the
+        same, without the median."""
+        a = f(self.lo)
+        return a if a == f(self.hi) else f(self.median)
+
+    @property
+    def surely_uniform(self) -> bool:
+        """Uniform (:func:`_uniform`) whatever the median: it lies in [lo, hi], so
+        max |dt − ts| / ts <= (hi − lo) / lo (also as rounded: each step is monotone)."""
+        return (self.hi - self.lo) / self.lo <= UNIFORM_TOLERANCE
 
 
 class _TimeBases:
@@ -540,8 +564,7 @@ class _TimeBases:
             # steps all > 0 (min propagates a NaN step): t increases, so its ends bound it,
             # and finite ends mean finite stamps (an inf inside would make a step -inf/NaN)
             if lo > 0 and math.isfinite(float(t[0])) and math.isfinite(float(t[-1])):
-                got = _Steps(float(np.median(step, overwrite_input=True)), lo,
-                             float(step.max()))
+                got = _Steps(t, lo, float(step.max()))
             del step
         self._seen[id(t)] = (t, got)
         return got
@@ -560,11 +583,15 @@ def _check_time_scale(t: np.ndarray, tname: str, text: str, origin: str, src: st
     A time in ms labelled s steps by 10 "s" at 100 Hz; epoch nanoseconds read as s step by
     1e7 "s".  Both would end deep in the filters with an error that names nothing."""
     steps = (bases or _TimeBases()).of(t)
+    lo, hi = TIME_STEP_RANGE
     if steps is not None:   # finite and increasing: the median step is the steps' median
         if t.size < 3:
             return
-        dt = steps.median
         big = max(float(t[-1]), -float(t[0]))
+        if lo <= steps.lo and steps.hi <= hi and not (big > EPOCH_LIKE_S and
+                                                      np.spacing(big) > steps.lo / 100):
+            return   # every step in range and resolvable, so is their median (below)
+        dt = steps.median
     else:
         ok = np.isfinite(t)
         finite = t if ok.all() else _take(t, ok, temporary=False)
@@ -580,7 +607,6 @@ def _check_time_scale(t: np.ndarray, tname: str, text: str, origin: str, src: st
         dt = float(np.median(pos, overwrite_input=True))   # pos is a temporary: reordered
         del pos
         big = max(float(np.max(finite)), -float(np.min(finite)))   # max |t| without |t|
-    lo, hi = TIME_STEP_RANGE
     if lo <= dt <= hi:
         if big > EPOCH_LIKE_S and np.spacing(big) > dt / 100:
             raise InputError(f"time stamps of {big:.4g} s (absolute, epoch-like) cannot "
@@ -901,6 +927,15 @@ def _segments(raw: RawData, chans: dict[str, _Channel], tinfo: _TimeInfo, fs: fl
               warnings: list[str], bases: _TimeBases | None = None) -> list[Record]:
     src = raw.source
     bases = bases or _TimeBases()
+    # Pass-through: every channel on the same, already uniform time base (its rate said
+    # to six digits: the same at both ends of the steps' range, rarely needs the median)
+    known = bases.of(chans["ay"].t)
+    if fs is None and known is not None and known.surely_uniform and \
+            all(_same(c.t, chans["ay"].t) for c in chans.values()):
+        rate = known.settled(lambda step: f"{1.0 / step:.6g}")
+        notes.append(f"time base uniform at {rate} Hz: samples used as stored, no resampling")
+        return [_record(raw, chans, tinfo, chans["ay"].t, {r: c.x for r, c in chans.items()},
+                        ay_frame, notes, warnings, 0, 1)]
     steps: dict[int, float] = {}   # the median step of each distinct time base
     for c in chans.values():
         if id(c.t) not in steps:
