@@ -109,6 +109,18 @@ def test_chunks_read_in_two_parts_equal_one_call(q):
             np.testing.assert_array_equal(np.concatenate(out), whole)
 
 
+def test_taps_are_designed_once_and_handed_out_as_copies():
+    # decimate reads one read-only design per factor; callers get their own copy
+    h = antialias_taps(10)
+    h[:] = 0.0
+    again = antialias_taps(10)
+    assert again.flags.writeable and again.sum() == pytest.approx(1.0, abs=1e-15)
+    x = np.sin(np.arange(5000) * 0.01)
+    np.testing.assert_array_equal(decimate(x, 10)[0], decimate(x.copy(), 10)[0])
+    with pytest.raises(ValueError, match="q must be"):
+        antialias_taps(0)
+
+
 def test_state_of_another_factor_is_refused():
     _, zf = decimate(np.ones(100), 5, final=False)
     with pytest.raises(ValueError, match="not a state"):

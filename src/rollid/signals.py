@@ -52,11 +52,18 @@ def antialias_taps(q: int) -> np.ndarray:
     formulas for ``ANTIALIAS_STOP_DB`` (about 17·q taps: 181 for q = 10).  Normalised to a
     DC gain of exactly 1 (pure numpy).
     """
-    q = int(q)
+    return _taps(int(q)).copy()
+
+
+@functools.lru_cache(maxsize=16)
+def _taps(q: int) -> np.ndarray:
+    """:func:`antialias_taps`, designed once per factor (read-only): a design costs
+    ~0.1 ms, as much as decimating a 20 000-sample chunk, and a streaming caller
+    decimates chunk after chunk."""
     if q < 1:
         raise ValueError(f"decimate: q must be an integer >= 1, got {q!r}")
     if q == 1:
-        return np.ones(1)
+        return _frozen_copy(np.ones(1))
     a = ANTIALIAS_STOP_DB
     # transition width in rad/sample of the input rate: from ANTIALIAS_PASS·fs_out to 0.5·fs_out
     width = 2.0 * math.pi * (0.5 - ANTIALIAS_PASS) / q
@@ -66,7 +73,13 @@ def antialias_taps(q: int) -> np.ndarray:
     fc = 0.5 * (ANTIALIAS_PASS + 0.5) / q           # cut-off in cycles per input sample
     k = np.arange(-half, half + 1, dtype=float)
     h = 2.0 * fc * np.sinc(2.0 * fc * k) * np.kaiser(2 * half + 1, beta)
-    return h / h.sum()
+    return _frozen_copy(h / h.sum())
+
+
+def _frozen_copy(a: np.ndarray) -> np.ndarray:
+    a = np.array(a)
+    a.flags.writeable = False
+    return a
 
 
 @nb.njit(cache=True)
@@ -119,7 +132,7 @@ def decimate(x: np.ndarray | None, q: int, zi: np.ndarray | None = None, *,
     The state is a small float64 array (it pickles; at most 2·L + q + 3 values).
     """
     q = int(q)
-    h = antialias_taps(q)
+    h = _taps(q)
     half = h.size // 2
     x = np.zeros(0) if x is None else np.asarray(x, dtype=float)
     if x.ndim != 1:
