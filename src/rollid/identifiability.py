@@ -442,6 +442,21 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
                         start=oe.model_in_frame, policy=policy)
     if keep is not None:
         keep["cross_validation"] = cv
+    dyn += _fold_checks(cv, m, figs, policy)
+    if not cv["n_scored"]:
+        more, m = _transient_checks(record, gf, m, figs, transient_fit, policy)
+        dyn += more
+    dyn += _skew_checks(m_band, bool(cv["n_scored"]), figs, skew_uncertainty,
+                        transient_skew, policy)
+    return dyn, m
+
+
+def _fold_checks(cv: dict[str, Any], m: RollModel, figs: dict[str, Any], policy: Policy
+                 ) -> list[str]:
+    """Reasons from the two-fold cross-validation (:func:`cross_validate`) of the
+    band-passed fit ``m``: unstable or disagreeing fold fits, a held-out error no better
+    than the static model's."""
+    dyn: list[str] = []
     figs.update({"cv_ratio": cv["cv_ratio"], "cv_r2_static": cv["cv_r2_static"],
                  "fold_energy": list(cv["fold_energy"]), "cv_n_scored": cv["n_scored"]})
     fms = [fm for fm in cv["fold_models"] if fm is not None]
@@ -463,38 +478,53 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
             dyn.append(f"dynamic model does not predict held-out roll rate better than the "
                        f"static gradient model (error ratio {cv['cv_ratio']:.2f} > "
                        f"{policy.max_cv_ratio})")
-    else:
-        # One transient (a step steer): no fold split can hold it twice.  The fit is then
-        # accepted only if it is consistent: it explains the roll rate far better than the
-        # static model in-sample, and its k/k1 agrees with the record's static gradient.
-        # The band-passed fit above loses a step's level (measured on the simulator's
-        # steps: 12–25 % off where the full-band fit with bias and initial state,
-        # ``transient_fit``, is within 0.4–2 %), so that one is judged when given.
-        rss_ratio = figs["oe_rss_ratio_in_sample"]
-        in_frame = transient_fit() if transient_fit is not None else None
-        m_t = None
-        if in_frame is not None:
-            m_t = model_road_to_body(in_frame) if record.ay_frame == "road" else in_frame
-        if m_t is not None and m_t.is_stable and plausible(m_t, policy)[0]:
-            every = np.ones(record.n, bool)
-            rss_ratio = score_held_out(record, [(every, every, in_frame)],
-                                       policy=policy)["cv_ratio"]
-            m = m_t
-            figs.update({"transient_fit": "oe (full band, bias, initial state)",
-                         "transient_k1": m.k1, "transient_k2": m.k2, "transient_k": m.k,
-                         "transient_rss_ratio_in_sample": rss_ratio})
-        if not rss_ratio <= policy.max_cv_ratio ** 2:
-            dyn.append(f"the excitation is one event, so no held-out test is possible, and "
-                       f"the dynamic fit explains the roll rate only {rss_ratio:.2f}x the "
-                       f"static model's error (> {policy.max_cv_ratio ** 2:.2f})")
-        rel = abs(m.roll_gradient - gf.value) / abs(gf.value) if gf.value else math.inf
-        half = 0.5 * abs(gf.ci95[1] - gf.ci95[0]) / abs(gf.value) if gf.value else math.inf
-        figs["oe_gradient_vs_static"] = rel
-        if not rel <= max(policy.max_gradient_disagreement, half):
-            dyn.append(f"the excitation is one event, so no held-out test is possible, and "
-                       f"the dynamic fit's gradient {m.roll_gradient_deg_per_g:.2f} deg/g "
-                       f"disagrees with the static fit's {gf.deg_per_g:.2f} by {rel:.0%}")
-    if skew_uncertainty > 0 and not cv["n_scored"] and transient_skew is not None and \
+    return dyn
+
+
+def _transient_checks(record: Record, gf: GradientFit, m: RollModel, figs: dict[str, Any],
+                      transient_fit: Any, policy: Policy) -> tuple[list[str], RollModel]:
+    """Reasons, and the model judged, when no fold pair could be scored (one transient)."""
+    dyn: list[str] = []
+    # One transient (a step steer): no fold split can hold it twice.  The fit is then
+    # accepted only if it is consistent: it explains the roll rate far better than the
+    # static model in-sample, and its k/k1 agrees with the record's static gradient.
+    # The band-passed fit above loses a step's level (measured on the simulator's
+    # steps: 12–25 % off where the full-band fit with bias and initial state,
+    # ``transient_fit``, is within 0.4–2 %), so that one is judged when given.
+    rss_ratio = figs["oe_rss_ratio_in_sample"]
+    in_frame = transient_fit() if transient_fit is not None else None
+    m_t = None
+    if in_frame is not None:
+        m_t = model_road_to_body(in_frame) if record.ay_frame == "road" else in_frame
+    if m_t is not None and m_t.is_stable and plausible(m_t, policy)[0]:
+        every = np.ones(record.n, bool)
+        rss_ratio = score_held_out(record, [(every, every, in_frame)],
+                                   policy=policy)["cv_ratio"]
+        m = m_t
+        figs.update({"transient_fit": "oe (full band, bias, initial state)",
+                     "transient_k1": m.k1, "transient_k2": m.k2, "transient_k": m.k,
+                     "transient_rss_ratio_in_sample": rss_ratio})
+    if not rss_ratio <= policy.max_cv_ratio ** 2:
+        dyn.append(f"the excitation is one event, so no held-out test is possible, and "
+                   f"the dynamic fit explains the roll rate only {rss_ratio:.2f}x the "
+                   f"static model's error (> {policy.max_cv_ratio ** 2:.2f})")
+    rel = abs(m.roll_gradient - gf.value) / abs(gf.value) if gf.value else math.inf
+    half = 0.5 * abs(gf.ci95[1] - gf.ci95[0]) / abs(gf.value) if gf.value else math.inf
+    figs["oe_gradient_vs_static"] = rel
+    if not rel <= max(policy.max_gradient_disagreement, half):
+        dyn.append(f"the excitation is one event, so no held-out test is possible, and "
+                   f"the dynamic fit's gradient {m.roll_gradient_deg_per_g:.2f} deg/g "
+                   f"disagrees with the static fit's {gf.deg_per_g:.2f} by {rel:.0%}")
+    return dyn, m
+
+
+def _skew_checks(m_band: RollModel, scored: bool, figs: dict[str, Any],
+                 skew_uncertainty: float, transient_skew: Any, policy: Policy) -> list[str]:
+    """Reasons from the skew that may be left in the record (``skew_uncertainty`` [s]):
+    the damping it could move (k1·τ/k2 of the band-passed fit ``m_band``); on one
+    transient (not ``scored``) Method 3's full-band fit with the skew may pin it first."""
+    dyn: list[str] = []
+    if skew_uncertainty > 0 and not scored and transient_skew is not None and \
             m_band.k1 * skew_uncertainty / m_band.k2 > policy.max_skew_k2:
         # One transient: the band-passed skew estimate is weak there; Method 3's full-band
         # fit with the skew as a parameter may pin it (what is left: |τ̂| + 2 sd).
@@ -519,7 +549,7 @@ def _dynamic_checks(record: Record, gf: GradientFit, f_n_hint: float | None,
             dyn.append(f"channel skew not pinned down (up to {1e3 * skew_uncertainty:.1f} ms "
                        f"left): it could move k2 by {k2_bound:.0%} (> "
                        f"{policy.max_skew_k2:.0%}), so the damping is not identified")
-    return dyn, m
+    return dyn
 
 
 def _single_tone(record: Record, figs: dict[str, Any], policy: Policy,
