@@ -509,47 +509,78 @@ def fit_output_error(
         lo.append(-max_skew)
         hi.append(max_skew)
         names.append("skew_s")
+    prob = _BandedOE(bu, by, w, dt, model, skew)
+    starts = _band_starts(prob, f_n_hint or policy.f_n_default, fn_hi, ks, lo, hi, start,
+                          search)
+    best = None
+    scale = ([] if fixed else [0.3, 0.3, abs(ks) or 1e-3]) + ([0.01] if skew else [])
+    for p0 in starts:
+        try:
+            r = scipy.optimize.least_squares(prob.resid, p0, jac=prob.jacobian,
+                                             bounds=(lo, hi), x_scale=scale, tr_solver="exact")
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+        if best is None or r.cost < best.cost:
+            best = r
+    if best is None:
+        return OutputErrorFit(None, None, 0.0, ("failed",), {}, math.inf, math.nan,
+                              rss_static, ks)
+    return _band_fit(prob, best, names, lo, hi, band, int(np.count_nonzero(w)), fs,
+                     ay_frame, rss_static, ks)
 
-    def unpack(p: np.ndarray) -> tuple[RollModel, float]:
-        if fixed:
-            m = model
-            tau = p[0] if skew else 0.0
+
+class _BandedOE:
+    """The least-squares problem of :func:`fit_output_error`: the band-passed input ``bu``
+    (pre-filtered, and shifted when the skew is fitted) through the model against the
+    band-passed roll rate ``by`` on the samples ``w``, in θ = (ln ω_n, ln ζ, K0[, τ]) (or
+    τ alone with ``model`` fixed)."""
+
+    def __init__(self, bu: np.ndarray, by: np.ndarray, w: np.ndarray, dt: float,
+                 model: RollModel | None, skew: bool) -> None:
+        self.dt, self.model, self.skew = dt, model, skew
+        self.fixed = model is not None
+        # The (−1, 14, −1)/12 pre-filter undoes the first-order hold's sinc² to O(h⁴), as
+        # in the oe fit (at 100 Hz the plain hold would bias k by ~0.1 % at 1.5 Hz); it is
+        # linear and time-invariant like the shift, so it is applied once, before the
+        # spline.
+        self.bu_c = _correct(bu)
+        # The skew moves the input by a sub-sample τ: one cubic spline through it, built
+        # once per fit (its coefficients do not depend on τ), evaluated with its derivative.
+        self.shifter = _Shifter(self.bu_c) if skew else None
+        self.cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self.want = ([0, 1, 2] if not self.fixed else []) + ([3] if skew else [])
+        self.w_c = np.ascontiguousarray(w)
+        self.by_c = np.ascontiguousarray(by, dtype=np.float64)
+        self.yy = float(by[w] @ by[w])
+        self.no_s0 = np.zeros((3, 2))
+
+    def unpack(self, p: np.ndarray) -> tuple[RollModel, float]:
+        if self.fixed:
+            m = self.model
+            tau = p[0] if self.skew else 0.0
         else:
             wn, z = math.exp(p[0]), math.exp(p[1])
             m = RollModel(wn * wn, 2 * z * wn, p[2] * wn * wn)
-            tau = p[3] if skew else 0.0
+            tau = p[3] if self.skew else 0.0
         return m, tau
 
-    # The (−1, 14, −1)/12 pre-filter undoes the first-order hold's sinc² to O(h⁴), as in
-    # the oe fit (at 100 Hz the plain hold would bias k by ~0.1 % at 1.5 Hz); it is linear
-    # and time-invariant like the shift, so it is applied once, before the spline.
-    bu_c = _correct(bu)
-    # The skew moves the input by a sub-sample τ: one cubic spline through it, built once
-    # per fit (its coefficients do not depend on τ), evaluated with its derivative.
-    shifter = _Shifter(bu_c) if skew else None
-    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-
-    want = ([0, 1, 2] if not fixed else []) + ([3] if skew else [])
-    w_c = np.ascontiguousarray(w)
-    by_c = np.ascontiguousarray(by, dtype=np.float64)
-    yy = float(by[w] @ by[w])
-    no_s0 = np.zeros((3, 2))
-
-    def moments(p: np.ndarray, sens: bool) -> tuple[np.ndarray, np.ndarray, float, float]:
+    def moments(self, p: np.ndarray, sens: bool
+                ) -> tuple[np.ndarray, np.ndarray, float, float]:
         """Gram matrix and gradient of the residuals on the fitted samples by θ (exact:
         the discrete model's sensitivities, :func:`rollid.lti.foh_moments`), Σr², Σr·y."""
-        m, tau = unpack(p)
-        if shifter is not None:
-            u, du = shifter(tau / dt)
+        m, tau = self.unpack(p)
+        dt, fixed, skew = self.dt, self.fixed, self.skew
+        if self.shifter is not None:
+            u, du = self.shifter(tau / dt)
             du /= dt
         else:
-            u, du = bu_c, bu_c
+            u, du = self.bu_c, self.bu_c
         k1, k2, k = m.k1, m.k2, m.k
         c, dc = _foh_derivatives(k1, k2, k, dt)
         u0 = float(u[0])
         # steady state at the first sample, x0 = (k/k1·u0, 0): a function of θ too
         x0 = np.array([k / k1 * u0, 0.0]) if k1 else np.zeros(2)
-        s0 = no_s0
+        s0 = self.no_s0
         if k1 and sens and not fixed:
             s0 = np.zeros((3, 2))
             s0[0, 0] = -k * u0 / (k1 * k1)
@@ -557,11 +588,12 @@ def fit_output_error(
         use_skew = sens and skew
         xs0 = np.array([m.roll_gradient * float(du[0]), 0.0]) if (use_skew and k1) \
             else np.zeros(2)
-        g4, h4, rr, ry = _foh_moments(c, dc, u, x0, s0, du, xs0, by_c, w_c,
+        g4, h4, rr, ry = _foh_moments(c, dc, u, x0, s0, du, xs0, self.by_c, self.w_c,
                                       sens and not fixed, use_skew)
         if not sens:
             return g4[:0, :0], h4[:0], rr, ry
         # θ = (ln ω_n, ln ζ, K0): k1 = ω_n², k2 = 2ζω_n, k = K0·ω_n²; J_θ = J_k·T
+        want = self.want
         tr = np.eye(4)
         if not fixed:
             tr[:3, :3] = [[2.0 * k1, 0.0, 0.0], [k2, k2, 0.0], [2.0 * k, 0.0, k1]]
@@ -569,41 +601,48 @@ def fit_output_error(
         gram = tr.T @ g4[np.ix_(want, want)] @ tr
         return gram, tr.T @ h4[want], rr, ry
 
-    def evaluate(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The fit's least-squares problem compressed to p + 1 rows
         (:func:`rollid.lti.compress_normal_equations`): the solver sees the same cost,
         gradient and Gauss-Newton model as with the n residual rows, and its steps cost
         nothing next to the simulation."""
         key = np.asarray(p, float).tobytes()
-        if key in cache:
-            return cache[key]
-        gram, grad, rr, _ = moments(p, True)
+        if key in self.cache:
+            return self.cache[key]
+        gram, grad, rr, _ = self.moments(p, True)
         out = _compress(gram, grad, rr)
-        cache.clear()
-        cache[key] = out
+        self.cache.clear()
+        self.cache[key] = out
         return out
 
-    def resid(p: np.ndarray) -> np.ndarray:
-        return evaluate(p)[0]
+    def resid(self, p: np.ndarray) -> np.ndarray:
+        return self.evaluate(p)[0]
 
-    def jacobian(p: np.ndarray) -> np.ndarray:
-        return evaluate(p)[1]
+    def jacobian(self, p: np.ndarray) -> np.ndarray:
+        return self.evaluate(p)[1]
 
-    def best_gain(p0: np.ndarray) -> np.ndarray:
+    def best_gain(self, p0: np.ndarray) -> np.ndarray:
         """p0 with K0 at its least-squares value for p0's ω_n, ζ (and τ): the output is
         linear in K0 (input and initial state both scale with k), so this is one
         simulation; a cold start's trust region then no longer crawls from a gain that
         is orders of magnitude off (measured: ~30 evaluations per start down to ~8)."""
         q = p0.copy()
         q[2] = 1.0
-        _, _, rr, ry = moments(q, False)
+        _, _, rr, ry = self.moments(q, False)
+        yy = self.yy
         gy, gg = ry + yy, rr + 2.0 * ry + yy      # the unit-gain output g: g·y, g·g
         if gg > 0 and math.isfinite(gg) and math.isfinite(gy):
             q[2] = gy / gg
             return q
         return p0
 
-    fn0 = f_n_hint or policy.f_n_default
+
+def _band_starts(prob: _BandedOE, fn0: float, fn_hi: float, ks: float, lo: list[float],
+                 hi: list[float], start: RollModel | None, search: bool) -> list[np.ndarray]:
+    """The start points of :func:`fit_output_error`: the cold starts at ``fn0`` and
+    2.5·``fn0`` (each with its best gain) unless a stable ``start`` alone is asked for
+    (``search=False``), and that ``start`` first."""
+    fixed, skew = prob.fixed, prob.skew
     starts = []
     warm = start is not None and not fixed and start.is_stable
     for f0 in ((fn0,) if fixed else () if warm and not search else (fn0, 2.5 * fn0)):
@@ -612,32 +651,26 @@ def fit_output_error(
         for tau0 in ((0.0,) if not skew else (0.0,)):
             starts.append(np.array(p0 + ([tau0] if skew else []), float))
     if not fixed:
-        starts = [best_gain(p0) for p0 in starts]
+        starts = [prob.best_gain(p0) for p0 in starts]
     if warm:
         fz = min(max(start.natural_frequency, math.exp(lo[0]) * 1.01), math.exp(hi[0]) * 0.99)
         zz = min(max(start.damping_ratio, 0.021), 4.9)
         starts.insert(0, np.array([math.log(fz), math.log(zz), start.roll_gradient]
                                   + ([0.0] if skew else []), float))
-    n_fit = int(np.count_nonzero(w))
-    best = None
-    scale = ([] if fixed else [0.3, 0.3, abs(ks) or 1e-3]) + ([0.01] if skew else [])
-    for p0 in starts:
-        try:
-            r = scipy.optimize.least_squares(resid, p0, jac=jacobian, bounds=(lo, hi),
-                                             x_scale=scale, tr_solver="exact")
-        except (ValueError, np.linalg.LinAlgError):
-            continue
-        if best is None or r.cost < best.cost:
-            best = r
-    if best is None:
-        return OutputErrorFit(None, None, 0.0, ("failed",), {}, math.inf, math.nan,
-                              rss_static, ks)
+    return starts
+
+
+def _band_fit(prob: _BandedOE, best: scipy.optimize.OptimizeResult, names: list[str],
+              lo: list[float], hi: list[float], band: tuple[float, float], n_fit: int,
+              fs: float, ay_frame: str, rss_static: float, ks: float) -> OutputErrorFit:
+    """:func:`fit_output_error`'s answer from the best solver result: the model, the
+    parameters on a bound, the Cramér–Rao deviations with the effective sample count."""
     p = best.x
     # Within 0.01 (log units) or 0.1 ms of a bound counts as "on the bound".
     tol = {"f_n": 1e-2, "zeta": 1e-2, "K0": 0.0, "skew_s": 1e-4}
     at = tuple(nm for nm, v, a, b in zip(names, p, lo, hi, strict=True)
                if v - a <= tol[nm] or b - v <= tol[nm])
-    m_frame, tau = unpack(p)
+    m_frame, tau = prob.unpack(p)
     jac = np.asarray(best.jac, float)
     n_eff = max(len(p) + 2.0, 2.0 * (band[1] - band[0]) * n_fit / fs)
     sigma2 = 2.0 * best.cost / max(n_eff - len(p), 1.0) * (n_eff / n_fit)
@@ -652,9 +685,7 @@ def fit_output_error(
     for i, nm in enumerate(names):
         # d(ln f_n) and d(ln ζ) are relative errors already; K0 is made relative.
         rel[nm] = float(sd[i] / abs(p[i])) if nm == "K0" and p[i] else float(sd[i])
-    body = model_road_to_body(m_frame) if (ay_frame == "road" and not fixed) else m_frame
+    body = model_road_to_body(m_frame) if (ay_frame == "road" and not prob.fixed) else m_frame
     return OutputErrorFit(model=body, model_in_frame=m_frame, skew=float(tau), at_bound=at,
                           rel_sd=rel, cond=cond, rss=2.0 * float(best.cost),
                           rss_static=rss_static, static_gradient_in_frame=ks)
-
-
