@@ -915,6 +915,12 @@ def _k_variance(rls_result: MethodResult | None, record: Record) -> float:
     return float(cov) if cov is not None else math.nan
 
 
+#: Most samples of Method 2's histories (k1 and k2 together) that its own run keeps for
+#: the settle-time pass (1 h at 1 kHz: 7.2 M, 58 MB, for one observer run of 0.09 s CPU;
+#: above it they are streamed by a second run, as every series of a longer record is).
+SMO_KEEP_MAX = 8_000_000
+
+
 def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
              k_source: str, check: _Check | None = None, policy: Policy = DEFAULT_POLICY,
              rls_options: dict[str, Any] | None = None, k_var: float = 0.0,
@@ -935,10 +941,16 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
     # (settle times, error figures) and computed whole only for an output that reads them;
     # the same run gathers what the covariance reads of it (no second run)
     rows = obs.covariance_rows(record.n)
-    last, _ = run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2"), last=True,
+    # ... and, on a record short enough (SMO_KEEP_MAX), the k1, k2 histories themselves,
+    # which the settle-time pass of _finish then reads instead of running the observer
+    # again (held only until it is done: the result recomputes them when read)
+    keep = 2 * record.n <= SMO_KEEP_MAX
+    kept, _ = run_chunked(obs, record.ay, record.roll_rate, ("k1", "k2"), last=not keep,
                           visit=lambda _start, out, add=rows.add: add(out))
-    k1f, k2f = last["k1"], last["k2"]
+    k1f, k2f = (float(kept[name][-1]) if keep else kept[name] for name in ("k1", "k2"))
     series = Lazy(_smo_rows, obs, record)
+    held_rows = series.known(kept["k1"].base) if keep else None
+    del kept
     kh = constant_series(float(k), record.n)
     online = Lazy(_online_rows, record, series.part(0), series.part(1), kh)
     phi, phid = online.part(0), online.part(1)
@@ -960,6 +972,7 @@ def _run_smo(record: Record, config: str, k: float, options: dict[str, Any],
     res = _finish("smo", config, record, model, reasons, series.part(0), series.part(1),
                   kh, phi, phid, diag, check, held, policy,
                   {"k1": k1f, "k2": k2f, "k": float(k)})
+    del held_rows
     if not res.valid:
         if boot is not None:
             boot.clear()
