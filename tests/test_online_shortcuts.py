@@ -147,3 +147,30 @@ def test_final_only_observer_gives_the_same_final_estimate_and_states(drive):
     # kept per sample it cannot be: refused, not filled with one sample per chunk
     with pytest.raises(ValueError, match="last=True"):
         run_chunked(fast, drive.ay, drive.roll_rate, ("k1",))
+
+
+def test_observer_histories_kept_for_the_settle_pass_equal_a_second_run(drive, monkeypatch):
+    from rollid.scores import scores
+
+    d = drive
+    kept = identify(d.t, d.ay, d.roll_rate, roll_angle=d.roll_angle, methods=["rls", "smo"])
+    runs = []
+    real = ident_mod._smo_rows.blocks
+
+    def counted(*a, **k):
+        runs.append(1)
+        yield from real(*a, **k)
+
+    monkeypatch.setattr(ident_mod._smo_rows, "blocks", counted)
+    kept2 = identify(d.t, d.ay, d.roll_rate, roll_angle=d.roll_angle, methods=["rls", "smo"])
+    assert not runs                          # the settle pass read the kept histories
+    monkeypatch.setattr(ident_mod, "SMO_KEEP_MAX", 0)
+    streamed = identify(d.t, d.ay, d.roll_rate, roll_angle=d.roll_angle,
+                        methods=["rls", "smo"])
+    assert runs                              # ... and here ran the observer again
+    a, b = kept["smo"], streamed["smo"]
+    assert a.settle == b.settle and np.isfinite(a.settle_time)
+    assert a.model == b.model and a.diagnostics["held_out"] == b.diagnostics["held_out"]
+    assert scores(kept)["smo"] == scores(streamed)["smo"] == scores(kept2)["smo"]
+    np.testing.assert_array_equal(a.k1, b.k1)
+    np.testing.assert_array_equal(a.roll_angle, b.roll_angle)
