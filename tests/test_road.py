@@ -89,6 +89,23 @@ def test_static_joint_fit_separates_gradient_from_bank():
     assert np.degrees(np.sqrt(np.mean((fit.bank - bank) ** 2))) < 0.15
 
 
+def test_sparse_spline_bases_equal_the_dense_basis():
+    """The bank's B-spline basis and its derivative, built sparse (a dense one is ~O(T²)
+    numbers: 1 h of 50 Hz view with 3 s knots would be 2 GB), are the dense evaluation of
+    the identity-coefficient spline bit for bit, ends included."""
+    from scipy.interpolate import BSpline
+
+    from rollid.road import _spline_bases
+
+    for span, n in ((100.0, 5001), (37.3, 1866), (2.0, 101)):
+        t = np.linspace(0.0, span, n)
+        basis, deriv, knots = _spline_bases(t, 3.0)
+        dense = BSpline(knots, np.eye(knots.size - 4), 3)
+        assert np.array_equal(basis.toarray(), dense(t))
+        assert np.array_equal(deriv.toarray(), dense.derivative()(t))
+        assert max(np.diff(basis.indptr)) <= 4 and max(np.diff(deriv.indptr)) <= 4
+
+
 @pytest.fixture(scope="module")
 def roads():
     dist = np.linspace(0, 3000, 301)

@@ -280,16 +280,25 @@ class BankFit:
 
 
 def _spline_bases(t: np.ndarray, spacing: float):
+    """The cubic B-spline basis over ``t`` (knots ``spacing`` apart) and its derivative, as
+    sparse (n × nb) design matrices (4 and 3 non-zeros a row: a dense basis is n·nb
+    numbers, ~O(T²): 2 GB at 1 h of 50 Hz fit view with 3 s knots), and the knots."""
+    import scipy.sparse as sp
     from scipy.interpolate import BSpline
+
     deg = 3
     span = float(t[-1] - t[0])
     n_int = max(1, int(math.ceil(span / spacing)))
     inner = np.linspace(t[0], t[-1], n_int + 1)
     knots = np.r_[[t[0]] * deg, inner, [t[-1]] * deg]
     nb = knots.size - deg - 1
-    eye = np.eye(nb)
-    spl = BSpline(knots, eye, deg)
-    return spl(t), spl.derivative()(t), spl
+    basis = BSpline.design_matrix(t, knots, deg)
+    # d/dt of basis function j in the degree-2 basis on knots[1:-1]: (nb − 1) × nb, two
+    # non-zeros a column (BSpline.derivative of the identity coefficients)
+    dspl = BSpline(knots, np.eye(nb), deg).derivative()
+    dcoef = sp.csr_array(dspl.c[:dspl.t.size - deg])
+    deriv = BSpline.design_matrix(t, dspl.t, deg - 1) @ dcoef
+    return sp.csr_array(basis), sp.csr_array(deriv), knots
 
 
 def fit_bank(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, kin: np.ndarray,
@@ -319,25 +328,30 @@ def fit_bank(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, kin: np.ndarr
         lp = lambda x: scipy.signal.sosfiltfilt(sos, x)[::step]  # noqa: E731
     else:
         lp = lambda x: np.asarray(x, float)  # noqa: E731
+    import scipy.sparse as sp
+    from scipy.interpolate import BSpline
+
     tv, uv, pv, kv = t[::step], lp(ay), lp(roll_rate), lp(kin)
-    B, Bd, spl = _spline_bases(tv - tv[0], knot_spacing)
+    B, Bd, knots = _spline_bases(tv - tv[0], knot_spacing)
     sw = math.sqrt(kin_weight)
     one = np.ones((tv.size, 1))
-    A = np.vstack([np.hstack([Bd, one]), np.hstack([sw * B, np.zeros((tv.size, 1))])])
+    A = sp.vstack([sp.hstack([Bd, one]), sp.hstack([sw * B, np.zeros((tv.size, 1))])],
+                  format="csr")
     model = None
     gradient = None
     if start is None:
-        # static body roll: unknowns (G, c, b)
+        # static body roll: unknowns (G, c, b), from their normal equations (a banded
+        # matrix of nb + 2 columns)
         col = np.r_[np.gradient(uv, tv), sw * uv][:, None]
-        full = np.hstack([col, A])
+        full = sp.hstack([col, A], format="csr")
         y = np.r_[pv, sw * kv]
-        sol, *_ = np.linalg.lstsq(full, y, rcond=None)
+        sol, *_ = np.linalg.lstsq((full.T @ full).toarray(), full.T @ y, rcond=None)
         gradient = float(sol[0])
         c = sol[1:]
         e = y - full @ sol
     else:
         # normal equations of the linear part, factorised once for every θ
-        cho = scipy.linalg.cho_factor(A.T @ A)
+        cho = scipy.linalg.cho_factor((A.T @ A).toarray())
         dtv = float(tv[1] - tv[0])
 
         def resid(z, out=False):
@@ -352,9 +366,11 @@ def fit_bank(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, kin: np.ndarr
         res = least_squares(resid, z0, method="lm")
         e, c, model = resid(res.x, True)
     coef, bias = c[:-1], float(c[-1])
+    # the spline itself at every sample (4 basis functions each), not a dense basis
+    spline = BSpline(knots, coef, 3)
     tt = t - tv[0]
-    bank = spl(tt) @ coef
-    bank_rate = spl.derivative()(tt) @ coef
+    bank = spline(tt)
+    bank_rate = spline.derivative()(tt)
     n = tv.size
     return BankFit(bank=bank, bank_rate=bank_rate, gyro_bias=bias, model=model,
                    gradient=gradient, rms_rate=float(np.sqrt(np.mean(e[:n] ** 2))),
