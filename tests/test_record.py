@@ -95,3 +95,25 @@ def test_slice_too_short_or_non_uniform_still_refused():
     assert rec.slice(0, 300).n == 300
     with pytest.raises(InputError, match="not uniform"):
         rec.slice(260, 400)                         # median 0.010009: by 0.11 %
+
+
+def test_a_checked_signal_and_its_views_are_not_checked_again():
+    from rollid.record import check_signal, checked_signal
+
+    t, ay, p = _arrays(300)
+    rec = Record(t=t, ay=ay, roll_rate=p)
+    chunk = rec.ay[10:200]
+    assert checked_signal(rec.ay) and checked_signal(chunk)
+    assert check_signal(chunk, "ay") is chunk
+    with pytest.raises(InputError, match="mismatched"):
+        check_signal(chunk, "ay", n=5)
+    # what anybody can still change is checked (and copied) as before
+    mine = np.array(ay)
+    assert not checked_signal(mine)
+    view = mine[:]
+    view.setflags(write=False)
+    assert not checked_signal(view)         # read-only, but its base is not
+    mine[3] = np.nan
+    with pytest.raises(InputError, match="NaN at sample 3"):
+        check_signal(view, "ay")
+    assert not checked_signal(rec.ay.astype(np.float32))

@@ -22,7 +22,8 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["InputError", "Record", "check_excitation", "check_signal", "check_time"]
+__all__ = ["InputError", "Record", "check_excitation", "check_signal", "check_time",
+           "checked_signal"]
 
 #: Relative jitter of the sample interval that still counts as uniform: the one tolerance
 #: for "uniform" (the gate refuses more; the file readers resample more).
@@ -54,7 +55,15 @@ def check_signal(
     x: Any, name: str, *, n: int | None = None, source: str | None = None
 ) -> np.ndarray:
     """Return ``x`` as a read-only float64 copy after checking it is a finite 1-D signal
-    (``x`` itself if it is already a read-only float64 array that owns its data)."""
+    (``x`` itself if it is already a read-only float64 array that owns its data).  An
+    array this returned, or a view of one (a chunk of a Record's channel, which the
+    estimators check per chunk), is returned without a second pass over its samples
+    (:func:`checked_signal`)."""
+    if checked_signal(x):
+        if n is not None and x.size != n:
+            raise InputError(f"has {x.size} samples but the time base has {n} (mismatched "
+                             "lengths)", source=source, channel=name)
+        return x
     try:
         # An array nobody can write any more (read-only, owning its data or viewing only
         # read-only arrays) is shared, not copied: a 10 h record at 1 kHz is 290 MB a signal.
@@ -74,7 +83,29 @@ def check_signal(
         raise InputError(f"{int(bad.sum())} non-finite value(s), first is {kind} at sample {i}",
                          source=source, channel=name)
     arr.setflags(write=False)
+    _CHECKED_SIGNAL[id(arr)] = arr
     return arr
+
+
+#: Arrays :func:`check_signal` returned (by identity, while they live): finite, 1-D,
+#: float64 and read-only, as is every view of them.
+_CHECKED_SIGNAL: weakref.WeakValueDictionary[int, np.ndarray] = weakref.WeakValueDictionary()
+
+
+def checked_signal(x: Any) -> bool:
+    """True when ``x`` is an array :func:`check_signal` returned or a read-only float64
+    1-D view of one (a chunk of a Record's channel): finite, and nobody can change it, so
+    it needs no check again (~2 ms per pass over 1 h at 1 kHz and signal, for each of
+    the estimators' per-chunk checks)."""
+    depth = 0
+    while isinstance(x, np.ndarray) and depth < 4:
+        if _CHECKED_SIGNAL.get(id(x)) is x:
+            return True
+        if x.flags.writeable or x.dtype != np.float64 or x.ndim != 1:
+            return False
+        x = x.base
+        depth += 1
+    return False
 
 
 #: Time bases that passed :func:`check_time` (by identity; read-only arrays nobody can
