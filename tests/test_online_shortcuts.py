@@ -174,3 +174,21 @@ def test_observer_histories_kept_for_the_settle_pass_equal_a_second_run(drive, m
     assert scores(kept)["smo"] == scores(streamed)["smo"] == scores(kept2)["smo"]
     np.testing.assert_array_equal(a.k1, b.k1)
     np.testing.assert_array_equal(a.roll_angle, b.roll_angle)
+
+
+def test_compiled_weighted_gram_equals_the_einsums():
+    from rollid.uncertainty import _weighted_gram
+
+    rng = np.random.default_rng(7)
+    a = rng.standard_normal((513, 5)) + 1j * rng.standard_normal((513, 5))
+    b = rng.standard_normal((513, 1)) + 1j * rng.standard_normal((513, 1))
+    w = rng.random(513)
+    wc = w * np.exp(1j * rng.uniform(-1, 1, 513))
+    xw = a * w[:, None]
+    want = np.einsum("fi,fj->ij", xw.real, a.real) + np.einsum("fi,fj->ij", xw.imag, a.imag)
+    got = _weighted_gram(a, a, w.astype(complex), True)
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert np.array_equal(got, got.T)
+    xc = a * wc[:, None]
+    want = np.einsum("fi,fj->ij", xc.real, b.real) + np.einsum("fi,fj->ij", xc.imag, b.imag)
+    np.testing.assert_allclose(_weighted_gram(a, b, wc, False), want, rtol=1e-12)

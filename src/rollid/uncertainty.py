@@ -31,6 +31,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import numba as nb
 import numpy as np
 
 from .model import G, RollModel
@@ -236,6 +237,30 @@ def _daniell_weights(per: np.ndarray, dt: float, smooth_hz: float, nf: int) -> n
     return spec * mult / nf
 
 
+@nb.njit(cache=True)
+def _weighted_gram(a, b, w, symmetric):  # pragma: no cover - compiled
+    """Re(Σ_f w_f·a_fi·conj(b_fj)) for complex a (nf, p), b (nf, q), w (nf,): the
+    weighted cross products of two transforms in one pass over the frequencies, without
+    the weighted copy and the four real/imaginary temporaries of the einsums it replaces
+    (the same sums, in another order: rounding only); ``symmetric`` (a is b, w real):
+    the upper triangle, mirrored."""
+    nf, p = a.shape
+    q = b.shape[1]
+    out = np.zeros((p, q))
+    for f in range(nf):
+        wf = w[f]
+        for i in range(p):
+            wa = wf * a[f, i]
+            for j in range(i if symmetric else 0, q):
+                bj = b[f, j]
+                out[i, j] += wa.real * bj.real + wa.imag * bj.imag
+    if symmetric:
+        for i in range(p):
+            for j in range(i):
+                out[i, j] = out[j, i]
+    return out
+
+
 def spectral_meat_blocks(block: Block, n: int, p: int, dt: float, *,
                          n_eff: float | None = None, smooth_hz: float = SMOOTH_HZ,
                          segment_s: float = SEGMENT_S, gain: Gain | None = None
@@ -269,12 +294,10 @@ def spectral_meat_blocks(block: Block, n: int, p: int, dt: float, *,
             continue
         x = x(0, p) if isinstance(x, Columns) else np.asarray(x, float).reshape(b - a, p)
         xf = scipy.fft.rfft(x if win is None else x * win[:, None], nf, axis=0)
-        # Re(X̂ᴴ·diag(w)·X̂); for a few columns by einsum, not a BLAS product: a tall,
-        # thin product wakes every BLAS thread for microseconds of work (measured: 10×
-        # this function's own CPU time on a loaded machine)
-        xw = xf * w[:, None]
-        meat += (np.einsum("fi,fj->ij", xw.real, xf.real)
-                 + np.einsum("fi,fj->ij", xw.imag, xf.imag))
+        # Re(X̂ᴴ·diag(w)·X̂); for a few columns by a compiled loop, not a BLAS product: a
+        # tall, thin product wakes every BLAS thread for microseconds of work (measured:
+        # 10× this function's own CPU time on a loaded machine)
+        meat += _weighted_gram(xf, xf, w.astype(complex), True)
     return meat
 
 
@@ -388,13 +411,9 @@ def spectral_meat_cross_blocks(block_a: Block, block_b: Block, n: int, pa: int, 
         xb = np.asarray(block_b(a, b)[0], float).reshape(b - a, pb)
         fa = scipy.fft.rfft(xa if win is None else xa * win[:, None], nf, axis=0)
         fb = scipy.fft.rfft(xb if win is None else xb * win[:, None], nf, axis=0)
-        # by einsum, as spectral_meat_blocks (few columns); Re(Ŝ·Â·conj(B̂))
-        xw = fa * wa[:, None]
-        meat += (np.einsum("fi,fj->ij", xw.real, fa.real)
-                 + np.einsum("fi,fj->ij", xw.imag, fa.imag))
-        xc = fa * wc[:, None]
-        meat_ab += (np.einsum("fi,fj->ij", xc.real, fb.real)
-                    + np.einsum("fi,fj->ij", xc.imag, fb.imag))
+        # by a compiled loop, as spectral_meat_blocks (few columns); Re(Ŝ·Â·conj(B̂))
+        meat += _weighted_gram(fa, fa, wa.astype(complex), True)
+        meat_ab += _weighted_gram(fa, fb, np.asarray(wc, complex), False)
     return meat, meat_ab
 
 
