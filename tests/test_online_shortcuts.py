@@ -192,3 +192,18 @@ def test_compiled_weighted_gram_equals_the_einsums():
     xc = a * wc[:, None]
     want = np.einsum("fi,fj->ij", xc.real, b.real) + np.einsum("fi,fj->ij", xc.imag, b.imag)
     np.testing.assert_allclose(_weighted_gram(a, b, wc, False), want, rtol=1e-12)
+
+
+@pytest.mark.parametrize("paper", [False, True])
+def test_final_only_rls_ends_in_the_same_state(drive, paper):
+    est = RecursiveLeastSquares.paper(0.01) if paper else RecursiveLeastSquares(0.01)
+    for chunk in (1, 999, 10**6):
+        full, st = run_chunked(est.model_only(), drive.ay, drive.roll_rate, ("k1", "k"),
+                               chunk=chunk)
+        last, st_fast = run_chunked(est.final_only(), drive.ay, drive.roll_rate,
+                                    ("k1", "k"), last=True, chunk=chunk)
+        np.testing.assert_array_equal(st_fast, st)
+        assert last["k1"] == full["k1"][-1] and last["k"] == full["k"][-1]
+    out, _ = est.final_only().process(drive.ay[:10], drive.roll_rate[:10],
+                                      est.initial_state())
+    assert out.k1.size == 1 and out.updated.size == 1

@@ -557,7 +557,7 @@ def _rls_model(record: Record, config: str, options: dict[str, Any],
     key = _rls_key(record, config, options)
     if cache is not None and key in cache:
         return cache[key]
-    est = _rls_estimator(record, config, options).model_only()
+    est = _rls_estimator(record, config, options).final_only()
     _, state = run_chunked(est, record.ay, record.roll_rate)   # the final state only
     out = _rls_model_from(est, state)
     if cache is not None:
@@ -1004,7 +1004,7 @@ def _rls_fit(dt: float, config: str, options: dict[str, Any], ay: np.ndarray,
              rr: np.ndarray) -> np.ndarray | None:
     """Method 1's final (k1, k2, k) on signals (for the bootstrap bias)."""
     est = (RecursiveLeastSquares.paper(dt, **options) if config == "paper"
-           else RecursiveLeastSquares(dt, **options)).model_only()
+           else RecursiveLeastSquares(dt, **options)).final_only()
     _, state = run_chunked(est, ay, rr)
     m, _ = est.model(state)
     return None if m is None else np.array([m.k1, m.k2, m.k])

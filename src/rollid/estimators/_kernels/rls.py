@@ -269,6 +269,9 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
         # and its coefficients at every new model): a state without a roll angle has nan
         # there, so a run continued from it cannot give a silently wrong one
         phi, phid = nan, nan
+    # outputs of one sample (RecursiveLeastSquares.final_only): each sample overwrites
+    # the last, instead of eight output streams
+    full = out[0].shape[0] == n
     for i in range(n):
         ui = u[i]
         yi = y[i]
@@ -346,14 +349,15 @@ def rls_identifier(u, y, vext, cfg, st, out):  # pragma: no cover - compiled
                 v3s = v2s
                 v2s = v1s
                 v1s = vext[i]
-        out[O_K1][i] = ok1
-        out[O_K2][i] = ok2
-        out[O_K][i] = okk
-        out[O_STATUS][i] = ostat
-        out[O_GATE][i] = gate_open
-        out[O_PHI][i] = phi
-        out[O_PHID][i] = phid
-        out[O_LAMBDA][i] = lam
+        o = i if full else 0
+        out[O_K1][o] = ok1
+        out[O_K2][o] = ok2
+        out[O_K][o] = okk
+        out[O_STATUS][o] = ostat
+        out[O_GATE][o] = gate_open
+        out[O_PHI][o] = phi
+        out[O_PHID][o] = phid
+        out[O_LAMBDA][o] = lam
     # --- pack ---
     st[S_FU], st[S_FU + 1], st[S_FY], st[S_FY + 1] = fu0, fu1, fy0, fy1
     st[S_CNT], st[S_NREG] = cnt, nreg
