@@ -82,24 +82,30 @@ S_PHI, S_B, S_P00, S_P01, S_P11, S_PREV, S_STARTED = range(7)
 STATE_SIZE = 7
 
 
+@numba.njit(cache=True, inline="always")
+def _predict(phi, b, p00, p01, p11, prev, rate, dt, q, qb):  # pragma: no cover - compiled
+    """The filter's prediction over one step: φ += dt·((p_prev + p)/2 − b), P = F P Fᵀ + Q
+    (F = [[1, −dt], [0, 1]]); the forward pass and the smoother's recomputation share it."""
+    return (phi + dt * (0.5 * (prev + rate) - b), b,
+            p00 - 2.0 * dt * p01 + dt * dt * p11 + q * dt, p01 - dt * p11, p11 + qb * dt)
+
+
 @numba.njit(cache=True)
 def _forward(kin, rate, state, dt, q, r, qb, xf, pf, xp, pp):  # pragma: no cover - compiled
-    """Kalman filter over the samples; stores filtered and predicted moments per sample."""
+    """Kalman filter over the samples; stores filtered moments per sample, and predicted
+    ones when ``xp``, ``pp`` have a row per sample (0 rows: not kept)."""
     phi, b = state[S_PHI], state[S_B]
     p00, p01, p11 = state[S_P00], state[S_P01], state[S_P11]
     prev, started = state[S_PREV], state[S_STARTED]
+    keep = xp.shape[0] == kin.size
     for i in range(kin.size):
         if started == 0.0:
             phi, b, started = kin[i], 0.0, 1.0
         else:
-            # predict: φ += dt·((p_prev + p)/2 − b); P = F P Fᵀ + Q
-            phi = phi + dt * (0.5 * (prev + rate[i]) - b)
-            n00 = p00 - 2.0 * dt * p01 + dt * dt * p11 + q * dt
-            n01 = p01 - dt * p11
-            n11 = p11 + qb * dt
-            p00, p01, p11 = n00, n01, n11
-        xp[i, 0], xp[i, 1] = phi, b
-        pp[i, 0], pp[i, 1], pp[i, 2] = p00, p01, p11
+            phi, b, p00, p01, p11 = _predict(phi, b, p00, p01, p11, prev, rate[i], dt, q, qb)
+        if keep:
+            xp[i, 0], xp[i, 1] = phi, b
+            pp[i, 0], pp[i, 1], pp[i, 2] = p00, p01, p11
         # update with z = φ_kin
         s = p00 + r
         k0, k1 = p00 / s, p01 / s
@@ -118,39 +124,42 @@ def _forward(kin, rate, state, dt, q, r, qb, xf, pf, xp, pp):  # pragma: no cove
 
 
 @numba.njit(cache=True)
-def _smooth(xf, pf, xp, pp, dt, xs, ps):  # pragma: no cover - compiled
-    """Rauch–Tung–Striebel pass, backwards from the last filtered sample."""
+def _smooth(xf, pf, rate, dt, q, qb):  # pragma: no cover - compiled
+    """Rauch–Tung–Striebel pass, backwards from the last filtered sample, in place: the
+    filtered moments ``xf``, ``pf`` become the smoothed ones.  The predicted moments of
+    sample i + 1 are recomputed from the filtered ones of sample i (the forward pass's
+    own arithmetic, :func:`_predict`), not stored: 5 numbers a sample fewer."""
     n = xf.shape[0]
-    xs[n - 1] = xf[n - 1]
-    ps[n - 1] = pf[n - 1]
     for i in range(n - 2, -1, -1):
+        p0, p1, q00, q01, q11 = _predict(xf[i, 0], xf[i, 1], pf[i, 0], pf[i, 1], pf[i, 2],
+                                         rate[i], rate[i + 1], dt, q, qb)
         # C = Pf_i Fᵀ Pp_{i+1}⁻¹ with F = [[1, −dt], [0, 1]]
         a00 = pf[i, 0] - dt * pf[i, 1]
         a01 = pf[i, 1]
         a10 = pf[i, 1] - dt * pf[i, 2]
         a11 = pf[i, 2]
-        q00, q01, q11 = pp[i + 1, 0], pp[i + 1, 1], pp[i + 1, 2]
         det = q00 * q11 - q01 * q01
         i00, i01, i11 = q11 / det, -q01 / det, q00 / det
         c00 = a00 * i00 + a01 * i01
         c01 = a00 * i01 + a01 * i11
         c10 = a10 * i00 + a11 * i01
         c11 = a10 * i01 + a11 * i11
-        d0 = xs[i + 1, 0] - xp[i + 1, 0]
-        d1 = xs[i + 1, 1] - xp[i + 1, 1]
-        xs[i, 0] = xf[i, 0] + c00 * d0 + c01 * d1
-        xs[i, 1] = xf[i, 1] + c10 * d0 + c11 * d1
-        e00 = ps[i + 1, 0] - q00
-        e01 = ps[i + 1, 1] - q01
-        e11 = ps[i + 1, 2] - q11
+        d0 = xf[i + 1, 0] - p0     # xf[i + 1] holds the smoothed state already
+        d1 = xf[i + 1, 1] - p1
+        xf[i, 0] = xf[i, 0] + c00 * d0 + c01 * d1
+        xf[i, 1] = xf[i, 1] + c10 * d0 + c11 * d1
+        e00 = pf[i + 1, 0] - q00
+        e01 = pf[i + 1, 1] - q01
+        e11 = pf[i + 1, 2] - q11
         # P_s = Pf + C E Cᵀ
         t00 = c00 * e00 + c01 * e01
         t01 = c00 * e01 + c01 * e11
         t10 = c10 * e00 + c11 * e01
         t11 = c10 * e01 + c11 * e11
-        ps[i, 0] = pf[i, 0] + t00 * c00 + t01 * c01
-        ps[i, 1] = pf[i, 1] + t00 * c10 + t01 * c11
-        ps[i, 2] = pf[i, 2] + t10 * c10 + t11 * c11
+        f0, f1, f2 = pf[i, 0], pf[i, 1], pf[i, 2]
+        pf[i, 0] = f0 + t00 * c00 + t01 * c01
+        pf[i, 1] = f1 + t00 * c10 + t01 * c11
+        pf[i, 2] = f2 + t10 * c10 + t11 * c11
 
 
 @dataclass(frozen=True)
@@ -194,7 +203,8 @@ class HorizonFilter:
         s[S_P00], s[S_P11] = self.kin_noise, bias_sigma ** 2
         return s
 
-    def _run(self, kin: np.ndarray, rate: np.ndarray, state: np.ndarray):
+    def _run(self, kin: np.ndarray, rate: np.ndarray, state: np.ndarray,
+             predicted: bool = True):
         kin = np.ascontiguousarray(kin, dtype=float)
         rate = np.ascontiguousarray(rate, dtype=float)
         if kin.shape != rate.shape or kin.ndim != 1:
@@ -203,16 +213,17 @@ class HorizonFilter:
         if state.shape != (STATE_SIZE,):
             raise InputError(f"HorizonFilter: state must have {STATE_SIZE} values")
         n = kin.size
-        xf, xp = np.empty((n, 2)), np.empty((n, 2))
-        pf, pp = np.empty((n, 3)), np.empty((n, 3))
+        m = n if predicted else 0
+        xf, xp = np.empty((n, 2)), np.empty((m, 2))
+        pf, pp = np.empty((n, 3)), np.empty((m, 3))
         _forward(kin, rate, state, self.dt, self.rate_noise, self.kin_noise, self.bias_walk,
                  xf, pf, xp, pp)
-        return xf, pf, xp, pp, state
+        return xf, pf, xp, pp, state, rate
 
     def process(self, kin: np.ndarray, rate: np.ndarray, state: np.ndarray
                 ) -> tuple[HorizonOutput, np.ndarray]:
         """Causal estimate for a chunk; returns the output and the new state."""
-        xf, pf, _, _, state = self._run(kin, rate, state)
+        xf, pf, _, _, state, _ = self._run(kin, rate, state, predicted=False)
         return HorizonOutput(xf[:, 0], np.sqrt(pf[:, 0]), xf[:, 1]), state
 
     def smooth(self, kin: np.ndarray, rate: np.ndarray) -> HorizonOutput:
@@ -223,12 +234,11 @@ class HorizonFilter:
                           ) -> tuple[HorizonOutput, HorizonOutput]:
         """The causal estimate (as :meth:`process` from the initial state) and the
         smoothed one, from one forward pass."""
-        xf, pf, xp, pp, _ = self._run(kin, rate, self.initial_state())
-        xs, ps = np.empty_like(xf), np.empty_like(pf)
+        xf, pf, _, _, _, rate = self._run(kin, rate, self.initial_state(), predicted=False)
+        online = HorizonOutput(xf[:, 0].copy(), np.sqrt(pf[:, 0]), xf[:, 1].copy())
         if xf.shape[0]:
-            _smooth(xf, pf, xp, pp, self.dt, xs, ps)
-        return (HorizonOutput(xf[:, 0], np.sqrt(pf[:, 0]), xf[:, 1]),
-                HorizonOutput(xs[:, 0], np.sqrt(np.maximum(ps[:, 0], 0.0)), xs[:, 1]))
+            _smooth(xf, pf, rate, self.dt, self.rate_noise, self.bias_walk)   # in place
+        return online, HorizonOutput(xf[:, 0], np.sqrt(np.maximum(pf[:, 0], 0.0)), xf[:, 1])
 
 
 def complementary_baseline(ay: np.ndarray, roll_rate: np.ndarray, speed: np.ndarray,
