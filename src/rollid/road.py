@@ -57,8 +57,12 @@ BANK_CUTOFF_HZ = 0.1     # a road's bank changes slowly: the live bank's low-pas
 
 def kinematic_roll(ay: np.ndarray, speed: np.ndarray, yaw_rate: np.ndarray) -> np.ndarray:
     """φ_kin = asin((a_y,m − v·r)/g) [rad]: the accelerometer's roll to the horizontal."""
-    s = (np.asarray(ay, float) - np.asarray(speed, float) * np.asarray(yaw_rate, float)) / G
-    return np.arcsin(np.clip(s, -1.0, 1.0))
+    # in place on one temporary (the same operations as the one-line formula)
+    s = np.asarray(speed, float) * np.asarray(yaw_rate, float)
+    np.subtract(np.asarray(ay, float), s, out=s)
+    s /= G
+    np.clip(s, -1.0, 1.0, out=s)
+    return np.arcsin(s, out=s)
 
 
 def pitch_from_ax(ax: np.ndarray, speed: np.ndarray, dt: float) -> np.ndarray:
@@ -238,7 +242,9 @@ class HorizonFilter:
         online = HorizonOutput(xf[:, 0].copy(), np.sqrt(pf[:, 0]), xf[:, 1].copy())
         if xf.shape[0]:
             _smooth(xf, pf, rate, self.dt, self.rate_noise, self.bias_walk)   # in place
-        return online, HorizonOutput(xf[:, 0], np.sqrt(np.maximum(pf[:, 0], 0.0)), xf[:, 1])
+        sigma = np.maximum(pf[:, 0], 0.0)
+        del pf
+        return online, HorizonOutput(xf[:, 0], np.sqrt(sigma, out=sigma), xf[:, 1])
 
 
 def complementary_baseline(ay: np.ndarray, roll_rate: np.ndarray, speed: np.ndarray,
@@ -335,7 +341,9 @@ def fit_bank(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, kin: np.ndarr
     if step > 1:
         # anti-alias the fit's view with one filter on every signal
         sos = scipy.signal.butter(4, 0.4 / (step * dt), fs=1.0 / dt, output="sos")
-        lp = lambda x: scipy.signal.sosfiltfilt(sos, x)[::step]  # noqa: E731
+        # a copy of the decimated samples: a strided view would keep each full-rate
+        # filtered signal (29 MB per hour at 1 kHz) alive through the fit
+        lp = lambda x: scipy.signal.sosfiltfilt(sos, x)[::step].copy()  # noqa: E731
     else:
         lp = lambda x: np.asarray(x, float)  # noqa: E731
     import scipy.sparse as sp
