@@ -605,37 +605,67 @@ class SlidingModeObserver(FrozenSettings):
         diag: dict[str, Any] = {}
         if self.solver != "rls" or not (math.isfinite(k1f) and math.isfinite(k2f)):
             return nan3, diag
-        om = self._omega
-        n = int(np.asarray(ay).size)
         use_k = k_var > 0 and math.isfinite(k_var)
         q = self._cov_step()
         if use_k and k_influence is not None and q > 1:
             ki = np.asarray(k_influence[0])
             if ki.size and np.any(ki % q):
                 q = 1       # Method 1's samples off the grid: the full-rate sums
-        if rows is None or rows.q != q or rows.filled != n:
-            rows = CovarianceRows(self, n, q)
-            if all(name in out for name in REGRESSION_OUTPUTS):
-                # by the chunks a chunked run has (the same sums, to the last bit)
-                for a in range(0, n, CHUNK):
-                    rows.add({name: np.asarray(out[name])[a:a + CHUNK]
-                              for name in REGRESSION_OUTPUTS})
-            else:
-                for _, part, _ in iter_chunks(self, np.asarray(ay, float),
-                                              np.asarray(roll_rate, float)):
-                    rows.add(part)
-        th = np.array([k1f - self.k1_nominal, (k2f - self.k2_nominal) * om])
+        rows = self._gathered_rows(ay, roll_rate, out, rows, q)
+        th = np.array([k1f - self.k1_nominal, (k2f - self.k2_nominal) * self._omega])
         n_ok = rows.n_ok
-        h = rows.h
-        ss = rows.ss(th)
         diag["n_updates"] = n_ok
-        diag["residual_rms"] = math.sqrt(max(ss, 0.0) / n_ok) if n_ok else math.nan
+        diag["residual_rms"] = math.sqrt(max(rows.ss(th), 0.0) / n_ok) if n_ok else math.nan
         if n_ok < 4:
             return nan3, diag
         try:
-            hinv = np.linalg.inv(h)
+            hinv = np.linalg.inv(rows.h)
         except np.linalg.LinAlgError:
             return nan3, diag
+        # (1) the injection regression (and its cross term with Method 1's k)
+        meat, m_k = self._regression_meat(rows, th, q, smooth_hz,
+                                          k_influence if use_k else None)
+        cov_th = hinv @ meat @ hinv
+        d = np.diag([1.0, 1.0 / self._omega])
+        cov = np.zeros((3, 3))
+        cov[:2, :2] = d @ cov_th @ d
+        diag["sd_regression"] = {"k1": float(math.sqrt(max(cov[0, 0], 0.0))),
+                                 "k2": float(math.sqrt(max(cov[1, 1], 0.0)))}
+        if use_k:
+            # (2) the prior k and (3) its covariance with the regression
+            if not self._add_prior_k(cov, diag, ay, roll_rate, k_var,
+                                     None if m_k is None else (d @ hinv @ m_k)[:, 0]):
+                return nan3, diag
+        elif not math.isfinite(k_var):
+            return nan3, diag
+        return cov, diag
+
+    def _gathered_rows(self, ay: Any, roll_rate: Any, out: dict[str, Any],
+                       rows: CovarianceRows | None, q: int) -> CovarianceRows:
+        """The regression's rows on the q-grid: those the run gathered when they fit,
+        else from ``out`` when it holds them whole, else from a chunked re-run."""
+        n = int(np.asarray(ay).size)
+        if rows is not None and rows.q == q and rows.filled == n:
+            return rows
+        rows = CovarianceRows(self, n, q)
+        if all(name in out for name in REGRESSION_OUTPUTS):
+            # by the chunks a chunked run has (the same sums, to the last bit)
+            for a in range(0, n, CHUNK):
+                rows.add({name: np.asarray(out[name])[a:a + CHUNK]
+                          for name in REGRESSION_OUTPUTS})
+        else:
+            for _, part, _ in iter_chunks(self, np.asarray(ay, float),
+                                          np.asarray(roll_rate, float)):
+                rows.add(part)
+        return rows
+
+    def _regression_meat(self, rows: CovarianceRows, th: np.ndarray, q: int,
+                         smooth_hz: float, k_influence: Any
+                         ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Part (1): Σ_f Φ̂_wᴴ·S_e·Φ̂_w of the weighted regressors and residual on the
+        q-grid (times q², pairs of samples), and with ``k_influence`` the cross sums
+        with Method 1's k (times q: a sum over every sample), else None."""
+        n_ok = rows.n_ok
         # the regression on the q-grid: weighted regressors and residual, zero where left
         # out (a few MB per hour)
         ok = rows.ok
@@ -657,7 +687,7 @@ class SlidingModeObserver(FrozenSettings):
             return ph[a:b], e[a:b]
 
         m_k = None
-        if use_k and k_influence is not None:
+        if k_influence is not None:
             ki, ky, ke = (np.asarray(v) for v in k_influence)
             kg = ki // q
 
@@ -676,29 +706,26 @@ class SlidingModeObserver(FrozenSettings):
         else:
             meat = spectral_meat_blocks(block, m, 2, self.dt * q, n_eff=n_grid,
                                         smooth_hz=smooth_hz, gain=gain)
-        meat = meat * float(q * q)  # pairs of samples: q² per pair of grid points
-        cov_th = hinv @ meat @ hinv
-        d = np.diag([1.0, 1.0 / om])
-        cov = np.zeros((3, 3))
-        cov[:2, :2] = d @ cov_th @ d
-        diag["sd_regression"] = {"k1": float(math.sqrt(max(cov[0, 0], 0.0))),
-                                 "k2": float(math.sqrt(max(cov[1, 1], 0.0)))}
-        if use_k:
-            grad = self.k_sensitivity(ay, roll_rate)
-            diag["dk1k2_dk"] = grad.tolist()
+        return meat * float(q * q), m_k   # pairs of samples: q² per pair of grid points
+
+    def _add_prior_k(self, cov: np.ndarray, diag: dict[str, Any], ay: Any, roll_rate: Any,
+                     k_var: float, cross: np.ndarray | None) -> bool:
+        """Parts (2) and (3), in place: k's variance through g = ∂(k1, k2)/∂k, and the
+        cross term c: cov(k1, k2) += g·gᵀ·var(k) + g·cᵀ + c·gᵀ, cov((k1, k2), k) = g·var(k)
+        + c.  False when c is not finite."""
+        grad = self.k_sensitivity(ay, roll_rate)
+        diag["dk1k2_dk"] = grad.tolist()
+        if cross is None:
             cross = np.zeros(2)
-            if m_k is not None:
-                cross = (d @ hinv @ m_k)[:, 0]
-                if not np.all(np.isfinite(cross)):
-                    return nan3, diag
-                diag["k_cross"] = cross.tolist()
-            cov[:2, :2] += (np.outer(grad, grad) * k_var + np.outer(grad, cross)
-                            + np.outer(cross, grad))
-            cov[:2, 2] = cov[2, :2] = grad * k_var + cross
-            cov[2, 2] = k_var
-        elif not math.isfinite(k_var):
-            return nan3, diag
-        return cov, diag
+        else:
+            if not np.all(np.isfinite(cross)):
+                return False
+            diag["k_cross"] = cross.tolist()
+        cov[:2, :2] += (np.outer(grad, grad) * k_var + np.outer(grad, cross)
+                        + np.outer(cross, grad))
+        cov[:2, 2] = cov[2, :2] = grad * k_var + cross
+        cov[2, 2] = k_var
+        return True
 
     def k_sensitivity(self, ay: Any, roll_rate: Any, rel: float = 1e-3) -> np.ndarray:
         """∂(k1, k2)/∂k of the final estimate, by central differences (two more runs)."""
