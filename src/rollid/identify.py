@@ -1375,45 +1375,11 @@ def identify_record(
     if progress:
         progress("preprocess")
     notes: list[str] = []
-    clipped = pre.detect_saturation(record, policy=policy)
-    clip_msgs = clipped.describe(record)
-    forced_none: tuple[str, ...] = ()
-    if clip_msgs:
-        heavy = max(clipped.share.values()) > policy.max_clipped_share
-        if heavy:
-            forced_none = tuple(f"clipped: {m}; no model or gradient is valid from clipped "
-                                "data" for m in clip_msgs)
-        notes.extend(f"saturation: {m}" for m in clip_msgs)
-    record, pre_notes, figs, view = _preprocess(
-        record, offsets=offsets, skew=skew if _skew_found is None else _skew_found[0],
-        time_base=time_base, policy=policy)
-    if _skew_found is not None:
-        delay, sd, first = _skew_found
-        pre_notes = [n.replace("channel skew given:", "channel skew (transient fit):")
-                     for n in pre_notes]
-        figs["skew"] = {**figs["skew"], "method": "transient fit", "std_s": sd,
-                        "identifiable": True, "band_estimate": first}
-        notes.append(f"channel skew: the band-passed estimate could not separate it from the "
-                     f"roll lag; the full-band fit of the one transient finds a_y "
-                     f"{1e3 * delay:+.1f} ± {1e3 * sd:.1f} ms behind the roll rate, "
-                     "compensated below (the record was identified again with it)")
-    notes.extend(pre_notes)
-    before = record
-    record, road, road_notes = road_step(record, bank=bank, reference_frame=reference_frame)
-    notes.extend(road_notes)
-    if record is not before:
-        view = analysis_view(record, policy, like=(before, view))
-    # sign conventions, a_y in g: named, not fixed (their band lies far below the view's)
-    notes.extend(convention_notes(view))
-    if imu_height is not None:
-        before = record
-        record = record.replace(ay=rd.lever_arm_correction(record.ay, record.roll_rate,
-                                                           record.dt, imu_height))
-        view = analysis_view(record, policy, like=(before, view))
-        notes.append(f"a_y,m moved to the roll axis from a sensor {imu_height:+.3f} m above "
-                     "it (a_y + h·φ̈, φ̈ from the roll rate): k1, k2, k are the roll axis's")
-    if road is not None:
-        figs["road"] = road.as_dict()
+    clipped, clip_msgs, forced_none = _saturation(record, policy, notes)
+    record, road, view, figs = _record_steps(
+        record, notes, offsets=offsets, skew=skew, time_base=time_base, bank=bank,
+        reference_frame=reference_frame, imu_height=imu_height, policy=policy,
+        skew_found=_skew_found)
     figs["saturation"] = {ch: {"share": clipped.share[ch], "limits": list(clipped.limits[ch])}
                           for ch in clipped.share}
     if config == "paper":
@@ -1442,14 +1408,7 @@ def identify_record(
     results = _run_methods(record, methods, config, dict(rls or {}), dict(smo or {}),
                            dict(oe or {}), k, k_user, chk, policy, progress)
     gradient = chk.verdict.gradient if chk else idf.best_gradient(view, policy)[0]
-    warnings = _disagreements(results, gradient, policy)
-    if forced_none:
-        warnings = list(forced_none) + warnings
-    elif clip_msgs:
-        warnings = [f"warning: {m}" for m in clip_msgs] + warnings
-    results = {n: _with_warnings(r, warnings) for n, r in results.items()}
-    if forced_none:
-        results = {n: _invalidate(r) for n, r in results.items()}
+    results, warnings = _warned(results, gradient, clip_msgs, forced_none, policy)
     verdict = chk.verdict.as_dict() if chk else {"identifiable": "unchecked", "reasons": [
         "model check off (check=False): nothing was checked"], "figures": {}}
     if window_verdicts:
@@ -1460,6 +1419,81 @@ def identify_record(
                           notes=tuple(notes), identifiability={**verdict, "preprocessing": figs,
                                                                "policy": policy.as_dict()},
                           road=road)
+
+
+def _saturation(record: Record, policy: Policy, notes: list[str]
+                ) -> tuple[Any, list[str], tuple[str, ...]]:
+    """Clipped a_y or roll rate (:func:`~rollid.preprocess.detect_saturation`): named in
+    ``notes``; beyond ``policy.max_clipped_share`` the reasons that force every result
+    invalid (``forced_none``)."""
+    clipped = pre.detect_saturation(record, policy=policy)
+    clip_msgs = clipped.describe(record)
+    forced_none: tuple[str, ...] = ()
+    if clip_msgs:
+        heavy = max(clipped.share.values()) > policy.max_clipped_share
+        if heavy:
+            forced_none = tuple(f"clipped: {m}; no model or gradient is valid from clipped "
+                                "data" for m in clip_msgs)
+        notes.extend(f"saturation: {m}" for m in clip_msgs)
+    return clipped, clip_msgs, forced_none
+
+
+def _record_steps(record: Record, notes: list[str], *, offsets: str,
+                  skew: None | str | float, time_base: str, bank: str,
+                  reference_frame: str, imu_height: float | None, policy: Policy,
+                  skew_found: tuple[float, float, dict[str, Any]] | None
+                  ) -> tuple[Record, Any, Record, dict[str, Any]]:
+    """What identify_record does to the record before the check, in order: offsets and
+    skew (:func:`_preprocess`), the road (:func:`road_step`), the conventions' notes,
+    the lever arm; returns the record, the road, its analysis view and the figures
+    (notes appended to ``notes``)."""
+    record, pre_notes, figs, view = _preprocess(
+        record, offsets=offsets, skew=skew if skew_found is None else skew_found[0],
+        time_base=time_base, policy=policy)
+    if skew_found is not None:
+        delay, sd, first = skew_found
+        pre_notes = [n.replace("channel skew given:", "channel skew (transient fit):")
+                     for n in pre_notes]
+        figs["skew"] = {**figs["skew"], "method": "transient fit", "std_s": sd,
+                        "identifiable": True, "band_estimate": first}
+        notes.append(f"channel skew: the band-passed estimate could not separate it from the "
+                     f"roll lag; the full-band fit of the one transient finds a_y "
+                     f"{1e3 * delay:+.1f} ± {1e3 * sd:.1f} ms behind the roll rate, "
+                     "compensated below (the record was identified again with it)")
+    notes.extend(pre_notes)
+    before = record
+    record, road, road_notes = road_step(record, bank=bank, reference_frame=reference_frame)
+    notes.extend(road_notes)
+    if record is not before:
+        view = analysis_view(record, policy, like=(before, view))
+    # sign conventions, a_y in g: named, not fixed (their band lies far below the view's)
+    notes.extend(convention_notes(view))
+    if imu_height is not None:
+        before = record
+        record = record.replace(ay=rd.lever_arm_correction(record.ay, record.roll_rate,
+                                                           record.dt, imu_height))
+        view = analysis_view(record, policy, like=(before, view))
+        notes.append(f"a_y,m moved to the roll axis from a sensor {imu_height:+.3f} m above "
+                     "it (a_y + h·φ̈, φ̈ from the roll rate): k1, k2, k are the roll axis's")
+    if road is not None:
+        figs["road"] = road.as_dict()
+    return record, road, view, figs
+
+
+def _warned(results: dict[str, MethodResult], gradient: Any, clip_msgs: list[str],
+            forced_none: tuple[str, ...], policy: Policy
+            ) -> tuple[dict[str, MethodResult], list[str]]:
+    """Every method's result with the warnings between methods, against the static
+    gradient and of clipping (invalid, all of them, when clipping forces it)."""
+    warnings = _disagreements(results, gradient, policy)
+    if forced_none:
+        warnings = list(forced_none) + warnings
+    elif clip_msgs:
+        warnings = [f"warning: {m}" for m in clip_msgs] + warnings
+    results = {n: _with_warnings(r, warnings) for n, r in results.items()}
+    if forced_none:
+        results = {n: _invalidate(r) for n, r in results.items()}
+    return results, warnings
 
 
 def _transient_skew_found(skew: Any, figs: dict[str, Any], chk: _Check, policy: Policy
