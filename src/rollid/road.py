@@ -238,13 +238,25 @@ class HorizonFilter:
                           ) -> tuple[HorizonOutput, HorizonOutput]:
         """The causal estimate (as :meth:`process` from the initial state) and the
         smoothed one, from one forward pass."""
+        roll, sigma, bias, smooth = self._filter_and_smooth(kin, rate, True)
+        return HorizonOutput(roll, sigma, bias), smooth
+
+    def _filter_and_smooth(self, kin: np.ndarray, rate: np.ndarray, online_moments: bool
+                           ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None,
+                                      HorizonOutput]:
+        """:meth:`filter_and_smooth` as (online roll, its sigma, its bias, smoothed); the
+        online sigma and bias only with ``online_moments`` (two full-length arrays fewer
+        for a caller that reads the online roll alone)."""
         xf, pf, _, _, _, rate = self._run(kin, rate, self.initial_state(), predicted=False)
-        online = HorizonOutput(xf[:, 0].copy(), np.sqrt(pf[:, 0]), xf[:, 1].copy())
+        roll = xf[:, 0].copy()
+        sigma = np.sqrt(pf[:, 0]) if online_moments else None
+        bias = xf[:, 1].copy() if online_moments else None
         if xf.shape[0]:
             _smooth(xf, pf, rate, self.dt, self.rate_noise, self.bias_walk)   # in place
-        sigma = np.maximum(pf[:, 0], 0.0)
+        s_sigma = np.maximum(pf[:, 0], 0.0)
         del pf
-        return online, HorizonOutput(xf[:, 0], np.sqrt(sigma, out=sigma), xf[:, 1])
+        return roll, sigma, bias, HorizonOutput(xf[:, 0], np.sqrt(s_sigma, out=s_sigma),
+                                                xf[:, 1])
 
 
 def complementary_baseline(ay: np.ndarray, roll_rate: np.ndarray, speed: np.ndarray,
@@ -470,9 +482,11 @@ def estimate_road(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, speed: n
     pitch = None if ax is None else pitch_from_ax(ax, speed, dt)
     rate = euler_roll_rate(roll_rate, yaw_rate, pitch)
     kin = kinematic_roll(ay, speed, yaw_rate)
-    hf = filt or HorizonFilter(dt)
-    online, smooth = hf.filter_and_smooth(kin, rate)
+    # the bank first: its full-rate filter temporaries are gone before the smoother's
+    # moments are made (peak memory; the two are independent)
     fit = fit_bank(t, ay, rate, kin, start)
+    hf = filt or HorizonFilter(dt)
+    online_roll, _, _, smooth = hf._filter_and_smooth(kin, rate, False)
     rms_rate = float(np.sqrt(np.mean(fit.bank_rate ** 2)))
     applied = fit.model is not None and rms_rate > bank_rate_min
     roll_h, source = smooth.roll_angle, "smoother"
@@ -485,7 +499,7 @@ def estimate_road(t: np.ndarray, ay: np.ndarray, roll_rate: np.ndarray, speed: n
             roll_h, source = body + fit.bank, "roll model + bank"
     return RoadEstimate(roll_horizontal=roll_h, roll_horizontal_source=source,
                         roll_horizontal_sigma=smooth.sigma,
-                        roll_horizontal_online=online.roll_angle,
+                        roll_horizontal_online=online_roll,
                         bank=fit.bank, bank_rate=fit.bank_rate,
                         body_model="dynamic" if fit.model is not None else "static",
                         applied=applied, pitch_from_ax=pitch is not None, fit=fit,
