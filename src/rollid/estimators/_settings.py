@@ -8,6 +8,7 @@ its exact shape and the layout tag, which changes whenever the layout does.
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,8 @@ class FrozenSettings:
     ``__init__``).  ``_noun`` names what to build instead in the message."""
 
     _noun = "estimator"
+    #: Outputs of a chunk's last sample only (:meth:`_final_copy`).
+    _final = False
 
     def __setattr__(self, name: str, value: Any) -> None:
         if getattr(self, "_frozen", False):
@@ -27,6 +30,17 @@ class FrozenSettings:
                                  f"construction, cannot set {name!r}; build a new "
                                  f"{self._noun}")
         object.__setattr__(self, name, value)
+
+    def _final_copy(self) -> Any:
+        """A copy whose ``process`` gives each output for the chunk's last sample only
+        (the estimators' ``final_only``): the states are the same, bit for bit."""
+        new = copy.copy(self)
+        object.__setattr__(new, "_final", True)
+        return new
+
+    def _out_len(self, n: int) -> int:
+        """Samples per output array of a ``process`` call over ``n`` input samples."""
+        return 1 if self._final and n else n
 
 
 def checked_state(state: Any, size: int, tag_slot: int, tag: float, where: str,

@@ -92,7 +92,6 @@ V. Acary, B. Brogliato, Systems & Control Letters 59 (2010) 284-293.
 
 from __future__ import annotations
 
-import copy
 import math
 from typing import Any
 
@@ -413,7 +412,6 @@ class SlidingModeObserver(FrozenSettings):
         # DF-II-T in the kernel assumes a0 = 1 per section, which butter guarantees.
         self._sos = np.ascontiguousarray(sos, dtype=np.float64)
         self._par = self._pack()
-        self._final = False
         # Ψ, the filter and the packed settings are derived here once: a setting changed
         # later would be silently ignored, so it is refused instead
         self._frozen = True
@@ -520,8 +518,7 @@ class SlidingModeObserver(FrozenSettings):
             v = u
         # One array per output, written by the kernel in place: no copies of rows (of the
         # chunk's last sample only for final_only()).
-        m = u.size if not getattr(self, "_final", False) or u.size == 0 else 1
-        out = tuple(np.empty(m) for _ in _OUT_NAMES)
+        out = tuple(np.empty(self._out_len(u.size)) for _ in _OUT_NAMES)
         _k.observer_process(u, z1, v, par, self._sos, st, out)
         return dict(zip(_OUT_NAMES, out, strict=True)), st
 
@@ -531,9 +528,7 @@ class SlidingModeObserver(FrozenSettings):
         bit for bit the same.  For runs whose final (k1, k2) is all that is read
         (``run_chunked(..., last=True)``: the held-out folds, the bootstrap's refits,
         :meth:`k_sensitivity`): ~10 % less CPU at 1 kHz."""
-        new = copy.copy(self)
-        object.__setattr__(new, "_final", True)
-        return new
+        return self._final_copy()
 
     def run(self, ay: Any, roll_rate: Any, *, dudt: Any = None) -> dict[str, np.ndarray]:
         """:meth:`process` over a whole record from a fresh state."""

@@ -310,9 +310,7 @@ class RecursiveLeastSquares(FrozenSettings):
         :meth:`process` an array of one sample, none for an empty chunk; the states bit
         for bit the same): for runs that read nothing but the final state
         (``run_chunked(...)`` without ``keep``, or with ``last=True``)."""
-        new = self.model_only()
-        object.__setattr__(new, "_final", True)
-        return new
+        return self.model_only()._final_copy()
 
     def _cfg(self) -> np.ndarray:
         return self._cfg_array
@@ -353,8 +351,7 @@ class RecursiveLeastSquares(FrozenSettings):
             v = np.zeros(0)
         # one array per output column (contiguous, handed out as they are; of the chunk's
         # last sample only for final_only())
-        m = u.size if not getattr(self, "_final", False) or u.size == 0 else 1
-        out = tuple(np.empty(m) for _ in range(K.N_OUT))
+        out = tuple(np.empty(self._out_len(u.size)) for _ in range(K.N_OUT))
         core = np.ascontiguousarray(st[:K.N_STATE])
         K.rls_identifier(u, y, v, self._cfg(), core, out)
         st[:K.N_STATE] = core
