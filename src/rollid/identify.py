@@ -1031,22 +1031,22 @@ def _smo_fit(dt: float, config: str, options: dict[str, Any], k: float | None,
 
 def _offsets(record: Record, notes: list[str], figs: dict[str, Any], policy: Policy
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    # the record's signals were checked by the Record: the preprocess functions' own
-    # checks (a pass over every signal each) are skipped
+    # (the preprocess functions' checks of the record's signals cost no pass over them:
+    # check_signal knows the arrays it returned, rollid.record.checked_signal)
     ay, rr, ref = record.ay, record.roll_rate, record.roll_angle
     if record.speed is not None:
-        still = pre._standstill(record.dt, record.n, record.speed, None, None)
+        still = pre.detect_standstill(record.t, speed=record.speed)
     else:
         still = np.zeros(record.n, dtype=bool)
-    off = pre._offsets(ay, rr, still, ref)
+    off = pre.estimate_offsets(ay, rr, still, ref)
     if off.source == "standstill":
-        ay, rr, ref = pre._remove_offsets(ay, rr, off, ref)
+        ay, rr, ref = pre.remove_offsets(ay, rr, off, ref)
         notes.append(f"offsets from {off.n_samples} standstill samples removed: a_y "
                      f"{off.ay:+.4f} m/s², roll rate {math.degrees(off.roll_rate):+.4f} "
                      "deg/s" + ("" if ref is None else
                                 f", reference roll {math.degrees(off.roll_angle):+.3f} deg"))
     else:
-        bias, bound, _ = pre._roll_rate_bias(record.t, rr, None)
+        bias, bound, _ = pre.roll_rate_bias(record.t, rr)
         if bound <= policy.max_bias_bound:
             rr = pre.readonly(rr - bias)
             notes.append(f"no standstill: roll-rate bias taken as the record mean, "

@@ -271,32 +271,18 @@ def detect_standstill(
     """
     t = check_signal(t, "t")
     n = t.size
+    dt = float((t[-1] - t[0]) / (n - 1))
+    still = np.ones(n, dtype=bool)
     if speed is not None:
-        speed, ay, roll_rate = check_signal(speed, "speed", n=n), None, None
-    elif ay is None and roll_rate is None:
-        raise InputError("detect_standstill needs speed, or ay and/or roll_rate")
+        still &= np.abs(check_signal(speed, "speed", n=n)) < v_max
     else:
-        ay = None if ay is None else check_signal(ay, "ay", n=n)
-        roll_rate = None if roll_rate is None else check_signal(roll_rate, "roll_rate", n=n)
-    return _standstill(float((t[-1] - t[0]) / (n - 1)), n, speed, ay, roll_rate, v_max,
-                       window, ay_std_max, rate_std_max, min_duration)
-
-
-def _standstill(dt: float, n: int, speed: np.ndarray | None, ay: np.ndarray | None,
-                roll_rate: np.ndarray | None, v_max: float = 0.3, window: float = 0.5,
-                ay_std_max: float = 0.05, rate_std_max: float = math.radians(0.3),
-                min_duration: float = 1.0) -> np.ndarray:
-    """:func:`detect_standstill` on signals already checked (a :class:`Record`'s: the
-    gate validated them once; each check is a full pass over 3.6 M samples per hour)."""
-    if speed is not None:
-        still = np.abs(speed) < v_max
-    else:
-        still = np.ones(n, dtype=bool)
+        if ay is None and roll_rate is None:
+            raise InputError("detect_standstill needs speed, or ay and/or roll_rate")
         w = max(3, int(round(window / dt)))
         if ay is not None:
-            still &= _moving_std(ay, w) < ay_std_max
+            still &= _moving_std(check_signal(ay, "ay", n=n), w) < ay_std_max
         if roll_rate is not None:
-            still &= _moving_std(roll_rate, w) < rate_std_max
+            still &= _moving_std(check_signal(roll_rate, "roll_rate", n=n), w) < rate_std_max
     # Keep only runs that last long enough.
     out = np.zeros(n, dtype=bool)
     d = np.diff(np.r_[0, still.astype(np.int8), 0])
@@ -341,22 +327,14 @@ def estimate_offsets(
     """
     ay = check_signal(ay, "ay")
     roll_rate = check_signal(roll_rate, "roll_rate", n=ay.size)
-    if roll_angle is not None:
-        roll_angle = check_signal(roll_angle, "roll_angle", n=ay.size)
-    return _offsets(ay, roll_rate, np.asarray(standstill, dtype=bool), roll_angle,
-                    min_samples)
-
-
-def _offsets(ay: np.ndarray, roll_rate: np.ndarray, standstill: np.ndarray,
-             roll_angle: np.ndarray | None, min_samples: int = 50) -> Offsets:
-    """:func:`estimate_offsets` on signals already checked."""
-    n = int(np.count_nonzero(standstill))
+    standstill = np.asarray(standstill, dtype=bool)
+    n = int(standstill.sum())
     if n < min_samples:
         return Offsets(0.0, 0.0, 0.0, n, "none",
                        notes=("no standstill: a_y offset not removed; " + AY_BIAS_NOTE,))
     ra = 0.0
     if roll_angle is not None:
-        ra = float(np.mean(roll_angle[standstill]))
+        ra = float(np.mean(check_signal(roll_angle, "roll_angle", n=ay.size)[standstill]))
     return Offsets(ay=float(np.mean(ay[standstill])),
                    roll_rate=float(np.mean(roll_rate[standstill])),
                    roll_angle=ra, n_samples=n, source="standstill",
@@ -371,14 +349,9 @@ def remove_offsets(
     """(ay − o.ay, roll_rate − o.roll_rate, roll_angle − o.roll_angle)."""
     ay = check_signal(ay, "ay")
     rr = check_signal(roll_rate, "roll_rate", n=ay.size)
-    ra = None if roll_angle is None else check_signal(roll_angle, "roll_angle", n=ay.size)
-    return _remove_offsets(ay, rr, offsets, ra)
-
-
-def _remove_offsets(ay: np.ndarray, rr: np.ndarray, offsets: Offsets, ra: np.ndarray | None
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """:func:`remove_offsets` on signals already checked."""
-    ra = None if ra is None else readonly(ra - offsets.roll_angle)
+    ra = None
+    if roll_angle is not None:
+        ra = readonly(check_signal(roll_angle, "roll_angle", n=ay.size) - offsets.roll_angle)
     return readonly(ay - offsets.ay), readonly(rr - offsets.roll_rate), ra
 
 
@@ -401,13 +374,7 @@ def roll_rate_bias(
     ``max_roll_change``/T (3° over a 60 s record: 0.05 °/s).
     """
     t = check_signal(t, "t")
-    return _roll_rate_bias(t, check_signal(roll_rate, "roll_rate", n=t.size), standstill,
-                           max_roll_change)
-
-
-def _roll_rate_bias(t: np.ndarray, rr: np.ndarray, standstill: np.ndarray | None,
-                    max_roll_change: float = math.radians(3.0)) -> tuple[float, float, str]:
-    """:func:`roll_rate_bias` on signals already checked."""
+    rr = check_signal(roll_rate, "roll_rate", n=t.size)
     if standstill is not None and np.count_nonzero(standstill) >= 50:
         s = rr[np.asarray(standstill, bool)]
         return float(np.mean(s)), float(np.std(s) / math.sqrt(s.size)), "standstill"

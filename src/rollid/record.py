@@ -23,7 +23,7 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["InputError", "Record", "check_excitation", "check_signal", "check_time",
-           "checked_signal"]
+           "checked_signal", "surely_uniform"]
 
 #: Relative jitter of the sample interval that still counts as uniform: the one tolerance
 #: for "uniform" (the gate refuses more; the file readers resample more).
@@ -114,7 +114,7 @@ def checked_signal(x: Any) -> bool:
 _CHECKED_TIME: weakref.WeakValueDictionary[int, np.ndarray] = weakref.WeakValueDictionary()
 #: (min, max) of the steps of each time base in ``_CHECKED_TIME`` (or bounds of them: a
 #: stretch inherits its record's), by id while the array lives: a stretch of a time base
-#: whose steps' range settles uniformity (:func:`_surely_uniform`) needs no look at its
+#: whose steps' range settles uniformity (:func:`surely_uniform`) needs no look at its
 #: own steps.
 _STEP_RANGE: dict[int, tuple[float, float]] = {}
 
@@ -149,14 +149,14 @@ def check_time(t: Any, *, source: str | None = None, name: str = "time") -> np.n
         raise InputError(f"time is not strictly increasing at sample {i + 1} "
                          f"({t[i]!r} -> {t[i + 1]!r})", source=source, channel=name)
     lo, hi = float(dt.min()), float(dt.max())
-    if not _surely_uniform(lo, hi):
+    if not surely_uniform(lo, hi):
         _check_uniform(dt, lo, hi, source, name)
     del dt
     _checked(t, lo, hi)
     return t
 
 
-def _surely_uniform(lo: float, hi: float) -> bool:
+def surely_uniform(lo: float, hi: float) -> bool:
     """True when steps in [lo, hi] pass the uniformity test whatever their median ts:
     ts lies in [lo, hi], so max |dt − ts| / ts <= (hi − lo) / lo (also as rounded: each
     operation is monotone).  The median (a partition of every step: ~10 ms per million)
@@ -263,7 +263,7 @@ class Record:
         A contiguous stretch of a validated record is finite and strictly increasing
         already: only what a stretch can fail on its own is checked (its length, and its
         steps' uniformity, whose median is taken only when their range does not settle
-        it: :func:`_surely_uniform`); anything else is validated like any new Record
+        it: :func:`surely_uniform`); anything else is validated like any new Record
         (the same verdicts and messages).  A held-out fold of a 1 h record at 1 kHz:
         well under 1 ms instead of ~20 ms."""
         parts = {r: (None if getattr(self, r) is None else getattr(self, r)[start:stop])
@@ -272,11 +272,11 @@ class Record:
         if t.size >= MIN_SAMPLES and t.base is not None and _frozen(t):
             # the record's steps bound the stretch's: when they settle it, no look at them
             bounds = _step_range(self.t)
-            if bounds is None or not _surely_uniform(*bounds):
+            if bounds is None or not surely_uniform(*bounds):
                 dt = np.diff(t)
                 bounds = (float(dt.min()), float(dt.max()))
                 del dt
-            if _surely_uniform(*bounds):
+            if surely_uniform(*bounds):
                 return self._trusted(parts, bounds)
         return self.replace(**parts)
 

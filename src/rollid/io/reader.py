@@ -36,6 +36,7 @@ from ..record import (
     InputError,
     Record,
     check_excitation,
+    surely_uniform,
 )
 from .aliases import Alias, find_alias
 from .formats import RawData, open_raw
@@ -536,9 +537,9 @@ class _Steps:
 
     @property
     def surely_uniform(self) -> bool:
-        """Uniform (:func:`_uniform`) whatever the median: it lies in [lo, hi], so
-        max |dt − ts| / ts <= (hi − lo) / lo (also as rounded: each step is monotone)."""
-        return (self.hi - self.lo) / self.lo <= UNIFORM_TOLERANCE
+        """Uniform (:func:`_uniform`) whatever the median
+        (:func:`rollid.record.surely_uniform`)."""
+        return surely_uniform(self.lo, self.hi)
 
 
 class _TimeBases:
@@ -922,35 +923,40 @@ def _uniform(t: np.ndarray, ts: float | None = None, steps: _Steps | None = None
     return max(hi - ts, ts - lo) / ts <= UNIFORM_TOLERANCE
 
 
+def _pass_through_rate(t: np.ndarray, known: _Steps | None, fs: float | None
+                       ) -> str | None:
+    """The rate of a uniform time base ``t`` as the note says it (six digits), when its
+    samples can be used as stored (and at ``fs``, if asked for); else None.  Without an
+    ``fs``, steps whose range settles uniformity (:attr:`_Steps.surely_uniform`) need no
+    median: the rate said is the same at both ends of that range."""
+    if fs is None and known is not None and known.surely_uniform:
+        return known.settled(lambda step: f"{1.0 / step:.6g}")
+    step = known.median if known is not None else _median_step(t)
+    if _uniform(t, step, known) and (fs is None or abs(1.0 / step - fs) / fs < 1e-6):
+        return f"{1.0 / step:.6g}"
+    return None
+
+
 def _segments(raw: RawData, chans: dict[str, _Channel], tinfo: _TimeInfo, fs: float | None,
               on_gap: str, max_gap: float, ay_frame: str, notes: list[str],
               warnings: list[str], bases: _TimeBases | None = None) -> list[Record]:
     src = raw.source
     bases = bases or _TimeBases()
-    # Pass-through: every channel on the same, already uniform time base (its rate said
-    # to six digits: the same at both ends of the steps' range, rarely needs the median)
-    known = bases.of(chans["ay"].t)
-    if fs is None and known is not None and known.surely_uniform and \
-            all(_same(c.t, chans["ay"].t) for c in chans.values()):
-        rate = known.settled(lambda step: f"{1.0 / step:.6g}")
-        notes.append(f"time base uniform at {rate} Hz: samples used as stored, no resampling")
-        return [_record(raw, chans, tinfo, chans["ay"].t, {r: c.x for r, c in chans.items()},
-                        ay_frame, notes, warnings, 0, 1)]
+    # Pass-through: every channel on the same, already uniform time base at the wanted rate.
+    t_ay = chans["ay"].t
+    if all(_same(c.t, t_ay) for c in chans.values()):
+        rate_text = _pass_through_rate(t_ay, bases.of(t_ay), fs)
+        if rate_text is not None:
+            notes.append(f"time base uniform at {rate_text} Hz: samples used as stored, no "
+                         "resampling")
+            return [_record(raw, chans, tinfo, t_ay, {r: c.x for r, c in chans.items()},
+                            ay_frame, notes, warnings, 0, 1)]
     steps: dict[int, float] = {}   # the median step of each distinct time base
     for c in chans.values():
         if id(c.t) not in steps:
             known = bases.of(c.t)   # cleaned stamps are increasing: known from the checks
             steps[id(c.t)] = known.median if known is not None else _median_step(c.t)
     rate = {r: 1.0 / steps[id(c.t)] for r, c in chans.items()}
-    # Pass-through: every channel on the same, already uniform time base at the wanted rate.
-    same = all(_same(c.t, chans["ay"].t) for c in chans.values())
-    if same and _uniform(chans["ay"].t, steps[id(chans["ay"].t)], bases.of(chans["ay"].t)) and \
-            (fs is None or abs(rate["ay"] - fs) / fs < 1e-6):
-        t = chans["ay"].t
-        notes.append(f"time base uniform at {rate['ay']:.6g} Hz: samples used as stored, "
-                     "no resampling")
-        return [_record(raw, chans, tinfo, t, {r: c.x for r, c in chans.items()}, ay_frame,
-                        notes, warnings, 0, 1)]
     spans = None
     grouped: dict[str, list[str]] = {}
     for ch in chans.values():
