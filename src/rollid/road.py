@@ -95,21 +95,17 @@ def _predict(phi, b, p00, p01, p11, prev, rate, dt, q, qb):  # pragma: no cover 
 
 
 @numba.njit(cache=True)
-def _forward(kin, rate, state, dt, q, r, qb, xf, pf, xp, pp):  # pragma: no cover - compiled
-    """Kalman filter over the samples; stores filtered moments per sample, and predicted
-    ones when ``xp``, ``pp`` have a row per sample (0 rows: not kept)."""
+def _forward(kin, rate, state, dt, q, r, qb, xf, pf):  # pragma: no cover - compiled
+    """Kalman filter over the samples; stores the filtered moments per sample (the
+    smoother recomputes the predicted ones: :func:`_smooth`)."""
     phi, b = state[S_PHI], state[S_B]
     p00, p01, p11 = state[S_P00], state[S_P01], state[S_P11]
     prev, started = state[S_PREV], state[S_STARTED]
-    keep = xp.shape[0] == kin.size
     for i in range(kin.size):
         if started == 0.0:
             phi, b, started = kin[i], 0.0, 1.0
         else:
             phi, b, p00, p01, p11 = _predict(phi, b, p00, p01, p11, prev, rate[i], dt, q, qb)
-        if keep:
-            xp[i, 0], xp[i, 1] = phi, b
-            pp[i, 0], pp[i, 1], pp[i, 2] = p00, p01, p11
         # update with z = φ_kin
         s = p00 + r
         k0, k1 = p00 / s, p01 / s
@@ -207,8 +203,7 @@ class HorizonFilter:
         s[S_P00], s[S_P11] = self.kin_noise, bias_sigma ** 2
         return s
 
-    def _run(self, kin: np.ndarray, rate: np.ndarray, state: np.ndarray,
-             predicted: bool = True):
+    def _run(self, kin: np.ndarray, rate: np.ndarray, state: np.ndarray):
         kin = np.ascontiguousarray(kin, dtype=float)
         rate = np.ascontiguousarray(rate, dtype=float)
         if kin.shape != rate.shape or kin.ndim != 1:
@@ -217,17 +212,15 @@ class HorizonFilter:
         if state.shape != (STATE_SIZE,):
             raise InputError(f"HorizonFilter: state must have {STATE_SIZE} values")
         n = kin.size
-        m = n if predicted else 0
-        xf, xp = np.empty((n, 2)), np.empty((m, 2))
-        pf, pp = np.empty((n, 3)), np.empty((m, 3))
+        xf, pf = np.empty((n, 2)), np.empty((n, 3))
         _forward(kin, rate, state, self.dt, self.rate_noise, self.kin_noise, self.bias_walk,
-                 xf, pf, xp, pp)
-        return xf, pf, xp, pp, state, rate
+                 xf, pf)
+        return xf, pf, state, rate
 
     def process(self, kin: np.ndarray, rate: np.ndarray, state: np.ndarray
                 ) -> tuple[HorizonOutput, np.ndarray]:
         """Causal estimate for a chunk; returns the output and the new state."""
-        xf, pf, _, _, state, _ = self._run(kin, rate, state, predicted=False)
+        xf, pf, state, _ = self._run(kin, rate, state)
         return HorizonOutput(xf[:, 0], np.sqrt(pf[:, 0]), xf[:, 1]), state
 
     def smooth(self, kin: np.ndarray, rate: np.ndarray) -> HorizonOutput:
@@ -247,7 +240,7 @@ class HorizonFilter:
         """:meth:`filter_and_smooth` as (online roll, its sigma, its bias, smoothed); the
         online sigma and bias only with ``online_moments`` (two full-length arrays fewer
         for a caller that reads the online roll alone)."""
-        xf, pf, _, _, _, rate = self._run(kin, rate, self.initial_state(), predicted=False)
+        xf, pf, _, rate = self._run(kin, rate, self.initial_state())
         roll = xf[:, 0].copy()
         sigma = np.sqrt(pf[:, 0]) if online_moments else None
         bias = xf[:, 1].copy() if online_moments else None

@@ -210,8 +210,6 @@ class HorizonStream:
         self._rate = np.zeros(1)
         self._xf = np.zeros((1, 2))
         self._pf = np.zeros((1, 3))
-        self._xp = np.zeros((1, 2))
-        self._pp = np.zeros((1, 3))
         b, a = scipy.signal.butter(2, road.BANK_CUTOFF_HZ, fs=1.0 / dt)
         self._b = [float(x) for x in b]
         self._a = [float(x) for x in a]
@@ -230,7 +228,7 @@ class HorizonStream:
         self._rate[0] = roll_rate
         f = self.filt
         self._road._forward(self._kin, self._rate, self.state, f.dt, f.rate_noise,
-                            f.kin_noise, f.bias_walk, self._xf, self._pf, self._xp, self._pp)
+                            f.kin_noise, f.bias_walk, self._xf, self._pf)
         self.roll_h = float(self._xf[0, 0])
         d = self.roll_h - body_roll
         if not math.isfinite(d):
